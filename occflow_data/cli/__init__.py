@@ -1,0 +1,1 @@
+"""The occflow-data command line."""

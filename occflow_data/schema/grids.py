@@ -1,0 +1,106 @@
+"""Grid presets: the fixed 256x256 challenge output grid and the supersampled, padded input grids (SPEC §2)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+# The challenge output grid: 80 m x 80 m at 3.2 px/m, SDC at (row 192, col 128) facing up.
+OUTPUT_SIZE = 256
+OUTPUT_PIXELS_PER_METER = 3.2
+SDC_ROW = 192
+SDC_COL = 128
+NUM_WAYPOINTS = 8
+NUM_HISTORY_STEPS = 11  # steps 0..10, 10 = current
+CURRENT_STEP = 10
+NUM_STEPS = 91
+STEPS_PER_WAYPOINT = 10
+
+
+@dataclass(frozen=True)
+class GridPreset:
+    """An input grid: the output grid supersampled by `supersample` and padded by `margin` output cells a side.
+
+    Input pixel (R, C) has its centre at output-cell coordinate (R/s + (1-s)/(2s) - m, C/s + (1-s)/(2s) - m),
+    so each output cell is exactly an s x s block and rows/cols [m*s, (m+256)*s) crop the output region.
+    Axis order of every raster is (row, col) = (down, right); the SDC faces up (-row).
+    """
+
+    name: str
+    supersample: int
+    margin: int
+
+    @property
+    def input_size(self) -> int:
+        """Input raster height == width in pixels."""
+        return (OUTPUT_SIZE + 2 * self.margin) * self.supersample
+
+    @property
+    def pixels_per_meter(self) -> float:
+        """Input raster resolution."""
+        return OUTPUT_PIXELS_PER_METER * self.supersample
+
+    @property
+    def meters_per_pixel(self) -> float:
+        return 1.0 / self.pixels_per_meter
+
+    @property
+    def extent_m(self) -> float:
+        """Side length of the input raster in metres."""
+        return self.input_size / self.pixels_per_meter
+
+    @property
+    def crop(self) -> tuple[int, int]:
+        """Input rows/cols [start, stop) that cover the output grid exactly."""
+        start = self.margin * self.supersample
+        return start, start + OUTPUT_SIZE * self.supersample
+
+    def sdc_frame_to_pixel(self) -> np.ndarray:
+        """2x3 affine mapping SDC-frame metres (x', y') to continuous input pixel (col, row), centres at integers."""
+        s, m, ppm = self.supersample, self.margin, OUTPUT_PIXELS_PER_METER
+        off = (s - 1) / 2.0
+        return np.array(
+            [[s * ppm, 0.0, s * (SDC_COL + m) + off], [0.0, -s * ppm, s * (SDC_ROW + m) + off]], dtype=np.float64
+        )
+
+    def pixel_centers_m(self) -> tuple[np.ndarray, np.ndarray]:
+        """SDC-frame x' of each input column centre and y' of each input row centre, in metres."""
+        s, m = self.supersample, self.margin
+        idx = np.arange(self.input_size, dtype=np.float64)
+        cell = idx / s + (1 - s) / (2 * s) - m
+        x = (cell - SDC_COL) / OUTPUT_PIXELS_PER_METER
+        y = -(cell - SDC_ROW) / OUTPUT_PIXELS_PER_METER
+        return x, y
+
+    def to_metadata(self) -> dict:
+        """All numbers of the preset, for a dataset's metadata document."""
+        d = asdict(self)
+        d.update(
+            input_size=self.input_size,
+            pixels_per_meter=self.pixels_per_meter,
+            meters_per_pixel=self.meters_per_pixel,
+            extent_m=self.extent_m,
+            crop=list(self.crop),
+            sdc_frame_to_pixel=self.sdc_frame_to_pixel().tolist(),
+            output_size=OUTPUT_SIZE,
+            output_pixels_per_meter=OUTPUT_PIXELS_PER_METER,
+            output_sdc_row=SDC_ROW,
+            output_sdc_col=SDC_COL,
+            num_waypoints=NUM_WAYPOINTS,
+            num_history_steps=NUM_HISTORY_STEPS,
+        )
+        return d
+
+
+PAPER = GridPreset(name="paper", supersample=2, margin=64)
+CHALLENGE = GridPreset(name="challenge", supersample=1, margin=0)
+GRID_PRESETS: dict[str, GridPreset] = {g.name: g for g in (PAPER, CHALLENGE)}
+
+
+def get_grid(name: str) -> GridPreset:
+    """Look up a grid preset by name."""
+    try:
+        return GRID_PRESETS[name]
+    except KeyError:
+        raise ValueError(f"unknown grid preset {name!r}; choose one of {sorted(GRID_PRESETS)}") from None

@@ -1,0 +1,37 @@
+"""Task functions for executor tests; a top-level module so spawned workers can import it (tests add this dir to sys.path)."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+
+def pid_and_square(x: int) -> tuple[int, int]:
+    return os.getpid(), x * x
+
+
+def sleep_then_echo(item: tuple[float, int]) -> int:
+    seconds, value = item
+    time.sleep(seconds)
+    return value
+
+
+def fail_on_three(x: int) -> int:
+    if x == 3:
+        raise ValueError(f"item {x} is bad")
+    return x
+
+
+def touch_after(item: tuple[str, float]) -> str:
+    path, seconds = item
+    time.sleep(seconds)
+    Path(path).touch()
+    return path
+
+
+def put_progress(item: tuple[object, int]) -> int:
+    queue, n = item
+    for i in range(1, n + 1):
+        queue.put(("task", i))
+    return n

@@ -1,0 +1,235 @@
+"""Scenario proto <-> canonical Scenario (SPEC §1).
+
+Reading keeps x, y, z (and map points) as float64 and the other state values as float32. Values of invalid
+states are set to 0 (the valid mask is the only truth; WOMD fills them with interpolated or stale numbers), so a
+scene reads the same from either record format. Map features become MapElements with kinds and roadgraph types
+of SPEC §1; dynamic map states become TrafficLights [T, L] padded to the largest number of lanes in a step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import RecordFormatError
+from ..scenario.scenario import MapElements, Scenario, SourceRef, TrafficLights, Tracks
+from ..scenario.types import MapKind, RoadgraphType
+from .protos import map_pb2, scenario_pb2
+
+_STATE_FIELDS = (
+    "center_x", "center_y", "center_z", "length", "width", "height", "heading", "velocity_x", "velocity_y", "valid"
+)
+_FLOAT32_FIELDS = ("length", "width", "height", "heading", "velocity_x", "velocity_y")
+
+# MapFeature oneof name -> (MapKind, attribute holding the points).
+_FEATURE_KINDS = {
+    "lane": (MapKind.LANE, "polyline"),
+    "road_line": (MapKind.ROAD_LINE, "polyline"),
+    "road_edge": (MapKind.ROAD_EDGE, "polyline"),
+    "stop_sign": (MapKind.STOP_SIGN, None),
+    "crosswalk": (MapKind.CROSSWALK, "polygon"),
+    "speed_bump": (MapKind.SPEED_BUMP, "polygon"),
+    "driveway": (MapKind.DRIVEWAY, "polygon"),
+}
+_KIND_ONEOF = {kind: name for name, (kind, _) in _FEATURE_KINDS.items()}
+_FIXED_TYPES = {
+    MapKind.STOP_SIGN: RoadgraphType.STOP_SIGN,
+    MapKind.CROSSWALK: RoadgraphType.CROSSWALK,
+    MapKind.SPEED_BUMP: RoadgraphType.SPEED_BUMP,
+    MapKind.DRIVEWAY: RoadgraphType.DRIVEWAY,
+}
+
+
+def roadgraph_type_of_feature(kind: MapKind, proto_type: int) -> int:
+    """The SPEC §1 roadgraph type id of a map feature given its kind and its proto `type` enum value (0 = none)."""
+    if kind == MapKind.LANE:
+        return proto_type if 1 <= proto_type <= 3 else 0
+    if kind == MapKind.ROAD_LINE:
+        return proto_type + 5 if 1 <= proto_type <= 8 else 0
+    if kind == MapKind.ROAD_EDGE:
+        return proto_type + 14 if proto_type in (1, 2) else 0
+    return int(_FIXED_TYPES.get(kind, 0))
+
+
+def proto_type_of_roadgraph_type(kind: MapKind, rg_type: int) -> int:
+    """Inverse of `roadgraph_type_of_feature` for the kinds whose proto carries a type enum."""
+    if kind == MapKind.LANE:
+        return rg_type if 1 <= rg_type <= 3 else 0
+    if kind == MapKind.ROAD_LINE:
+        return rg_type - 5 if 6 <= rg_type <= 13 else 0
+    if kind == MapKind.ROAD_EDGE:
+        return rg_type - 14 if rg_type in (15, 16) else 0
+    return 0
+
+
+def tracks_from_proto(tracks, num_steps: int) -> Tracks:
+    """Canonical Tracks from the repeated `Scenario.tracks` field; every track must have `num_steps` states."""
+    counts = [len(tr.states) for tr in tracks]
+    bad = [i for i, c in enumerate(counts) if c != num_steps]
+    if bad:
+        raise RecordFormatError(
+            f"track {bad[0]} (id {tracks[bad[0]].id}) has {counts[bad[0]]} states, expected {num_steps} "
+            f"(one per timestamp); {len(bad)} track(s) disagree"
+        )
+    a = len(counts)
+    rows = [
+        (q.center_x, q.center_y, q.center_z, q.length, q.width, q.height, q.heading, q.velocity_x, q.velocity_y,
+         q.valid)
+        for tr in tracks
+        for q in tr.states
+    ]
+    values = np.array(rows, dtype=np.float64).reshape(a, num_steps, len(_STATE_FIELDS))
+    valid = values[..., -1] != 0
+    values[~valid] = 0.0
+    cols = {name: values[..., i] for i, name in enumerate(_STATE_FIELDS[:-1])}
+    return Tracks(
+        ids=np.array([tr.id for tr in tracks], dtype=np.int64),
+        object_types=np.array([tr.object_type for tr in tracks], dtype=np.int8),
+        x=np.ascontiguousarray(cols["center_x"]),
+        y=np.ascontiguousarray(cols["center_y"]),
+        z=np.ascontiguousarray(cols["center_z"]),
+        **{name: cols[name].astype(np.float32) for name in _FLOAT32_FIELDS},
+        valid=valid,
+    )
+
+
+def map_from_proto(features) -> MapElements:
+    """Canonical MapElements from the repeated `Scenario.map_features` field (a stop sign is its position)."""
+    ids, kinds, types, counts, points = [], [], [], [], []
+    for f in features:
+        which = f.WhichOneof("feature_data")
+        kind, attr = _FEATURE_KINDS.get(which, (MapKind.UNKNOWN, None))
+        body = getattr(f, which) if which else None
+        if attr is not None:
+            pts = [(p.x, p.y, p.z) for p in getattr(body, attr)]
+        elif kind == MapKind.STOP_SIGN and body.HasField("position"):
+            pts = [(body.position.x, body.position.y, body.position.z)]
+        else:
+            pts = []
+        ids.append(f.id)
+        kinds.append(int(kind))
+        types.append(roadgraph_type_of_feature(kind, getattr(body, "type", 0) if body is not None else 0))
+        counts.append(len(pts))
+        points.extend(pts)
+    offsets = np.zeros(len(ids) + 1, dtype=np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    return MapElements(
+        ids=np.array(ids, dtype=np.int64),
+        kinds=np.array(kinds, dtype=np.int8),
+        types=np.array(types, dtype=np.int16),
+        offsets=offsets,
+        points=np.array(points, dtype=np.float64).reshape(-1, 3),
+    )
+
+
+def traffic_lights_from_proto(dynamic_map_states, num_steps: int) -> TrafficLights:
+    """Canonical TrafficLights [T, L] from `Scenario.dynamic_map_states` (one per step, or none at all)."""
+    if len(dynamic_map_states) == 0:
+        return TrafficLights.empty(num_steps)
+    if len(dynamic_map_states) != num_steps:
+        raise RecordFormatError(
+            f"{len(dynamic_map_states)} dynamic map states for {num_steps} timestamps (need one per step or none)"
+        )
+    counts = np.array([len(d.lane_states) for d in dynamic_map_states], dtype=np.int64)
+    slots = int(counts.max(initial=0))
+    rows = [
+        (ls.lane, ls.state, ls.stop_point.x, ls.stop_point.y, ls.stop_point.z)
+        for d in dynamic_map_states
+        for ls in d.lane_states
+    ]
+    flat = np.array(rows, dtype=np.float64).reshape(-1, 5)
+    lanes = np.array([ls.lane for d in dynamic_map_states for ls in d.lane_states], dtype=np.int64)
+    valid = np.arange(slots)[None, :] < counts[:, None]
+    lane_ids = np.zeros((num_steps, slots), np.int64)
+    states = np.zeros((num_steps, slots), np.int8)
+    stop_points = np.zeros((num_steps, slots, 3), np.float64)
+    lane_ids[valid] = lanes
+    states[valid] = flat[:, 1].astype(np.int8)
+    stop_points[valid] = flat[:, 2:5]
+    return TrafficLights(lane_ids=lane_ids, states=states, stop_points=stop_points, valid=valid)
+
+
+def scenario_from_proto(msg: scenario_pb2.Scenario, source: SourceRef | None = None) -> Scenario:
+    """Canonical Scenario from a parsed `waymo.open_dataset.Scenario`.
+
+    Args:
+        msg: the parsed proto.
+        source: where it was read from, kept on the result.
+
+    Returns:
+        The scenario; `sdc_index` is -1 when the proto has no sdc_track_index.
+
+    Raises:
+        RecordFormatError: the proto's parts disagree in shape (a track without one state per timestamp, ...).
+    """
+    num_steps = len(msg.timestamps_seconds)
+    if num_steps == 0 and len(msg.tracks):
+        num_steps = len(msg.tracks[0].states)
+    tracks = tracks_from_proto(msg.tracks, num_steps)
+    timestamps = np.array(msg.timestamps_seconds, dtype=np.float64)
+    if timestamps.shape[0] != num_steps:
+        timestamps = np.full(num_steps, np.nan)
+    return Scenario(
+        scenario_id=msg.scenario_id,
+        timestamps=timestamps,
+        current_time_index=int(msg.current_time_index),
+        sdc_index=int(msg.sdc_track_index) if msg.HasField("sdc_track_index") else -1,
+        tracks=tracks,
+        tracks_to_predict=np.array([r.track_index for r in msg.tracks_to_predict], dtype=np.int64),
+        difficulty=np.array([r.difficulty for r in msg.tracks_to_predict], dtype=np.int8),
+        objects_of_interest=np.array(msg.objects_of_interest, dtype=np.int64),
+        map=map_from_proto(msg.map_features),
+        traffic_lights=traffic_lights_from_proto(msg.dynamic_map_states, num_steps),
+        source=source,
+    )
+
+
+def scenario_to_proto(s: Scenario) -> scenario_pb2.Scenario:
+    """The `waymo.open_dataset.Scenario` proto of a canonical scenario (inverse of `scenario_from_proto`).
+
+    Invalid states are written with zeros and valid=False; padded traffic-light slots are left out.
+    """
+    msg = scenario_pb2.Scenario(
+        scenario_id=s.scenario_id, current_time_index=int(s.current_time_index)
+    )
+    msg.timestamps_seconds.extend(s.timestamps.tolist())
+    if s.sdc_index >= 0:
+        msg.sdc_track_index = int(s.sdc_index)
+    tr = s.tracks
+    cols = [tr.x, tr.y, tr.z, tr.length, tr.width, tr.height, tr.heading, tr.velocity_x, tr.velocity_y]
+    for i in range(tr.num_objects):
+        track = msg.tracks.add(id=int(tr.ids[i]), object_type=int(tr.object_types[i]))
+        per_step = zip(*(c[i].tolist() for c in cols), tr.valid[i].tolist())
+        for values in per_step:
+            track.states.add(**dict(zip(_STATE_FIELDS, values)))
+    msg.objects_of_interest.extend(s.objects_of_interest.tolist())
+    for idx, diff in zip(s.tracks_to_predict.tolist(), s.difficulty.tolist()):
+        msg.tracks_to_predict.add(track_index=idx, difficulty=diff)
+    m = s.map
+    for e in range(m.num_elements):
+        kind = MapKind(int(m.kinds[e]))
+        feature = msg.map_features.add(id=int(m.ids[e]))
+        pts = [map_pb2.MapPoint(x=p[0], y=p[1], z=p[2]) for p in m.element(e).tolist()]
+        if kind == MapKind.UNKNOWN:
+            continue
+        body = getattr(feature, _KIND_ONEOF[kind])
+        body.SetInParent()
+        if kind == MapKind.STOP_SIGN:
+            if pts:
+                body.position.CopyFrom(pts[0])
+            continue
+        if kind in (MapKind.LANE, MapKind.ROAD_LINE, MapKind.ROAD_EDGE):
+            body.type = proto_type_of_roadgraph_type(kind, int(m.types[e]))
+            body.polyline.extend(pts)
+        else:
+            body.polygon.extend(pts)
+    lights = s.traffic_lights
+    if lights.num_slots:
+        for t in range(s.num_steps):
+            step = msg.dynamic_map_states.add()
+            for l in np.flatnonzero(lights.valid[t]).tolist():
+                p = lights.stop_points[t, l].tolist()
+                step.lane_states.add(
+                    lane=int(lights.lane_ids[t, l]), state=int(lights.states[t, l]),
+                    stop_point=map_pb2.MapPoint(x=p[0], y=p[1], z=p[2]),
+                )
+    return msg

@@ -8,6 +8,7 @@ import numpy as np
 
 from ..errors import ScenarioValidationError
 from ..scenario import Scenario
+from .reference_trig import glibc_sincos_f32
 
 
 @dataclass(frozen=True)
@@ -52,9 +53,12 @@ def world_to_sdc(frame: SdcFrame, x: np.ndarray, y: np.ndarray) -> tuple[np.ndar
 
 
 def world_to_sdc_f32(frame: SdcFrame, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotate world points into the SDC frame in float32, in the reference's order of operations (ground truth)."""
-    a = frame.angle_f32
-    c, s = np.cos(a, dtype=np.float32), np.sin(a, dtype=np.float32)
+    """Rotate world points into the SDC frame in float32, in the reference's order of operations (ground truth).
+
+    cos/sin of the one rotation angle are taken as TensorFlow takes them for a one-element tensor (glibc's
+    cosf/sinf), which differ from numpy's float32 cos/sin by one ulp on about 15% of angles.
+    """
+    s, c = glibc_sincos_f32(frame.angle_f32)
     dx = np.asarray(x, np.float32) - np.float32(frame.x)
     dy = np.asarray(y, np.float32) - np.float32(frame.y)
     return c * dx - s * dy, s * dx + c * dy

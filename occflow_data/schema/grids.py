@@ -16,6 +16,9 @@ NUM_HISTORY_STEPS = 11  # steps 0..10, 10 = current
 CURRENT_STEP = 10
 NUM_STEPS = 91
 STEPS_PER_WAYPOINT = 10
+# Ground truth samples each agent box on a uniform grid of points (the challenge's OccupancyFlowTaskConfig).
+AGENT_POINTS_PER_SIDE_LENGTH = 48
+AGENT_POINTS_PER_SIDE_WIDTH = 16
 
 
 @dataclass(frozen=True)

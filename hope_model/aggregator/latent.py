@@ -1,0 +1,102 @@
+"""Multi-scale latent Gaussians (FIERY-style present / future distributions), per pixel at each scale and global.
+
+Present distributions come from the features alone, future ones from the features plus the downsampled ground-truth
+future (observed and occluded occupancy, flow). Training samples the future distribution; otherwise the present mean
+is used. The KL(future || present) term sums over latent channels, averages over batch and pixels, then averages the
+per-scale terms and the global term equally (report eq. (kl) with lambda_n = 1).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from occflow_data.schema.grids import GridPreset
+from occflow_data.schema.sample import gt_key
+
+from .scale_fusion import conv_bn_act
+
+LOG_SIGMA_RANGE = (-5.0, 5.0)
+FUTURE_KEYS = ("observed_occupancy", "occluded_occupancy", "flow")
+
+
+def future_target_channels(num_waypoints: int) -> int:
+    """Channels of `future_targets`: observed + occluded occupancy + (dx, dy) flow per waypoint."""
+    return 4 * num_waypoints
+
+
+def future_targets(batch: dict, grid: GridPreset, flow_scale: float) -> torch.Tensor | None:
+    """Ground-truth future in input-grid output cells: float [B, 4K, 256 + 2m, 256 + 2m], zero in the margin.
+
+    Channels: K observed occupancy, K occluded occupancy, then K x (dx, dy) flow times `flow_scale`.
+    Returns None when the batch carries no vehicle ground truth.
+    """
+    keys = [gt_key("vehicles", k) for k in FUTURE_KEYS]
+    if not all(k in batch for k in keys):
+        return None
+    obs, occ, flow = (batch[k].float() for k in keys)
+    b, k, h, w = obs.shape
+    flow = flow.permute(0, 1, 4, 2, 3).reshape(b, 2 * k, h, w) * flow_scale  # [B,K,H,W,2] -> [B,2K,H,W]
+    y = torch.cat([obs, occ, flow], 1)
+    m = grid.margin
+    return F.pad(y, (m, m, m, m)) if m else y
+
+
+def gaussian_kl(mu_q: torch.Tensor, log_sigma_q: torch.Tensor, mu_p: torch.Tensor, log_sigma_p: torch.Tensor):
+    """Elementwise KL(N(mu_q, sigma_q^2) || N(mu_p, sigma_p^2))."""
+    var_q, var_p = torch.exp(2 * log_sigma_q), torch.exp(2 * log_sigma_p)
+    return log_sigma_p - log_sigma_q + (var_q + (mu_q - mu_p) ** 2) / (2 * var_p) - 0.5
+
+
+def _split(params: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    mu, log_sigma = params.chunk(2, dim=1)
+    return mu, log_sigma.clamp(*LOG_SIGMA_RANGE)
+
+
+def _head(cin: int, hidden: int, cout: int) -> nn.Sequential:
+    return nn.Sequential(conv_bn_act(cin, hidden, 3), nn.Conv2d(hidden, cout, 1))
+
+
+class MultiScaleLatent(nn.Module):
+    """Fuse latent samples into L maps [B, C, H_l, W_l] (finest first): returns (P_1..P_L, kl scalar)."""
+
+    def __init__(self, channels: int, num_levels: int, latent_channels: int, global_channels: int, target_channels: int):
+        super().__init__()
+        lc, gc = latent_channels, global_channels
+        self.present = nn.ModuleList(_head(channels, channels, 2 * lc) for _ in range(num_levels))
+        self.future = nn.ModuleList(_head(channels + target_channels, channels, 2 * lc) for _ in range(num_levels))
+        self.present_global = nn.Sequential(nn.Linear(channels, channels), nn.SiLU(), nn.Linear(channels, 2 * gc))
+        self.future_global_conv = conv_bn_act(channels + target_channels, channels, 3)
+        self.future_global = nn.Sequential(nn.Linear(channels, channels), nn.SiLU(), nn.Linear(channels, 2 * gc))
+        self.fuse = nn.ModuleList(conv_bn_act(channels + lc + gc, channels) for _ in range(num_levels))
+
+    def forward(self, xs: list[torch.Tensor], targets: torch.Tensor | None) -> tuple[list[torch.Tensor], torch.Tensor]:
+        """xs: L maps [B, C, H_l, W_l]; targets: `future_targets` output or None (then no KL, present mean used)."""
+        if self.training and targets is None:
+            raise ValueError("training a model with latent=True needs the gt_vehicles_* tensors in the batch")
+        sample = self.training
+        ys = [F.interpolate(targets, size=x.shape[-2:], mode="area") for x in xs] if targets is not None else None
+        kls, zs = [], []
+        for i, x in enumerate(xs):
+            mu_p, ls_p = _split(self.present[i](x))  # [B, lc, H, W] each
+            if ys is None:
+                zs.append(mu_p)
+                continue
+            mu_f, ls_f = _split(self.future[i](torch.cat([x, ys[i]], 1)))
+            kls.append(gaussian_kl(mu_f, ls_f, mu_p, ls_p).sum(1).mean())
+            zs.append(mu_f + torch.exp(ls_f) * torch.randn_like(mu_f) if sample else mu_p)
+        top = xs[-1]
+        mu_p, ls_p = _split(self.present_global(top.mean((2, 3))))  # [B, gc]
+        if ys is None:
+            z_g = mu_p
+        else:
+            mu_f, ls_f = _split(self.future_global(self.future_global_conv(torch.cat([top, ys[-1]], 1)).mean((2, 3))))
+            kls.append(gaussian_kl(mu_f, ls_f, mu_p, ls_p).sum(1).mean())
+            z_g = mu_f + torch.exp(ls_f) * torch.randn_like(mu_f) if sample else mu_p
+        out = []
+        for x, z, fuse in zip(xs, zs, self.fuse):
+            g = z_g[:, :, None, None].expand(-1, -1, *x.shape[-2:])  # [B, gc] -> [B, gc, H, W]
+            out.append(fuse(torch.cat([x, z, g], 1)))
+        kl = torch.stack(kls).mean() if kls else xs[0].new_zeros(())
+        return out, kl

@@ -1,0 +1,206 @@
+"""hope-train and hope-predict (also `python -m hope_model.cli train|predict ...`, e.g. under torchrun)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import tomllib
+from pathlib import Path
+
+import click
+
+from .train import TrainConfig, config_from_dict
+
+# flag name -> (section or None, field) of TrainConfig
+_TRAIN_FLAGS = {
+    "shards": ("data", "shards"),
+    "val_shards": ("data", "val_shards"),
+    "batch_size": ("data", "batch_size"),
+    "num_workers": ("data", "num_workers"),
+    "max_eval_samples": ("data", "max_eval_samples"),
+    "record_samples": ("data", "record_samples"),
+    "variant": ("model", "variant"),
+    "preset": ("model", "preset"),
+    "lr": ("optim", "lr"),
+    "weight_decay": ("optim", "weight_decay"),
+    "warmup_steps": ("optim", "warmup_steps"),
+    "grad_clip": ("optim", "grad_clip"),
+    "swa_epochs": ("swa", "epochs"),
+    "swa_lr": ("swa", "lr"),
+    "out": (None, "out"),
+    "max_steps": (None, "max_steps"),
+    "seed": (None, "seed"),
+    "device": (None, "device"),
+    "amp": (None, "amp"),
+    "log_every": (None, "log_every"),
+    "eval_every": (None, "eval_every"),
+    "ckpt_every": (None, "ckpt_every"),
+    "resume": (None, "resume"),
+    "deterministic": (None, "deterministic"),
+}
+
+
+def _load_config_file(path: str) -> dict:
+    p = Path(path)
+    text = p.read_text()
+    try:
+        return tomllib.loads(text) if p.suffix == ".toml" else json.loads(text)
+    except (ValueError, tomllib.TOMLDecodeError) as e:
+        raise click.BadParameter(f"{p}: not valid {'TOML' if p.suffix == '.toml' else 'JSON'}: {e}") from e
+
+
+def _parse_override(text: str) -> tuple[str, object]:
+    if "=" not in text:
+        raise click.BadParameter(f"--model-option takes KEY=VALUE (VALUE as JSON), got {text!r}")
+    key, value = text.split("=", 1)
+    try:
+        return key.strip(), json.loads(value)
+    except json.JSONDecodeError:
+        return key.strip(), value
+
+
+def resolve_train_config(config_file: str | None, flags: dict, model_options: tuple[str, ...] = ()) -> TrainConfig:
+    """Config file (JSON, or TOML by suffix) first, then every flag that was given on top of it."""
+    d = _load_config_file(config_file) if config_file else {}
+    for flag, value in flags.items():
+        if value is None:
+            continue
+        section, name = _TRAIN_FLAGS[flag]
+        if section is None:
+            d[name] = value
+        else:
+            d.setdefault(section, {})[name] = value
+    for text in model_options:
+        key, value = _parse_override(text)
+        d.setdefault("model", {}).setdefault("overrides", {})[key] = value
+    cfg = config_from_dict(d)
+    missing = [n for n, v in (("--shards", cfg.data.shards), ("--out", cfg.out)) if not v]
+    if missing:
+        raise click.UsageError(f"missing {' and '.join(missing)} (give them as flags or in --config)")
+    return cfg
+
+
+def _setup_logging(quiet: bool) -> None:
+    logging.basicConfig(level=logging.ERROR if quiet else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+
+
+@click.command("train", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--shards", help="Training dataset directory (occflow-data rasterize output, zarr or webdataset).")
+@click.option("--val-shards", help="Validation dataset directory (challenge metrics, best.pt, greedy SWA).")
+@click.option("--variant", type=click.Choice(["swin", "3d"]), help="HOPE-Swin or HOPE-3D.  [default: swin]")
+@click.option("--preset", type=click.Choice(["tiny", "paper"]), help="Model size.  [default: tiny]")
+@click.option("--max-steps", type=int, help="Optimizer steps of the main (cosine) phase.  [default: 1000]")
+@click.option("--out", help="Run directory: config.json, metrics.jsonl, last.pt, best.pt, swa.pt.")
+@click.option("--batch-size", type=int, help="Samples per rank and step.  [default: 2]")
+@click.option("--num-workers", type=int, help="DataLoader worker processes per rank.  [default: 0]")
+@click.option("--lr", type=float, help="Peak AdamW learning rate.  [default: 2.5e-4]")
+@click.option("--weight-decay", type=float, help="AdamW weight decay.  [default: 0.01]")
+@click.option("--warmup-steps", type=int, help="Linear warmup steps before the cosine.  [default: 0]")
+@click.option("--grad-clip", type=float, help="Max gradient norm, 0 = off.  [default: 1.0]")
+@click.option("--swa-epochs", type=int, help="Epochs of greedy SWA after the main phase (needs --val-shards).")
+@click.option("--swa-lr", type=float, help="Constant learning rate of the SWA phase.  [default: 2.5e-5]")
+@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
+              help="JSON or .toml file with TrainConfig sections; flags override it.")
+@click.option("--model-option", "model_options", multiple=True, metavar="KEY=VALUE",
+              help="HopeConfig override, VALUE as JSON (repeatable), e.g. --model-option latent=false.")
+@click.option("--resume/--no-resume", default=None, help="Continue from OUT/last.pt if it exists.")
+@click.option("--device", help="auto, cpu, cuda or cuda:N.  [default: auto]")
+@click.option("--amp/--no-amp", default=None, help="Mixed precision on GPU (bf16, or fp16 with loss scaling).")
+@click.option("--log-every", type=int, help="Steps between metrics.jsonl lines.  [default: 10]")
+@click.option("--eval-every", type=int, help="Steps between validations, 0 = end of main phase only.")
+@click.option("--ckpt-every", type=int, help="Steps between last.pt checkpoints.  [default: 100]")
+@click.option("--max-eval-samples", type=int, help="Validate on the first N samples only.")
+@click.option("--seed", type=int, help="Seed of weights, data order and latent samples.  [default: 0]")
+@click.option("--deterministic/--no-deterministic", default=None, help="torch.use_deterministic_algorithms(True).")
+@click.option("--record-samples/--no-record-samples", default=None,
+              help="Each rank logs its batches' scenario ids to OUT/samples-rank<r>.jsonl.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar, errors only.")
+def train_main(config_file, model_options, quiet, **flags) -> None:
+    """Train a HOPE model on rasterized shards.
+
+    \b
+    Examples:
+      hope-train --shards ds --variant swin --preset tiny --max-steps 20 --out runs/tiny
+      hope-train --shards ds --val-shards val --max-steps 5000 --eval-every 500 --swa-epochs 1 --out runs/a
+      hope-train --config runs/a/config.json --resume --out runs/a
+      torchrun --nproc_per_node=2 -m hope_model.cli train --shards ds --max-steps 100 --out runs/ddp
+    """
+    from .train import train
+
+    _setup_logging(quiet)
+    cfg = resolve_train_config(config_file, flags, model_options)
+    if quiet:
+        cfg.progress = False
+    result = train(cfg)
+    if result.best is not None:
+        click.echo(f"best {result.best['metric']} = {result.best['score']:.4f} at step {result.best['step']}", err=True)
+    click.echo(str(result.last_checkpoint))
+
+
+@click.command("predict", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--checkpoint", "checkpoints", multiple=True, required=True,
+              help="Checkpoint file (repeat for an ensemble).")
+@click.option("--shards", required=True, help="Rasterized test dataset directory.")
+@click.option("--out", required=True, help="Directory for occupancy_flow_submission.binproto-SSSSS-of-NNNNN files.")
+@click.option("--tta", is_flag=True, help="Test-time augmentation: rotate by pi, average the flow with weight 0.25.")
+@click.option("--scenario-ids", "scenario_ids_file", type=click.Path(exists=True, dir_okay=False),
+              help="testing_scenario_ids.txt: only these scenarios are predicted and submitted.")
+@click.option("--weights", help="Ensemble weights, one per checkpoint, e.g. 0.6,0.4 (normalized).")
+@click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
+@click.option("--batch-size", default=2, show_default=True, type=int)
+@click.option("--num-workers", default=0, show_default=True, type=int)
+@click.option("--num-shards", type=int, help="Submission files to write [default: one per dataset shard].")
+@click.option("--render", "render_dir", help="Also draw truth-vs-prediction PNGs per waypoint and a GIF here.")
+@click.option("--render-limit", default=4, show_default=True, type=int, help="Scenarios to draw.")
+@click.option("--amp", is_flag=True, help="bf16 autocast on GPU.")
+@click.option("--account-name", default="", help="ChallengeSubmission.account_name.")
+@click.option("--method-name", help="ChallengeSubmission.unique_method_name [default: from the models].")
+@click.option("--authors", default="", help="Comma-separated author names.")
+@click.option("--affiliation", default="")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar, errors only.")
+def predict_main(checkpoints, weights, account_name, method_name, authors, affiliation, quiet, **opts) -> None:
+    """Write challenge submission files for rasterized shards from one checkpoint or an ensemble.
+
+    \b
+    Examples:
+      hope-predict --checkpoint runs/a/last.pt --shards test --out sub
+      hope-predict --checkpoint runs/swin/swa.pt --checkpoint runs/3d/swa.pt --weights 0.6,0.4 --tta \\
+          --shards test --scenario-ids testing_scenario_ids.txt --out sub --device cuda
+      hope-predict --checkpoint runs/a/last.pt --shards val --out sub --render pictures
+      occflow-data evaluate --shards val --predictions sub/occupancy_flow_submission.binproto-* --json
+    """
+    from .ensemble import parse_weights
+    from .predict import PredictConfig, predict
+
+    _setup_logging(quiet)
+    submission = {"account_name": account_name, "affiliation": affiliation}
+    if authors:
+        submission["authors"] = [a.strip() for a in authors.split(",") if a.strip()]
+    if method_name:
+        submission["unique_method_name"] = method_name
+    try:
+        w = parse_weights(weights)
+    except ValueError as e:
+        raise click.BadParameter(str(e), param_hint="--weights") from None
+    cfg = PredictConfig(
+        checkpoints=tuple(checkpoints),
+        weights=None if w is None else tuple(w),
+        progress=not quiet,
+        submission=submission,
+        **opts,
+    )
+    for path in predict(cfg):
+        click.echo(str(path))
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+def main() -> None:
+    """HOPE training and prediction (the same commands as hope-train and hope-predict)."""
+
+
+main.add_command(train_main)
+main.add_command(predict_main)
+
+if __name__ == "__main__":
+    sys.exit(main())

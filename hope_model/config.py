@@ -1,0 +1,106 @@
+"""HopeConfig: the one dataclass that builds a HOPE model and its losses (HOPE report, SPEC §8)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, fields
+
+VARIANTS = ("swin", "3d")
+SPARSE_BACKENDS = ("auto", "dense", "spconv")
+
+
+@dataclass(frozen=True)
+class HopeConfig:
+    """Every option of a HOPE model: the Table-2 switches, the widths of each block and the loss weights.
+
+    Build one with `hope_model.registry.model_config(variant, preset, grid, **overrides)`; `to_dict()` /
+    `from_dict()` round-trip it through a checkpoint.
+    """
+
+    variant: str = "swin"
+    preset: str = "paper"
+    grid: str = "paper"
+
+    # Table 2 switches.
+    focal: bool = True  # focal occupancy loss, else binary cross-entropy
+    traced: bool = True  # the traced (flow-grounded) loss
+    enriched_inputs: bool = True  # all 98 input channels, else only occupancy + road_all (others zeroed)
+    latent: bool = True  # multi-scale latent Gaussians in the aggregator
+    st_decoder: bool = True  # the spatial-temporal decoder, else one plain head for all 8 waypoints from P1
+    use_swin: bool = True  # + SwinV2 encoder (HOPE-Swin)
+    use_3d: bool = False  # + sparse 3D encoder (HOPE-3D)
+    tta: bool = False  # test-time augmentation (rotate by pi, flow only); applied by hope_model's predictor
+    tta_weight: float = 0.25
+
+    # Encoders. Weights are never downloaded: a *_pretrained_file is a local state-dict file.
+    regnet: str = "regnetx_320"
+    regnet_pretrained_file: str | None = None
+    swin: str = "swinv2_tiny_window16_256"
+    swin_pretrained_file: str | None = None
+    swin_patch_size: int = 2
+    swin_window_size: int = 16
+    swin_embed_dim: int | None = None  # None: the timm model's own (96 for SwinV2-T)
+    swin_depths: tuple[int, ...] | None = None
+    swin_num_heads: tuple[int, ...] | None = None
+    sparse_channels: tuple[int, ...] = (16, 32, 64, 128, 128)  # per stage, before folding T into channels
+    sparse_backend: str = "auto"  # auto: spconv when importable and on CUDA, else the dense masked emulation
+
+    # Aggregator.
+    fpn_channels: int = 128
+    bifpn_layers: int = 3
+    latent_channels: int = 16  # per-pixel latent map channels, per scale
+    latent_global_channels: int = 32  # global latent vector
+    latent_flow_scale: float = 0.1  # GT flow (px) is multiplied by this before entering the future distribution
+
+    # Decoder.
+    decoder_channels: int = 128
+    decoder_groups: int = 8
+    decoder_dilations: tuple[int, ...] = (1, 2, 4)  # one bottleneck per dilation, per FPN level
+    lstm_channels: int = 64
+    head_channels: int = 64
+
+    # Losses (report §Losses / Experiment settings).
+    occ_weight: float = 500.0
+    flow_weight: float = 1.0
+    traced_weight: float = 500.0
+    prob_weight: float = 1.0
+    observed_weight: float = 1.0
+    occluded_weight: float = 1.0
+    traced_ce_weight: float = 1.0
+    traced_focal_weight: float = 1.0
+    focal_alpha: float = 0.25  # < 0 disables the alpha balancing
+    focal_gamma: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ValueError(f"unknown variant {self.variant!r}; choose one of {VARIANTS}")
+        if self.sparse_backend not in SPARSE_BACKENDS:
+            raise ValueError(f"unknown sparse_backend {self.sparse_backend!r}; choose one of {SPARSE_BACKENDS}")
+        if len(self.sparse_channels) != 5:
+            raise ValueError(f"sparse_channels needs 5 stages, got {self.sparse_channels}")
+        if self.decoder_channels % 2 or (self.decoder_channels // 2) % self.decoder_groups:
+            raise ValueError(
+                f"decoder_channels/2 ({self.decoder_channels // 2}) must be divisible by decoder_groups "
+                f"({self.decoder_groups})"
+            )
+
+    def to_dict(self) -> dict:
+        """Plain JSON-able dict of every field."""
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v) for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> HopeConfig:
+        """Rebuild from `to_dict()` output (lists become tuples); unknown keys raise ValueError."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"unknown HopeConfig fields {unknown}; valid fields are {sorted(names)}")
+        return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
+
+    def replace(self, **changes) -> HopeConfig:
+        """A copy with `changes`; unknown field names raise ValueError naming the valid ones."""
+        names = {f.name for f in fields(self)}
+        unknown = sorted(set(changes) - names)
+        if unknown:
+            raise ValueError(f"unknown HopeConfig fields {unknown}; valid fields are {sorted(names)}")
+        return dataclasses.replace(self, **changes)

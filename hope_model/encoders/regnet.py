@@ -1,0 +1,37 @@
+"""RegNet encoder on input_2d: C1..C5 at strides 2..32 from timm (`features_only`)."""
+
+from __future__ import annotations
+
+import timm
+import torch
+from torch import nn
+
+STRIDES = (2, 4, 8, 16, 32)
+
+
+def timm_kwargs(pretrained_file: str | None) -> dict:
+    """timm create_model arguments for no download, or for a local state-dict file."""
+    if pretrained_file is None:
+        return dict(pretrained=False)
+    return dict(pretrained=True, pretrained_cfg_overlay=dict(file=str(pretrained_file)))
+
+
+class RegNetEncoder(nn.Module):
+    """timm RegNet (e.g. regnetx_320 = RegNetX-32GF) returning [C1..C5], C_i float [B, c_i, H/2^i, W/2^i]."""
+
+    def __init__(self, name: str, in_chans: int, pretrained_file: str | None = None) -> None:
+        super().__init__()
+        self.body = timm.create_model(
+            name, features_only=True, in_chans=in_chans, out_indices=(0, 1, 2, 3, 4), **timm_kwargs(pretrained_file)
+        )
+        if tuple(self.body.feature_info.reduction()) != STRIDES:
+            raise ValueError(f"{name}: feature strides {self.body.feature_info.reduction()} are not {STRIDES}")
+
+    def channels(self) -> list[int]:
+        return list(self.body.feature_info.channels())
+
+    def reduction(self) -> list[int]:
+        return list(self.body.feature_info.reduction())
+
+    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+        return list(self.body(x))

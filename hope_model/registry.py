@@ -1,0 +1,94 @@
+"""The model registry: presets, one factory per variant, and the single create function."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from occflow_data.schema.grids import GRID_PRESETS
+
+from .config import HopeConfig
+
+# Preset widths. `paper` follows the report (RegNetX-32GF, SwinV2-T with patch 2 and window 16); the report
+# gives no widths for the sparse encoder, BiFPN, latent and decoder, so those are this project's choice.
+PRESETS: dict[str, dict] = {
+    "paper": dict(),
+    "tiny": dict(
+        regnet="regnetx_002",
+        swin_embed_dim=24,
+        swin_depths=(1, 1, 1, 1),
+        swin_num_heads=(1, 2, 4, 8),
+        sparse_channels=(4, 8, 8, 16, 16),
+        fpn_channels=24,
+        bifpn_layers=2,
+        latent_channels=4,
+        latent_global_channels=8,
+        decoder_channels=24,
+        decoder_groups=4,
+        decoder_dilations=(1, 2),
+        lstm_channels=16,
+        head_channels=16,
+    ),
+}
+
+_VARIANTS: dict[str, Callable[..., HopeConfig]] = {}
+
+
+def register_model(fn: Callable[..., HopeConfig]) -> Callable[..., HopeConfig]:
+    """Register a variant factory named `hope_<variant>`; a duplicate name raises ValueError."""
+    name = fn.__name__.removeprefix("hope_")
+    if name in _VARIANTS:
+        raise ValueError(f"model variant {name!r} is already registered")
+    _VARIANTS[name] = fn
+    return fn
+
+
+def _preset_config(variant: str, preset: str, grid: str) -> HopeConfig:
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of {sorted(PRESETS)}")
+    if grid not in GRID_PRESETS:
+        raise ValueError(f"unknown grid preset {grid!r}; choose one of {sorted(GRID_PRESETS)}")
+    return HopeConfig(variant=variant, preset=preset, grid=grid, **PRESETS[preset])
+
+
+@register_model
+def hope_swin(preset: str = "paper", grid: str = "paper", **overrides) -> HopeConfig:
+    """HOPE-Swin: RegNet + SwinV2 (patch 2)."""
+    return _preset_config("swin", preset, grid).replace(use_swin=True, use_3d=False).replace(**overrides)
+
+
+@register_model
+def hope_3d(preset: str = "paper", grid: str = "paper", **overrides) -> HopeConfig:
+    """HOPE-3D: RegNet + the 5-stage sparse 3D encoder."""
+    return _preset_config("3d", preset, grid).replace(use_swin=False, use_3d=True).replace(**overrides)
+
+
+def list_models() -> list[str]:
+    """Registered variant names, sorted."""
+    return sorted(_VARIANTS)
+
+
+def model_config(variant: str, preset: str = "paper", grid: str = "paper", **overrides) -> HopeConfig:
+    """The HopeConfig of `variant` at `preset` and `grid`, with `overrides` (HopeConfig field names) applied."""
+    if variant not in _VARIANTS:
+        raise ValueError(f"unknown model variant {variant!r}; choose one of {list_models()}")
+    return _VARIANTS[variant](preset=preset, grid=grid, **overrides)
+
+
+def create_model(variant: str, preset: str = "paper", grid: str = "paper", **overrides):
+    """Build a HOPE model.
+
+    Args:
+        variant: "swin" (RegNet + SwinV2) or "3d" (RegNet + sparse 3D).
+        preset: "tiny" (CPU-sized) or "paper" (the report's sizes).
+        grid: input grid preset, "paper" (768x768, 120 m) or "challenge" (256x256, 80 m).
+        **overrides: HopeConfig fields, e.g. latent=False, regnet_pretrained_file="regnet.pth".
+
+    Returns:
+        A `HopeModel` (torch nn.Module) whose forward(batch) returns the contract's output dict.
+
+    Raises:
+        ValueError: unknown variant, preset, grid or override name.
+    """
+    from .hope import HopeModel
+
+    return HopeModel(model_config(variant, preset, grid, **overrides))

@@ -1,0 +1,575 @@
+"""hope-train: the training loop of HOPE, in one readable function (nanoGPT style).
+
+setup (config, distributed, data, model, optimizer) -> optional resume from RUN/last.pt -> loop over steps:
+learning rate as a pure function of the step, forward + loss under autocast, backward, clip, step, log;
+periodic validation under no_grad with the challenge metrics; atomic checkpoints; then the optional SWA phase
+(`swa.epochs` more epochs at a constant lower rate, greedy weight averaging on validation).
+
+Run directory: RUN/config.json (resolved config), RUN/metrics.jsonl (one JSON object per logged step, eval and SWA
+event), RUN/last.pt (+ best.pt on a new best validation score, swa.pt after SWA). Distributed runs use torchrun's
+environment (RANK, WORLD_SIZE, LOCAL_RANK): gloo on CPU, NCCL on GPU; only rank 0 writes files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from torch.utils.data import DataLoader, Subset
+
+from occflow_data.errors import SchemaMismatchError
+from occflow_data.schema import SCHEMA_VERSION, gt_key
+from occflow_data.torch_adapters import ShardBatchStream, ShardDataset, collate_samples, to_device
+
+from .checkpoint import capture_rng, load_checkpoint, restore_rng, save_checkpoint
+from .schedule import LrSchedule, lr_at
+from .swa import GreedySwa, swapped_weights
+
+log = logging.getLogger(__name__)
+
+PRIMARY_METRIC = "vehicles_flow_warped_occupancy_auc"
+
+
+@dataclass
+class DataConfig:
+    """Where the samples come from and how they batch."""
+
+    shards: str = ""
+    val_shards: str | None = None
+    batch_size: int = 2
+    num_workers: int = 0
+    max_eval_samples: int | None = None  # validate on the first N samples only
+    record_samples: bool = False  # each rank appends its batches' scenario ids to RUN/samples-rank<r>.jsonl
+
+
+@dataclass
+class ModelConfig:
+    """What `hope_model.create_model` is called with (the grid comes from the shards)."""
+
+    variant: str = "swin"
+    preset: str = "tiny"
+    overrides: dict = field(default_factory=dict)  # HopeConfig fields
+
+
+@dataclass
+class OptimConfig:
+    """AdamW and the cosine schedule (HOPE report: lr 2.5e-4, weight decay 0.01)."""
+
+    lr: float = 2.5e-4
+    weight_decay: float = 0.01
+    betas: tuple[float, float] = (0.9, 0.999)
+    warmup_steps: int = 0
+    min_lr: float = 0.0
+    grad_clip: float = 1.0  # max gradient norm; 0 disables clipping
+
+
+@dataclass
+class SwaConfig:
+    """Greedy SWA after the main phase: `epochs` more epochs at `lr`, a snapshot `snapshots_per_epoch` times each."""
+
+    epochs: int = 0
+    lr: float = 2.5e-5
+    snapshots_per_epoch: int = 4
+
+
+@dataclass
+class TrainConfig:
+    """Everything a training run depends on; written resolved to RUN/config.json and into every checkpoint."""
+
+    out: str = ""
+    max_steps: int = 1000
+    data: DataConfig = field(default_factory=DataConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    swa: SwaConfig = field(default_factory=SwaConfig)
+    seed: int = 0
+    device: str = "auto"  # auto | cpu | cuda | cuda:N
+    amp: bool = False  # bf16 autocast on GPUs that have it, else fp16 with a GradScaler; ignored on CPU
+    log_every: int = 10
+    eval_every: int = 0  # 0: validate only at the end of the main phase
+    ckpt_every: int = 100
+    resume: bool = False  # continue from RUN/last.pt if it exists
+    deterministic: bool = False  # torch.use_deterministic_algorithms(True)
+    progress: bool = True
+    best_metric: str = PRIMARY_METRIC
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+_SECTIONS = {"data": DataConfig, "model": ModelConfig, "optim": OptimConfig, "swa": SwaConfig}
+
+
+def config_from_dict(d: dict) -> TrainConfig:
+    """Build a TrainConfig from nested dicts (a --config file or a checkpoint); unknown keys raise ValueError."""
+    top = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(d) - top)
+    if unknown:
+        raise ValueError(f"unknown config keys {unknown}; valid keys are {sorted(top)}")
+    kwargs = {}
+    for k, v in d.items():
+        if k in _SECTIONS:
+            cls = _SECTIONS[k]
+            names = {f.name for f in dataclasses.fields(cls)}
+            bad = sorted(set(v) - names)
+            if bad:
+                raise ValueError(f"unknown config keys {bad} in section {k!r}; valid keys are {sorted(names)}")
+            v = cls(**v)
+            if isinstance(v, OptimConfig):
+                v.betas = tuple(v.betas)
+        kwargs[k] = v
+    return TrainConfig(**kwargs)
+
+
+@dataclass
+class TrainResult:
+    """What a finished (or halted) run left behind."""
+
+    step: int
+    last_checkpoint: Path
+    best: dict | None
+    last_eval: dict | None
+    weights_sha256: list[str]
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Setup helpers
+
+
+@dataclass(frozen=True)
+class DistInfo:
+    rank: int
+    world_size: int
+    local_rank: int
+    device: torch.device
+
+    @property
+    def enabled(self) -> bool:
+        return self.world_size > 1
+
+    @property
+    def is_main(self) -> bool:
+        return self.rank == 0
+
+
+def setup_distributed(device: str) -> DistInfo:
+    """Read torchrun's environment; start the process group (NCCL on GPU, gloo on CPU) when WORLD_SIZE > 1."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    local = int(os.environ.get("LOCAL_RANK", "0"))
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    dev = torch.device(device)
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"--device {device} asked for, but torch sees no CUDA device")
+        dev = torch.device("cuda", local if world > 1 else (dev.index or 0))
+        torch.cuda.set_device(dev)
+    if world > 1 and not torch.distributed.is_initialized():
+        torch.distributed.init_process_group(backend="nccl" if dev.type == "cuda" else "gloo")
+    return DistInfo(rank, world, local, dev)
+
+
+def dataset_grid(path: str | Path) -> str:
+    """The grid preset name of a rasterized dataset; raises SchemaMismatchError for another schema version."""
+    from occflow_data.storage import read_dataset_metadata
+
+    meta = read_dataset_metadata(Path(path))
+    version = meta.get("schema_version")
+    where = str(Path(path) / "metadata.json")
+    if version != SCHEMA_VERSION:
+        raise SchemaMismatchError(
+            f"dataset has schema version {version!r}, this code reads version {SCHEMA_VERSION}; re-rasterize it",
+            path=where,
+        )
+    grid = meta.get("grid")
+    name = grid.get("name") if isinstance(grid, dict) else grid
+    if not isinstance(name, str):
+        raise SchemaMismatchError("metadata.json names no grid preset", path=where)
+    return name
+
+
+def check_grid(path: str | Path, expected: str, what: str) -> None:
+    """Raise SchemaMismatchError if the dataset at `path` is not at grid preset `expected` (the model's)."""
+    grid = dataset_grid(path)
+    if grid != expected:
+        raise SchemaMismatchError(
+            f"dataset is at grid preset {grid!r} but {what} is at {expected!r}; use shards of the same preset",
+            path=str(Path(path) / "metadata.json"),
+        )
+
+
+def model_columns(hope_cfg) -> list[str]:
+    """Sample keys the model and its loss read (the sparse 3D input only for models with the 3D encoder)."""
+    cols = ["scenario_id", "input_2d"]
+    if hope_cfg.use_3d:
+        cols += ["input_3d_coords", "input_3d_feats"]
+    return cols + [gt_key("vehicles", f) for f in ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")]
+
+
+def build_optimizer(model: nn.Module, cfg: OptimConfig) -> torch.optim.AdamW:
+    """AdamW with weight decay on weight matrices and kernels only (not on biases and norm scales)."""
+    decay = [p for p in model.parameters() if p.requires_grad and p.dim() >= 2]
+    no_decay = [p for p in model.parameters() if p.requires_grad and p.dim() < 2]
+    groups = [{"params": decay, "weight_decay": cfg.weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
+    return torch.optim.AdamW(groups, lr=cfg.lr, betas=tuple(cfg.betas))
+
+
+def weights_sha256(model: nn.Module) -> str:
+    """Hash of every parameter and buffer, to check that ranks (or runs) hold identical weights."""
+    h = hashlib.sha256()
+    for k, v in sorted(model.state_dict().items()):
+        h.update(k.encode())
+        h.update(v.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
+def _all_gather(obj, dist: DistInfo) -> list:
+    if not dist.enabled:
+        return [obj]
+    out = [None] * dist.world_size
+    torch.distributed.all_gather_object(out, obj)
+    return out
+
+
+def _barrier(dist: DistInfo) -> None:
+    if dist.enabled:
+        torch.distributed.barrier()
+
+
+class JsonlLog:
+    """Append-only JSON-lines log (rank 0 only)."""
+
+    def __init__(self, path: Path, enabled: bool):
+        self.path, self.enabled = path, enabled
+
+    def write(self, record: dict) -> None:
+        if self.enabled:
+            with open(self.path, "a") as f:
+                f.write(json.dumps(record) + "\n")
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Evaluation
+
+
+def truth_of(batch: dict, agent_class: str = "vehicles") -> dict[str, np.ndarray]:
+    """The ground truth of a batch as the metrics take it (numpy arrays [B, 8, 256, 256(, 2)])."""
+    return {
+        f: batch[gt_key(agent_class, f)].detach().cpu().numpy()
+        for f in ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")
+    }
+
+
+@torch.no_grad()
+def evaluate(model: nn.Module, loader, dist: DistInfo, autocast) -> dict[str, float]:
+    """Mean per-scenario challenge metrics (SPEC §4 names) over the loader, summed across ranks."""
+    from occflow_data.metrics import compute_per_scenario_metrics
+
+    from .tta import probabilities
+
+    was_training = model.training
+    model.eval()
+    sums: dict[str, float] = {}
+    count = 0
+    for batch in loader:
+        batch = to_device(batch, dist.device)
+        with autocast():
+            pred = probabilities(model(batch))
+        pred = {k: v.float().cpu().numpy() for k, v in pred.items()}
+        for row in compute_per_scenario_metrics(truth_of(batch), pred):
+            for k, v in row.items():
+                if isinstance(v, (int, float)) and not isinstance(v, bool):
+                    sums[k] = sums.get(k, 0.0) + float(v)
+            count += 1
+    model.train(was_training)
+    names = sorted(_all_gather(sorted(sums), dist)[0])
+    totals = torch.tensor([sums.get(k, 0.0) for k in names] + [count], dtype=torch.float64)
+    if dist.enabled:
+        torch.distributed.all_reduce(totals)
+    n = max(1.0, totals[-1].item())
+    out = {k: totals[i].item() / n for i, k in enumerate(names)}
+    out["num_scenarios"] = int(totals[-1].item())
+    return out
+
+
+def _eval_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str]) -> DataLoader | None:
+    if not cfg.data.val_shards:
+        return None
+    ds = ShardDataset(cfg.data.val_shards, columns=columns)
+    n = len(ds) if cfg.data.max_eval_samples is None else min(len(ds), cfg.data.max_eval_samples)
+    mine = list(range(dist.rank, n, dist.world_size))  # no padding: metric sums are all-reduced, no duplicates
+    return DataLoader(
+        Subset(ds, mine),
+        batch_size=cfg.data.batch_size,
+        shuffle=False,
+        num_workers=cfg.data.num_workers,
+        collate_fn=collate_samples,
+        pin_memory=dist.device.type == "cuda",
+        generator=torch.Generator().manual_seed(cfg.seed),  # never draws from the global RNG
+    )
+
+
+def _train_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str], epoch: int, start_batch: int):
+    stream = ShardBatchStream(
+        cfg.data.shards,
+        batch_size=cfg.data.batch_size,
+        rank=dist.rank,
+        world_size=dist.world_size,
+        seed=cfg.seed,
+        epoch=epoch,
+        start_batch=start_batch,
+        columns=columns,
+    )
+    workers = cfg.data.num_workers
+    loader = DataLoader(
+        stream,
+        batch_size=None,
+        num_workers=workers,
+        pin_memory=dist.device.type == "cuda",
+        prefetch_factor=2 if workers else None,
+        generator=torch.Generator().manual_seed(cfg.seed + epoch),  # never draws from the global RNG
+    )
+    return stream, loader
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# The loop
+
+
+def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
+    """Train (or continue training) a HOPE model as `cfg` says.
+
+    Args:
+        cfg: the resolved configuration.
+        halt_after: stop after this many optimizer steps of this invocation as if the process were killed (no
+            final checkpoint or eval): what a later `resume` has to recover from. For tests and time-boxed jobs.
+
+    Returns:
+        The final step, checkpoint path, best and last validation results and the weights' hash per rank.
+
+    Raises:
+        SchemaMismatchError: shards of another schema version, or train/val/checkpoint grids that differ.
+        ValueError: bad options.
+    """
+    from .losses import hope_loss
+    from .registry import create_model, model_config
+
+    # ---- setup
+    dist = setup_distributed(cfg.device)
+    run = Path(cfg.out)
+    if dist.is_main:
+        run.mkdir(parents=True, exist_ok=True)
+    _barrier(dist)
+    if cfg.deterministic:
+        os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+        torch.use_deterministic_algorithms(True)
+    if cfg.swa.epochs and not cfg.data.val_shards:
+        raise ValueError("--swa-epochs needs --val-shards: greedy SWA keeps a snapshot only if validation holds")
+    grid = dataset_grid(cfg.data.shards)
+
+    ckpt_path = run / "last.pt"
+    ckpt = load_checkpoint(ckpt_path) if cfg.resume and ckpt_path.is_file() else None
+    if ckpt is not None:
+        model_args = dict(ckpt["model_args"])
+        _check_resumable(ckpt, cfg, dist)
+    else:
+        model_args = dict(variant=cfg.model.variant, preset=cfg.model.preset, grid=grid, **cfg.model.overrides)
+    check_grid(cfg.data.shards, model_args["grid"], "the model")
+    if cfg.data.val_shards:
+        check_grid(cfg.data.val_shards, model_args["grid"], "the model")
+    hope_cfg = model_config(**model_args)
+    columns = model_columns(hope_cfg)
+
+    torch.manual_seed(cfg.seed)  # identical initial weights on every rank
+    np.random.seed(cfg.seed)
+    model = create_model(**model_args).to(dist.device)
+    optimizer = build_optimizer(model, cfg.optim)
+    amp_dtype = None
+    if cfg.amp and dist.device.type == "cuda":
+        amp_dtype = torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
+    elif cfg.amp:
+        log.warning("--amp is ignored on %s (mixed precision is for GPUs)", dist.device)
+    scaler = torch.amp.GradScaler("cuda", enabled=amp_dtype == torch.float16)
+
+    def autocast():
+        return torch.autocast(dist.device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None)
+
+    step, best, swa = 0, None, None
+    if ckpt is not None:
+        model.load_state_dict(ckpt["model"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        scaler.load_state_dict(ckpt["scaler"])
+        step, best = int(ckpt["step"]), ckpt["best"]
+        swa = GreedySwa.from_state_dict(ckpt["swa"]) if ckpt.get("swa") else None
+        restore_rng(ckpt["rng"][dist.rank])
+    else:
+        torch.manual_seed(cfg.seed + 1 + dist.rank)  # per-rank stream for the latent samples
+    train_model: nn.Module = model
+    if dist.enabled:
+        ids = [dist.device.index] if dist.device.type == "cuda" else None
+        train_model = nn.parallel.DistributedDataParallel(model, device_ids=ids, find_unused_parameters=True)
+
+    _, probe = _train_loader(cfg, dist, columns, 0, 0)
+    steps_per_epoch = probe.dataset.plan.num_batches
+    total_steps = cfg.max_steps + cfg.swa.epochs * steps_per_epoch
+    swa_every = max(1, steps_per_epoch // max(1, cfg.swa.snapshots_per_epoch))
+    schedule = LrSchedule(cfg.optim.lr, cfg.max_steps, cfg.optim.warmup_steps, cfg.optim.min_lr, cfg.swa.lr)
+    eval_loader = _eval_loader(cfg, dist, columns)
+    metrics_log = JsonlLog(run / "metrics.jsonl", dist.is_main)
+    if dist.is_main:
+        _write_json(run / "config.json", {**cfg.to_dict(), "model_args": model_args, "world_size": dist.world_size})
+    samples_log = JsonlLog(run / f"samples-rank{dist.rank}.jsonl", cfg.data.record_samples)
+
+    def checkpoint(path: Path) -> None:
+        rng = _all_gather(capture_rng(), dist)
+        if dist.is_main:
+            epoch, batch_in_epoch = divmod(step, steps_per_epoch)
+            state = {
+                "model": model.state_dict(),
+                "model_args": model_args,
+                "config": cfg.to_dict(),
+                "optimizer": optimizer.state_dict(),
+                "scaler": scaler.state_dict(),
+                "step": step,
+                "data": {
+                    "epoch": epoch,
+                    "batch_in_epoch": batch_in_epoch,
+                    "seed": cfg.seed,
+                    "batch_size": cfg.data.batch_size,
+                    "world_size": dist.world_size,
+                },
+                "rng": rng,
+                "best": best,
+                "swa": swa.state_dict() if swa is not None else None,
+            }
+            save_checkpoint(path, state)
+        _barrier(dist)
+
+    def validate() -> dict | None:
+        if eval_loader is None:
+            return None
+        return evaluate(model, eval_loader, dist, autocast)
+
+    # ---- loop
+    from tqdm import tqdm
+
+    bar = tqdm(total=total_steps, initial=step, disable=not (cfg.progress and dist.is_main), desc="hope-train")
+    last_eval = None
+    done_here = 0
+    t0, window_steps = time.perf_counter(), 0
+    model.train()
+    while step < total_steps:
+        epoch, start_batch = divmod(step, steps_per_epoch)
+        _, loader = _train_loader(cfg, dist, columns, epoch, start_batch)
+        for batch in loader:
+            lr = lr_at(step, schedule)
+            for group in optimizer.param_groups:
+                group["lr"] = lr
+            samples_log.write({"step": step, "epoch": epoch, "batch": batch["_batch_index"], "scenario_id": batch["scenario_id"]})
+            batch = to_device(batch, dist.device)
+            with autocast():
+                outputs = train_model(batch)
+                loss, parts = hope_loss(outputs, batch, hope_cfg)
+            scaler.scale(loss).backward()
+            if cfg.optim.grad_clip > 0:
+                scaler.unscale_(optimizer)
+                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.optim.grad_clip)
+            scaler.step(optimizer)
+            scaler.update()
+            optimizer.zero_grad(set_to_none=True)
+            step += 1
+            done_here += 1
+            window_steps += 1
+            bar.update(1)
+
+            if step % cfg.log_every == 0 or step == total_steps:
+                loss_value = _mean_across_ranks(loss.detach().float(), dist)
+                dt = time.perf_counter() - t0
+                record = {"step": step, "epoch": epoch, "loss": loss_value, **_floats(parts), "lr": lr}
+                record["samples_per_s"] = window_steps * cfg.data.batch_size * dist.world_size / max(dt, 1e-9)
+                metrics_log.write(record)
+                bar.set_postfix(loss=f"{loss_value:.4g}", lr=f"{lr:.2e}")
+                t0, window_steps = time.perf_counter(), 0
+
+            end_of_main = step == cfg.max_steps
+            if eval_loader is not None and (end_of_main or (cfg.eval_every and step % cfg.eval_every == 0)):
+                last_eval = validate()
+                metrics_log.write({"step": step, "event": "eval", **last_eval})
+                score = last_eval.get(cfg.best_metric)
+                if step <= cfg.max_steps and score is not None and (best is None or score > best["score"]):
+                    best = {"metric": cfg.best_metric, "score": score, "step": step}
+                    checkpoint(run / "best.pt")
+                if end_of_main and cfg.swa.epochs and swa is None:
+                    swa = GreedySwa(model.state_dict(), score)
+                    metrics_log.write({"step": step, "event": "swa_start", "score": score})
+
+            in_swa = step > cfg.max_steps and swa is not None
+            if in_swa and ((step - cfg.max_steps) % swa_every == 0 or step == total_steps):
+                candidate = swa.candidate(model.state_dict())
+                with swapped_weights(model, candidate):
+                    result = validate()
+                accepted = swa.offer(candidate, result[cfg.best_metric])
+                metrics_log.write(
+                    {"step": step, "event": "swa_snapshot", "score": result[cfg.best_metric],
+                     "accepted": accepted, "count": swa.count, "best": swa.best}
+                )
+
+            if step % cfg.ckpt_every == 0 or step == total_steps or end_of_main:
+                checkpoint(ckpt_path)
+            if halt_after is not None and done_here >= halt_after:
+                bar.close()
+                return TrainResult(step, ckpt_path, best, last_eval, _all_gather(weights_sha256(model), dist))
+            if step >= total_steps:
+                break
+    bar.close()
+
+    # ---- finish
+    if swa is not None and dist.is_main:
+        swa_model_state = {k: v for k, v in swa.average.items()}
+        save_checkpoint(
+            run / "swa.pt",
+            {"model": swa_model_state, "model_args": model_args, "config": cfg.to_dict(), "step": step,
+             "swa": {"count": swa.count, "best": swa.best}, "best": best},
+        )
+    _barrier(dist)
+    hashes = _all_gather(weights_sha256(model), dist)
+    metrics_log.write({"step": step, "event": "done", "weights_sha256": hashes, "best": best})
+    return TrainResult(step, ckpt_path, best, last_eval, hashes)
+
+
+def _check_resumable(ckpt: dict, cfg: TrainConfig, dist: DistInfo) -> None:
+    data = ckpt["data"]
+    for key, now in (("seed", cfg.seed), ("batch_size", cfg.data.batch_size), ("world_size", dist.world_size)):
+        if data[key] != now:
+            raise ValueError(
+                f"cannot resume: the checkpoint was written with {key}={data[key]}, this run has {key}={now}; "
+                "the data position would not map onto the same sample order"
+            )
+
+
+def _mean_across_ranks(x: torch.Tensor, dist: DistInfo) -> float:
+    if dist.enabled:
+        x = x.clone()
+        torch.distributed.all_reduce(x)
+        x /= dist.world_size
+    return float(x.item())
+
+
+def _floats(parts: dict) -> dict:
+    return {k: float(v.item() if torch.is_tensor(v) else v) for k, v in parts.items()}
+
+
+def _write_json(path: Path, obj: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(obj, indent=2, default=str))
+    os.replace(tmp, path)

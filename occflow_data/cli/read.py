@@ -1,0 +1,78 @@
+"""`occflow-data read`: check WOMD TFRecord files and print one summary line per record."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+import numpy as np
+
+from ..errors import OccflowError
+
+
+def scenario_summary(s) -> dict:
+    """Counts that say what a scenario holds (for humans and --json)."""
+    tr, cur = s.tracks, s.current_time_index
+    types = np.bincount(tr.object_types.astype(np.int64), minlength=5)
+    in_history = tr.valid[:, : cur + 1].any(axis=1)
+    return {
+        "record": s.source.record if s.source else None,
+        "offset": s.source.offset if s.source else None,
+        "format": s.source.format if s.source else None,
+        "scenario_id": s.scenario_id,
+        "steps": s.num_steps,
+        "tracks": tr.num_objects,
+        "valid_now": int(tr.valid[:, cur].sum()) if 0 <= cur < tr.num_steps else 0,
+        "vehicles": int(types[1]),
+        "pedestrians": int(types[2]),
+        "cyclists": int(types[3]),
+        "occluded": int((tr.valid.any(axis=1) & ~in_history).sum()),
+        "sdc_index": s.sdc_index,
+        "map_elements": s.map.num_elements,
+        "map_points": s.map.num_points,
+        "traffic_light_states": int(s.traffic_lights.valid.sum()),
+    }
+
+
+@click.command("read")
+@click.argument("files", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="One JSON object per record (and per error) instead of text.")
+@click.option("--no-validate", is_flag=True, help="Skip the scenario checks (SDC, 91 steps, finite values).")
+def read(files: tuple[Path, ...], as_json: bool, no_validate: bool) -> None:
+    """Read WOMD TFRecord files (either format, detected per file) and summarise every record.
+
+    Exits with status 1 if any record is corrupt, unparseable or fails the scenario checks; the errors name
+    the file, record and byte offset.
+
+    \b
+    Examples:
+      occflow-data read training.tfrecord-00000-of-01000
+      occflow-data read --json data/*.tfrecord* | jq .tracks
+    """
+    from ..readers.womd import iter_scenarios
+
+    failed = False
+    for path in files:
+        errors: list[OccflowError] = []
+        for s in iter_scenarios(path, on_error=errors.append, validate=not no_validate):
+            row = scenario_summary(s)
+            if as_json:
+                click.echo(json.dumps({"path": str(path), **row}))
+            else:
+                click.echo(
+                    f"{path} #{row['record']} @{row['offset']} [{row['format']}] {row['scenario_id']}: "
+                    f"{row['tracks']} tracks ({row['vehicles']} veh, {row['pedestrians']} ped, "
+                    f"{row['cyclists']} cyc; {row['valid_now']} valid now, {row['occluded']} occluded), "
+                    f"{row['steps']} steps, SDC {row['sdc_index']}, {row['map_elements']} map elements "
+                    f"({row['map_points']} points), {row['traffic_light_states']} light states"
+                )
+        for e in errors:
+            if as_json:
+                click.echo(json.dumps(e.to_dict()))
+            else:
+                click.echo(f"ERROR {e}", err=True)
+        failed = failed or bool(errors)
+    if failed:
+        sys.exit(1)

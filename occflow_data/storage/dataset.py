@@ -1,0 +1,147 @@
+"""open_dataset: a rasterized dataset directory of either shard format as a sequence of samples."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from ..errors import ShardError
+from .checksums import crc32c
+from .encoding import decode_sample, members_for
+from .manifest import read_manifest
+from .metadata import check_schema_version, read_dataset_metadata
+from .shard import FORMATS, open_shard_reader
+
+_WINDOW = 1 << 25  # bytes read at once when iterating
+
+
+def _list_column(table: pa.Table, name: str, width: int) -> np.ndarray:
+    """A list<int64> column as an int64 [rows, width] array (ShardError unless every list has `width` items)."""
+    col = table[name].combine_chunks()
+    flat = col.flatten().to_numpy(zero_copy_only=False)
+    if len(flat) != width * len(table):
+        raise ShardError(f"manifest column {name} does not hold {width} values on every row")
+    return flat.astype(np.int64).reshape(len(table), width)
+
+
+class Dataset(Sequence):
+    """Samples of a dataset directory in (shard, index_in_shard) order; dict of SPEC §5 keys (or `columns`) each.
+
+    Random access goes through the manifest's member offsets (a seek in a tar, a byte range of a zarr store); every
+    member read is checked against its CRC-32C. Shards are opened on first use, so the object pickles into
+    DataLoader workers without open handles.
+
+    Attributes:
+        root: the dataset directory.
+        metadata: its metadata.json.
+        manifest: the manifest table, sorted by (shard, index_in_shard).
+        shards: shard paths relative to root, in order.
+        format: "zarr" or "webdataset".
+    """
+
+    def __init__(self, root: Path, columns: Iterable[str] | None = None):
+        self.root = Path(root)
+        self.metadata = read_dataset_metadata(self.root)
+        check_schema_version(self.metadata, self.root / "metadata.json")
+        self.format = self.metadata.get("format")
+        if self.format not in FORMATS:
+            raise ShardError(f"metadata format {self.format!r} is not one of {FORMATS}", self.root / "metadata.json")
+        table = read_manifest(self.root)
+        self.manifest = table.sort_by([("shard", "ascending"), ("index_in_shard", "ascending")])
+        shard_col = self.manifest["shard"].to_numpy(zero_copy_only=False)
+        uniq, inverse = np.unique(shard_col.astype(str), return_inverse=True)
+        self.shards = [str(s) for s in uniq]
+        self._shard_of = inverse.astype(np.int64).reshape(-1)
+        self._index_in_shard = self.manifest["index_in_shard"].to_numpy()
+        names = self.manifest["member_names"][0].as_py() if len(self.manifest) else []
+        self.member_names = names
+        width = len(names)
+        self._offsets = _list_column(self.manifest, "member_offsets", width)
+        self._sizes = _list_column(self.manifest, "member_sizes", width)
+        self._crcs = _list_column(self.manifest, "member_checksums", width)
+        self.columns = None if columns is None else list(columns)
+        wanted = members_for(names, self.columns)
+        self._members = [names.index(m) for m in wanted]
+        self._readers: dict[int, object] = {}
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_readers"] = {}
+        return state
+
+    def __len__(self) -> int:
+        return len(self.manifest)
+
+    def _reader(self, shard: int):
+        r = self._readers.get(shard)
+        if r is None:
+            r = self._readers[shard] = open_shard_reader(self.root / self.shards[shard])
+        return r
+
+    def _where(self, i: int) -> str:
+        return f"{self.root / self.shards[self._shard_of[i]]}: sample {self._index_in_shard[i]}"
+
+    def _decode(self, i: int, window: memoryview, start: int) -> dict:
+        members = {}
+        for m in self._members:
+            off, size = int(self._offsets[i, m]) - start, int(self._sizes[i, m])
+            data = window[off : off + size]
+            if crc32c(data) != int(self._crcs[i, m]):
+                raise ShardError(f"{self._where(i)}: member {self.member_names[m]!r} fails its CRC-32C")
+            members[self.member_names[m]] = data
+        return decode_sample(members, self.columns, where=self._where(i))
+
+    def _span(self, i: int) -> tuple[int, int]:
+        if not self._members:
+            return 0, 0
+        start = int(self._offsets[i, self._members].min())
+        return start, int((self._offsets[i, self._members] + self._sizes[i, self._members]).max())
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(f"sample index {i} out of range for a dataset of {n}")
+        i = i % n
+        start, stop = self._span(i)
+        window = self._reader(int(self._shard_of[i])).read(start, stop - start) if stop > start else memoryview(b"")
+        return self._decode(i, window, start)
+
+    def __iter__(self) -> Iterator[dict]:
+        """Sequential reading: consecutive samples of a shard come from one large read."""
+        i, n = 0, len(self)
+        while i < n:
+            shard = self._shard_of[i]
+            start, stop = self._span(i)
+            j = i + 1
+            while j < n and self._shard_of[j] == shard:
+                s2, e2 = self._span(j)
+                if s2 < start or e2 - start > _WINDOW:
+                    break
+                stop = max(stop, e2)
+                j += 1
+            window = self._reader(int(shard)).read(start, stop - start) if stop > start else memoryview(b"")
+            for k in range(i, j):
+                yield self._decode(k, window, start)
+            i = j
+
+    def close(self) -> None:
+        """Close open shard files (they reopen on next use)."""
+        for r in self._readers.values():
+            r.close()
+        self._readers = {}
+
+
+def open_dataset(root: Path, columns: Iterable[str] | None = None) -> Dataset:
+    """Open a dataset directory (format from metadata.json); `columns` limits decoding to those sample keys.
+
+    Raises:
+        ShardError: missing/unreadable metadata or manifest.
+        SchemaMismatchError: written with another schema version.
+        ValueError: a column the dataset does not have.
+    """
+    return Dataset(root, columns=columns)

@@ -1,0 +1,77 @@
+"""The dataset manifest: one parquet row per sample (where it came from, where it is, its checksums)."""
+
+from __future__ import annotations
+
+import os
+import uuid
+from collections.abc import Iterable
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from ..errors import ShardError
+
+MANIFEST_NAME = "manifest.parquet"
+
+# Columns every row has; callers may add more (kept, types inferred).
+MANIFEST_COLUMNS = pa.schema(
+    [
+        ("scenario_id", pa.string()),
+        ("source_file", pa.string()),
+        ("source_record", pa.int64()),
+        ("source_offset", pa.int64()),
+        ("shard", pa.string()),  # path relative to the dataset directory, e.g. "shards/t-0.zarr"
+        ("index_in_shard", pa.int64()),
+        ("byte_size", pa.int64()),  # encoded bytes of the sample (its members)
+        ("checksum", pa.int64()),  # CRC-32C of the sample's members concatenated in member order
+        ("num_agents", pa.int64()),
+        ("num_voxels", pa.int64()),
+        ("member_names", pa.list_(pa.string())),
+        ("member_offsets", pa.list_(pa.int64())),  # tar: data offset in the file; zarr: offset in the data array
+        ("member_sizes", pa.list_(pa.int64())),
+        ("member_checksums", pa.list_(pa.int64())),  # CRC-32C of each member
+        ("shard_files", pa.string()),  # JSON [[path relative to the shard's parent, size, CRC-32C], ...]
+    ]
+)
+
+
+def rows_to_table(rows: Iterable[dict] | pa.Table) -> pa.Table:
+    """A manifest table from rows (dicts as write_shard returns), with the fixed column types first."""
+    if isinstance(rows, pa.Table):
+        return rows
+    rows = list(rows)
+    fixed = {f.name for f in MANIFEST_COLUMNS}
+    extra = sorted({k for r in rows for k in r} - fixed)
+    arrays = [pa.array([r.get(f.name) for r in rows], f.type) for f in MANIFEST_COLUMNS]
+    names = [f.name for f in MANIFEST_COLUMNS]
+    for k in extra:
+        arrays.append(pa.array([r.get(k) for r in rows]))
+        names.append(k)
+    return pa.Table.from_arrays(arrays, names=names)
+
+
+def write_manifest(out_dir: Path, rows: Iterable[dict] | pa.Table, filename: str = MANIFEST_NAME) -> Path:
+    """Write `out_dir/filename` atomically (temporary name, then os.replace); returns its path."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / filename
+    tmp = out_dir / f".{filename}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    try:
+        pq.write_table(rows_to_table(rows), tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def read_manifest(directory: Path, filename: str = MANIFEST_NAME) -> pa.Table:
+    """The manifest of a dataset directory; ShardError if it is missing or unreadable."""
+    path = Path(directory) / filename
+    try:
+        return pq.read_table(path)
+    except FileNotFoundError:
+        raise ShardError("dataset has no manifest", path) from None
+    except (pa.ArrowException, OSError) as e:
+        raise ShardError(f"unreadable manifest: {e}", path) from e

@@ -1,0 +1,256 @@
+"""Torch views of rasterized datasets: a map-style dataset, a rank- and worker-split batch stream, and the collate.
+
+The only occflow_data module that imports torch. Both views read through `occflow_data.storage` (zarr or
+webdataset shards, random access by manifest row) and open the dataset lazily inside each process, so they can be
+handed to DataLoader workers (they pickle as a path plus options).
+
+Batch layout (`collate_samples`): dense keys are stacked along a new batch axis; `input_3d_coords` of the B samples
+are concatenated into int32 [N, 4] = (batch, t, row, col) with `input_3d_feats` float32 [N, 6] in the same order;
+`scenario_id` becomes a list of str.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator, Sequence
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset, IterableDataset, get_worker_info
+
+SPARSE_COORDS = "input_3d_coords"
+SPARSE_FEATS = "input_3d_feats"
+
+
+def collate_samples(samples: Sequence[dict]) -> dict:
+    """Stack samples into one batch; sparse 3D coords get the batch index as their first column.
+
+    Args:
+        samples: dicts of numpy arrays (SPEC §5 keys, any subset, the same keys in every sample).
+
+    Returns:
+        dict of tensors: dense keys [B, ...]; `input_3d_coords` int32 [N, 4] (batch, t, row, col) and
+        `input_3d_feats` float32 [N, 6] concatenated in batch order; `scenario_id` a list of B str.
+    """
+    if not samples:
+        raise ValueError("collate_samples needs at least one sample")
+    keys = list(samples[0])
+    for i, s in enumerate(samples[1:], 1):
+        if list(s) != keys and set(s) != set(keys):
+            raise ValueError(f"sample {i} has keys {sorted(s)}, sample 0 has {sorted(keys)}")
+    batch: dict = {}
+    for key in keys:
+        values = [s[key] for s in samples]
+        if key == SPARSE_COORDS:
+            parts = []
+            for b, c in enumerate(values):
+                c = np.asarray(c, dtype=np.int32).reshape(-1, 3)
+                parts.append(np.concatenate([np.full((len(c), 1), b, np.int32), c], axis=1))
+            batch[key] = torch.from_numpy(np.concatenate(parts, axis=0))
+        elif key == SPARSE_FEATS:
+            batch[key] = torch.from_numpy(np.concatenate([np.asarray(v, np.float32) for v in values], axis=0))
+        elif isinstance(values[0], str):
+            batch[key] = list(values)
+        else:
+            batch[key] = torch.from_numpy(np.stack([np.asarray(v) for v in values], axis=0))
+    return batch
+
+
+class _LazyStore:
+    """A storage dataset opened on first use in each process (a forked or spawned worker reopens it)."""
+
+    def __init__(self, root: Path, columns: Sequence[str] | None):
+        self.root = Path(root)
+        self.columns = None if columns is None else list(columns)
+        self._ds = None
+        self._pid = None
+
+    def get(self):
+        if self._ds is None or self._pid != os.getpid():
+            from .storage import open_dataset
+
+            self._ds = open_dataset(self.root, columns=self.columns)
+            self._pid = os.getpid()
+        return self._ds
+
+    def __getstate__(self) -> dict:
+        return {"root": self.root, "columns": self.columns, "_ds": None, "_pid": None}
+
+
+def _dataset_length(root: Path) -> int:
+    from .storage import read_manifest
+
+    return read_manifest(root).num_rows
+
+
+class ShardDataset(Dataset):
+    """Map-style dataset over a rasterized dataset directory (either format); item i = manifest row i.
+
+    Works with `DistributedSampler` (its length is the manifest's row count, known without opening a shard) and
+    with `collate_samples` as the DataLoader's collate_fn.
+    """
+
+    def __init__(self, root: str | Path, columns: Sequence[str] | None = None):
+        self.root = Path(root)
+        self._store = _LazyStore(self.root, columns)
+        self._len = _dataset_length(self.root)
+
+    def __len__(self) -> int:
+        return self._len
+
+    def __getitem__(self, index: int) -> dict:
+        if not -self._len <= index < self._len:
+            raise IndexError(f"{self.root}: index {index} out of range for {self._len} samples")
+        return self._store.get()[index % self._len]
+
+
+@dataclass(frozen=True)
+class StreamPlan:
+    """Which samples a rank reads in one epoch, in order (`indices` are manifest rows), and how they batch."""
+
+    epoch: int
+    rank: int
+    world_size: int
+    indices: tuple[int, ...]
+    batch_size: int
+    drop_last: bool
+
+    @property
+    def num_batches(self) -> int:
+        n = len(self.indices)
+        return n // self.batch_size if self.drop_last else math.ceil(n / self.batch_size)
+
+    def batch(self, b: int) -> tuple[int, ...]:
+        """Manifest rows of batch b."""
+        return self.indices[b * self.batch_size : (b + 1) * self.batch_size]
+
+
+def plan_epoch(
+    shard_sizes: Sequence[int],
+    *,
+    epoch: int,
+    rank: int,
+    world_size: int,
+    batch_size: int,
+    seed: int,
+    shuffle: bool = True,
+    equalize: str = "drop",
+    drop_last: bool = True,
+) -> StreamPlan:
+    """Deterministic per-rank sample order of one epoch.
+
+    The shard order is shuffled with (seed, epoch), identically on every rank; the samples of the shards in that
+    order are cut into `world_size` contiguous equal blocks (so each rank reads whole shards except at the block
+    edges, and no sample goes to two ranks); each block is then shuffled with (seed, epoch, rank).
+    `equalize="drop"` drops the last total % world_size samples; `"pad"` wraps around to the start so every
+    sample is read at least once (eval). Every rank gets the same number of batches, so DDP never waits on a
+    rank that ran out.
+
+    Args:
+        shard_sizes: samples per shard, in manifest order (rows of shard 0 first, ...).
+        equalize: "drop" or "pad".
+
+    Returns:
+        The plan of `rank`.
+    """
+    if equalize not in ("drop", "pad"):
+        raise ValueError(f"equalize must be 'drop' or 'pad', got {equalize!r}")
+    if not 0 <= rank < world_size:
+        raise ValueError(f"rank {rank} outside world of size {world_size}")
+    starts = np.concatenate([[0], np.cumsum(shard_sizes)]).astype(np.int64)
+    order = list(range(len(shard_sizes)))
+    if shuffle:
+        random.Random(f"{seed}/shards/{epoch}").shuffle(order)
+    flat = np.concatenate([np.arange(starts[s], starts[s + 1]) for s in order] or [np.zeros(0, np.int64)])
+    total = len(flat)
+    per_rank = total // world_size if equalize == "drop" else math.ceil(total / world_size)
+    if per_rank == 0:
+        raise ValueError(f"{total} samples cannot be split over {world_size} ranks")
+    take = np.arange(rank * per_rank, (rank + 1) * per_rank) % total
+    block = flat[take].tolist()
+    if shuffle:
+        random.Random(f"{seed}/samples/{epoch}/{rank}").shuffle(block)
+    plan = StreamPlan(epoch, rank, world_size, tuple(block), batch_size, drop_last)
+    if plan.num_batches == 0:
+        raise ValueError(f"{per_rank} samples per rank make no batch of {batch_size} (drop_last={drop_last})")
+    return plan
+
+
+class ShardBatchStream(IterableDataset):
+    """Iterable of collated batches for one rank and epoch, resumable at a batch index.
+
+    Split by rank with `plan_epoch` (shard-order shuffle identical on every rank, equal batch counts) and by
+    DataLoader worker at batch granularity: worker w of k yields batches start+w, start+w+k, ... Because the
+    DataLoader takes batches from its workers round-robin, the loader yields batches start, start+1, ... of the
+    plan in order for any k, so resuming at `start_batch` reproduces the uninterrupted order exactly.
+    Use with `DataLoader(stream, batch_size=None, num_workers=k)`.
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        *,
+        batch_size: int,
+        rank: int = 0,
+        world_size: int = 1,
+        seed: int = 0,
+        epoch: int = 0,
+        start_batch: int = 0,
+        shuffle: bool = True,
+        equalize: str = "drop",
+        drop_last: bool = True,
+        columns: Sequence[str] | None = None,
+    ):
+        self.root = Path(root)
+        self._store = _LazyStore(self.root, columns)
+        self.shard_sizes = shard_sizes(self.root)
+        self.plan = plan_epoch(
+            self.shard_sizes,
+            epoch=epoch,
+            rank=rank,
+            world_size=world_size,
+            batch_size=batch_size,
+            seed=seed,
+            shuffle=shuffle,
+            equalize=equalize,
+            drop_last=drop_last,
+        )
+        if not 0 <= start_batch <= self.plan.num_batches:
+            raise ValueError(f"start_batch {start_batch} outside [0, {self.plan.num_batches}]")
+        self.start_batch = start_batch
+
+    def __len__(self) -> int:
+        return self.plan.num_batches - self.start_batch
+
+    def __iter__(self) -> Iterator[dict]:
+        info = get_worker_info()
+        worker, workers = (0, 1) if info is None else (info.id, info.num_workers)
+        ds = self._store.get()
+        for b in range(self.start_batch + worker, self.plan.num_batches, workers):
+            batch = collate_samples([ds[i] for i in self.plan.batch(b)])
+            batch["_batch_index"] = b
+            yield batch
+
+
+def shard_sizes(root: str | Path) -> list[int]:
+    """Samples per shard of a dataset, in the manifest's shard order (rows of one shard are contiguous)."""
+    from .storage import read_manifest
+
+    shards = read_manifest(Path(root)).column("shard").to_pylist()
+    sizes: list[int] = []
+    last = object()
+    for s in shards:
+        if s != last:
+            sizes.append(0)
+            last = s
+        sizes[-1] += 1
+    return sizes
+
+
+def to_device(batch: dict, device: torch.device | str, non_blocking: bool = True) -> dict:
+    """Move the tensors of a batch to `device` (other values as they are)."""
+    return {k: v.to(device, non_blocking=non_blocking) if torch.is_tensor(v) else v for k, v in batch.items()}

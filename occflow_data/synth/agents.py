@@ -57,7 +57,7 @@ def lane_follower(
     truck: bool = False,
 ) -> AgentTrack:
     """An agent driving along `lane`, at arc length s_now and speed v0 at the current step; invalid off the lane."""
-    ds, speed = _profile(v0, accel)
+    ds, _ = _profile(v0, accel)
     s = s_now + ds
     pos, tan = lane.at(s)
     lateral = rng.normal(0.0, 0.15)
@@ -68,7 +68,7 @@ def lane_follower(
         object_type=object_type,
         xy=xy,
         heading=np.arctan2(tan[:, 1], tan[:, 0]),
-        velocity=speed[:, None] * tan,
+        velocity=np.gradient(xy, DT, axis=0),  # the motion itself, lateral offset on curves included
         size=_box_size(rng, object_type, truck),
         valid=on_lane,
     )
@@ -76,7 +76,7 @@ def lane_follower(
 
 def parked_vehicle(rng: np.random.Generator, x: float, y: float, heading: float) -> AgentTrack:
     """A parked car: zero velocity, a few centimetres of position jitter like real tracked boxes."""
-    xy = np.array([x, y]) + rng.normal(0.0, 0.02, size=(NUM_STEPS, 2))
+    xy = np.array([x, y]) + rng.normal(0.0, 0.01, size=(NUM_STEPS, 2))
     return AgentTrack(
         object_type=ObjectType.VEHICLE,
         xy=xy,

@@ -48,7 +48,8 @@ def _agents(rng: np.random.Generator, net: RoadNetwork) -> tuple[list[AgentTrack
         near = rng.random() < 0.8
         s_sdc = float(np.argmin(np.linalg.norm(lane.points - np.array([sdc_x, 0.0]), axis=1))) * 0.5
         s_now = s_sdc + rng.uniform(-35.0, 55.0) if near else rng.uniform(0.0, lane.length)
-        speed = 0.0 if rng.random() < 0.1 else rng.uniform(2.0, 16.0)
+        top = 7.0 if lane.role == "turn" else 16.0
+        speed = 0.0 if rng.random() < 0.1 else rng.uniform(2.0, top)
         return lane_follower(rng, lane, float(np.clip(s_now, 0.0, lane.length)), speed, rng.uniform(-1.5, 1.0),
                              ObjectType.VEHICLE, truck)
 
@@ -216,7 +217,8 @@ def generate_scenario(seed: int, index: int) -> Scenario:
     full[sdc_index] = False
     candidates = np.flatnonzero(full)
     predict = np.sort(rng.choice(candidates, size=min(len(candidates), int(rng.integers(1, 9))), replace=False))
-    interest = tracks.ids[rng.choice(tracks.num_objects, size=int(rng.integers(0, 3)), replace=False)]
+    # In track order, as the tf.Example format's per-slot flags give them.
+    interest = tracks.ids[np.sort(rng.choice(tracks.num_objects, size=int(rng.integers(0, 3)), replace=False))]
     scenario = Scenario(
         scenario_id=rng.bytes(8).hex(),
         timestamps=np.arange(NUM_STEPS, dtype=np.float64) / 10.0,
@@ -225,7 +227,7 @@ def generate_scenario(seed: int, index: int) -> Scenario:
         tracks=tracks,
         tracks_to_predict=predict.astype(np.int64),
         difficulty=rng.integers(1, 3, size=predict.size).astype(np.int8),
-        objects_of_interest=np.sort(interest).astype(np.int64),
+        objects_of_interest=interest.astype(np.int64),
         map=_map(net, pose),
         traffic_lights=lights,
     )

@@ -1,0 +1,36 @@
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hope_model.config import HopeConfig
+from hope_model.registry import model_config
+
+
+def test_round_trip_through_json():
+    cfg = model_config("3d", "tiny", "challenge", latent=False, decoder_dilations=(1, 3))
+    back = HopeConfig.from_dict(json.loads(json.dumps(cfg.to_dict())))
+    assert back == cfg
+    assert back.decoder_dilations == (1, 3) and back.use_3d and not back.use_swin and not back.latent
+
+
+def test_unknown_fields_and_values_raise():
+    with pytest.raises(ValueError, match="unknown HopeConfig fields \\['nope'\\]"):
+        HopeConfig().replace(nope=1)
+    with pytest.raises(ValueError, match="unknown HopeConfig fields"):
+        HopeConfig.from_dict({"focal": True, "bogus": 2})
+    with pytest.raises(ValueError, match="unknown variant 'x'"):
+        HopeConfig(variant="x")
+    with pytest.raises(ValueError, match="sparse_backend"):
+        HopeConfig(sparse_backend="cuda")
+    with pytest.raises(ValueError, match="divisible by decoder_groups"):
+        HopeConfig(decoder_channels=24, decoder_groups=5)
+
+
+def test_report_defaults():
+    cfg = HopeConfig()
+    assert (cfg.occ_weight, cfg.flow_weight, cfg.traced_weight, cfg.prob_weight) == (500, 1, 500, 1)
+    assert (cfg.observed_weight, cfg.occluded_weight, cfg.traced_ce_weight, cfg.traced_focal_weight) == (1, 1, 1, 1)
+    assert cfg.tta_weight == 0.25 and cfg.swin_patch_size == 2 and cfg.swin_window_size == 16
+    assert cfg.regnet == "regnetx_320" and cfg.swin == "swinv2_tiny_window16_256"

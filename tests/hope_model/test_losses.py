@@ -1,0 +1,113 @@
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from hope_model.config import HopeConfig
+from hope_model.losses import flow_loss, hope_loss, probability_focal_loss, sigmoid_focal_loss, traced_loss
+
+K, S = 8, 256
+
+
+def test_focal_equals_hand_computed_value():
+    logits = torch.tensor([0.0, 2.0])
+    target = torch.tensor([1.0, 0.0])
+    # positive at p = 0.5: alpha 0.25 * (1 - 0.5)^2 * ln 2; negative at p = sigmoid(2): 0.75 * p^2 * -ln(1 - p)
+    p = 1 / (1 + math.exp(-2.0))
+    expected = (0.25 * 0.25 * math.log(2) + 0.75 * p**2 * -math.log(1 - p)) / 2
+    assert expected == pytest.approx(0.640440, abs=1e-6)
+    assert float(sigmoid_focal_loss(logits, target, 0.25, 2.0)) == pytest.approx(expected, rel=1e-6)
+    assert float(probability_focal_loss(torch.sigmoid(logits), target, 0.25, 2.0)) == pytest.approx(expected, rel=1e-5)
+    # gamma 0 and no alpha: plain cross-entropy
+    ce = F.binary_cross_entropy_with_logits(logits, target)
+    assert float(sigmoid_focal_loss(logits, target, -1, 0.0)) == pytest.approx(float(ce), rel=1e-6)
+
+
+def test_flow_loss_is_smooth_l1_weighted_by_occupancy():
+    pred = torch.zeros(1, 1, 2, 2, 2)
+    true = torch.zeros(1, 1, 2, 2, 2)
+    true[0, 0, 0, 0] = torch.tensor([2.0, 0.0])  # smooth-L1 1.5
+    true[0, 0, 0, 1] = torch.tensor([0.5, 0.0])  # smooth-L1 0.125
+    true[0, 0, 1, 1] = torch.tensor([9.0, 9.0])  # unoccupied: ignored
+    weight = torch.tensor([[[[1.0, 1.0], [0.0, 0.0]]]])
+    assert float(flow_loss(pred, true, weight)) == pytest.approx((1.5 + 0.125) / 2)
+
+
+def _moving_box():
+    """One box moving 3 px right and 2 px down per waypoint; backward flow (-3, -2) inside the box at each step."""
+    origin = torch.zeros(1, K, S, S)
+    occ = torch.zeros(1, K, S, S)
+    flow = torch.zeros(1, K, S, S, 2)
+    for k in range(K):
+        r, c = 100 + 2 * k, 80 + 3 * k
+        origin[0, k, r : r + 10, c : c + 20] = 1
+        occ[0, k, r + 2 : r + 12, c + 3 : c + 23] = 1
+        flow[0, k, r + 2 : r + 12, c + 3 : c + 23] = torch.tensor([-3.0, -2.0])
+    return origin, occ, flow
+
+
+def _batch(origin, occ, flow):
+    return {
+        "gt_vehicles_observed_occupancy": occ,
+        "gt_vehicles_occluded_occupancy": torch.zeros_like(occ),
+        "gt_vehicles_flow_origin_occupancy": origin,
+        "gt_vehicles_flow": flow,
+    }
+
+
+def test_traced_loss_is_near_zero_for_a_perfect_prediction():
+    origin, occ, flow = _moving_box()
+    cfg = HopeConfig()
+    perfect = {
+        "observed_occupancy_logits": occ * 40 - 20,
+        "occluded_occupancy_logits": torch.full_like(occ, -20.0),
+        "flow": flow,
+    }
+    good = float(traced_loss(perfect, origin, occ, cfg))
+    assert good < 1e-5
+    wrong = dict(perfect, flow=-flow)  # warps the origin away from the box
+    assert float(traced_loss(wrong, origin, occ, cfg)) > 1000 * max(good, 1e-9)
+
+
+def test_hope_loss_parts_weights_and_switches():
+    torch.manual_seed(0)
+    origin, occ, flow = _moving_box()
+    batch = _batch(origin, occ, flow)
+    outputs = {
+        "observed_occupancy_logits": torch.randn(1, K, S, S),
+        "occluded_occupancy_logits": torch.randn(1, K, S, S),
+        "flow": torch.randn(1, K, S, S, 2),
+        "kl": torch.tensor(0.75),
+    }
+    cfg = HopeConfig()
+    total, parts = hope_loss(outputs, batch, cfg)
+    assert float(total) == pytest.approx(parts["occupancy"] + parts["flow"] + parts["traced"] + parts["kl"], rel=1e-6)
+    assert parts["total"] == pytest.approx(float(total))
+    assert parts["kl"] == pytest.approx(0.75)
+    l_obs = float(sigmoid_focal_loss(outputs["observed_occupancy_logits"], occ))
+    assert parts["observed_occupancy"] == pytest.approx(l_obs, rel=1e-6)
+    assert parts["occupancy"] == pytest.approx(500 * (l_obs + parts["occluded_occupancy"]), rel=1e-6)
+    assert parts["traced"] == pytest.approx(500 * float(traced_loss(outputs, origin, occ, cfg)), rel=1e-6)
+
+    _, ce_parts = hope_loss(outputs, batch, cfg.replace(focal=False, traced=False, latent=False))
+    ce = float(F.binary_cross_entropy_with_logits(outputs["observed_occupancy_logits"], occ))
+    assert ce_parts["observed_occupancy"] == pytest.approx(ce, rel=1e-6)
+    assert ce_parts["traced"] == 0.0 and ce_parts["kl"] == 0.0
+    assert ce_parts["flow"] == pytest.approx(parts["flow"])
+
+
+def test_hope_loss_backpropagates_to_every_output():
+    origin, occ, flow = _moving_box()
+    outputs = {
+        "observed_occupancy_logits": torch.zeros(1, K, S, S, requires_grad=True),
+        "occluded_occupancy_logits": torch.zeros(1, K, S, S, requires_grad=True),
+        "flow": torch.full((1, K, S, S, 2), 0.3, requires_grad=True),
+        "kl": torch.tensor(0.1, requires_grad=True),
+    }
+    total, _ = hope_loss(outputs, _batch(origin, occ, flow), HopeConfig())
+    total.backward()
+    for name, t in outputs.items():
+        assert t.grad is not None and bool(t.grad.abs().sum() > 0), name

@@ -1,8 +1,8 @@
 """Torch views of rasterized datasets: a map-style dataset, a rank- and worker-split batch stream, and the collate.
 
 The only occflow_data module that imports torch. Both views read through `occflow_data.storage` (zarr or
-webdataset shards, random access by manifest row) and open the dataset lazily inside each process, so they can be
-handed to DataLoader workers (they pickle as a path plus options).
+webdataset shards, random access through the manifest's member offsets) and open the dataset lazily inside each
+process, so they can be handed to DataLoader workers (they pickle as a path plus options).
 
 Batch layout (`collate_samples`): dense keys are stacked along a new batch axis; `input_3d_coords` of the B samples
 are concatenated into int32 [N, 4] = (batch, t, row, col) with `input_3d_feats` float32 [N, 6] in the same order;
@@ -81,23 +81,17 @@ class _LazyStore:
         return {"root": self.root, "columns": self.columns, "_ds": None, "_pid": None}
 
 
-def _dataset_length(root: Path) -> int:
-    from .storage import read_manifest
-
-    return read_manifest(root).num_rows
-
-
 class ShardDataset(Dataset):
-    """Map-style dataset over a rasterized dataset directory (either format); item i = manifest row i.
+    """Map-style dataset over a rasterized dataset directory (either format); item i = sample i of open_dataset.
 
-    Works with `DistributedSampler` (its length is the manifest's row count, known without opening a shard) and
+    Works with `DistributedSampler` (its length is the manifest's row count, known without reading a sample) and
     with `collate_samples` as the DataLoader's collate_fn.
     """
 
     def __init__(self, root: str | Path, columns: Sequence[str] | None = None):
         self.root = Path(root)
         self._store = _LazyStore(self.root, columns)
-        self._len = _dataset_length(self.root)
+        self._len = len(self._store.get())
 
     def __len__(self) -> int:
         return self._len
@@ -110,7 +104,7 @@ class ShardDataset(Dataset):
 
 @dataclass(frozen=True)
 class StreamPlan:
-    """Which samples a rank reads in one epoch, in order (`indices` are manifest rows), and how they batch."""
+    """Which samples a rank reads in one epoch, in order (`indices` index open_dataset's samples), and how they batch."""
 
     epoch: int
     rank: int
@@ -125,7 +119,7 @@ class StreamPlan:
         return n // self.batch_size if self.drop_last else math.ceil(n / self.batch_size)
 
     def batch(self, b: int) -> tuple[int, ...]:
-        """Manifest rows of batch b."""
+        """Sample indices of batch b."""
         return self.indices[b * self.batch_size : (b + 1) * self.batch_size]
 
 
@@ -151,7 +145,7 @@ def plan_epoch(
     rank that ran out.
 
     Args:
-        shard_sizes: samples per shard, in manifest order (rows of shard 0 first, ...).
+        shard_sizes: samples per shard, in the dataset's sample order (shard 0's samples first, ...).
         equalize: "drop" or "pad".
 
     Returns:
@@ -207,7 +201,7 @@ class ShardBatchStream(IterableDataset):
     ):
         self.root = Path(root)
         self._store = _LazyStore(self.root, columns)
-        self.shard_sizes = shard_sizes(self.root)
+        self.shard_sizes = shard_sizes(self._store.get())
         self.plan = plan_epoch(
             self.shard_sizes,
             epoch=epoch,
@@ -236,17 +230,13 @@ class ShardBatchStream(IterableDataset):
             yield batch
 
 
-def shard_sizes(root: str | Path) -> list[int]:
-    """Samples per shard of a dataset, in the manifest's shard order (rows of one shard are contiguous)."""
-    from .storage import read_manifest
-
-    shards = read_manifest(Path(root)).column("shard").to_pylist()
+def shard_sizes(dataset) -> list[int]:
+    """Samples per shard of an open storage dataset, in its sample order (rows of one shard are contiguous)."""
+    shards = dataset.manifest.column("shard").to_pylist()
     sizes: list[int] = []
-    last = object()
-    for s in shards:
-        if s != last:
+    for i, s in enumerate(shards):
+        if i == 0 or s != shards[i - 1]:
             sizes.append(0)
-            last = s
         sizes[-1] += 1
     return sizes
 

@@ -1,0 +1,128 @@
+"""Torch adapters over real shards: collate layout, rank/worker splits, shuffles identical across ranks, resume."""
+
+from __future__ import annotations
+
+import importlib.util
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torch.utils.data import DataLoader, DistributedSampler
+
+from occflow_data.storage import open_dataset
+from occflow_data.torch_adapters import ShardBatchStream, ShardDataset, collate_samples, plan_epoch
+
+_HELPER = Path(__file__).resolve().parents[1] / "hope_model" / "_train_data.py"
+
+
+def _helper():
+    spec = importlib.util.spec_from_file_location("occflow_train_data", _HELPER)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def datasets(tmp_path_factory) -> dict[str, Path]:
+    """The same 7 synthetic scenes as zarr and as webdataset shards of 2 (last shard 1)."""
+    h = _helper()
+    samples = h.rasterized_samples(7, seed=3)
+    root = tmp_path_factory.mktemp("adapters")
+    return {fmt: h.write_dataset(root / fmt, samples, fmt, per_shard=2) for fmt in ("zarr", "webdataset")}
+
+
+def test_collate_builds_batch_first_sparse_coords():
+    a = {"scenario_id": "a", "input_2d": np.ones((98, 4, 4), np.float32),
+         "input_3d_coords": np.array([[0, 1, 2], [3, 0, 0]], np.int32), "input_3d_feats": np.eye(6, dtype=np.float32)[:2]}
+    b = {"scenario_id": "b", "input_2d": np.zeros((98, 4, 4), np.float32),
+         "input_3d_coords": np.array([[10, 3, 3]], np.int32), "input_3d_feats": np.full((1, 6), 7, np.float32)}
+    batch = collate_samples([a, b])
+    assert batch["scenario_id"] == ["a", "b"]
+    assert batch["input_2d"].shape == (2, 98, 4, 4) and batch["input_2d"][0].sum() == 98 * 16 and batch["input_2d"][1].sum() == 0
+    assert batch["input_3d_coords"].dtype == torch.int32
+    assert batch["input_3d_coords"].tolist() == [[0, 0, 1, 2], [0, 3, 0, 0], [1, 10, 3, 3]]
+    assert batch["input_3d_feats"].tolist() == [[1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [7] * 6]
+    with pytest.raises(ValueError, match="at least one"):
+        collate_samples([])
+
+
+@pytest.mark.parametrize("world", [1, 2, 3, 4])
+def test_plan_splits_ranks_disjoint_equal_and_identically_shuffled(world):
+    sizes = [5, 3, 8, 1, 6, 2, 4]
+    total = sum(sizes)
+    plans = [plan_epoch(sizes, epoch=2, rank=r, world_size=world, batch_size=2, seed=7) for r in range(world)]
+    blocks = [set(p.indices) for p in plans]
+    assert all(len(p.indices) == total // world for p in plans)
+    assert len({p.num_batches for p in plans}) == 1  # equal batches per rank: no DDP rank waits forever
+    assert sum(len(b) for b in blocks) == len(set().union(*blocks)) == world * (total // world)  # disjoint
+    # (disjointness across independently computed plans means every rank derived the same shard order)
+    starts = np.cumsum([0] + sizes)
+    shard_of = lambda i: int(np.searchsorted(starts, i, side="right") - 1)  # noqa: E731
+    # whole shards per rank except at block edges: each rank touches at most (its shards + 2) shards
+    for b in blocks:
+        assert len({shard_of(i) for i in b}) <= len(sizes) // world + 2
+    again = plan_epoch(sizes, epoch=2, rank=world - 1, world_size=world, batch_size=2, seed=7)
+    assert again == plans[-1]  # a pure function of (sizes, epoch, rank, world, seed)
+    other_epoch = plan_epoch(sizes, epoch=3, rank=0, world_size=world, batch_size=2, seed=7)
+    assert other_epoch.indices != plans[0].indices
+
+
+def test_plan_pad_covers_everything_and_drop_rejects_too_small():
+    sizes = [3, 2]
+    plans = [plan_epoch(sizes, epoch=0, rank=r, world_size=2, batch_size=1, seed=0, equalize="pad") for r in range(2)]
+    assert [len(p.indices) for p in plans] == [3, 3]
+    assert set(plans[0].indices) | set(plans[1].indices) == set(range(5))
+    with pytest.raises(ValueError, match="cannot be split over 8 ranks"):
+        plan_epoch([3, 2], epoch=0, rank=0, world_size=8, batch_size=1, seed=0)
+    with pytest.raises(ValueError, match="make no batch of 4"):
+        plan_epoch([3, 2], epoch=0, rank=0, world_size=2, batch_size=4, seed=0)
+
+
+@pytest.mark.parametrize("fmt", ["zarr", "webdataset"])
+def test_map_dataset_reads_what_storage_reads(datasets, fmt):
+    ds = ShardDataset(datasets[fmt])
+    ref = open_dataset(datasets[fmt])
+    assert len(ds) == 7
+    x = ds[4]
+    assert x["scenario_id"] == ref[4]["scenario_id"]
+    assert np.array_equal(x["input_2d"], ref[4]["input_2d"]) and x["input_2d"].any()
+    clone = pickle.loads(pickle.dumps(ds))  # what a spawned DataLoader worker gets
+    assert clone._store._ds is None and clone[4]["scenario_id"] == x["scenario_id"]
+    with pytest.raises(IndexError, match="out of range"):
+        ds[7]
+    sampler = DistributedSampler(ds, num_replicas=2, rank=1, shuffle=False)
+    loader = DataLoader(ShardDataset(datasets[fmt], columns=["scenario_id", "sdc_pose"]), batch_size=2,
+                        sampler=sampler, collate_fn=collate_samples)
+    got = [sid for b in loader for sid in b["scenario_id"]]
+    assert got == [ref[i]["scenario_id"] for i in (1, 3, 5, 0)]  # DistributedSampler pads rank 1 with sample 0
+
+
+def _ids(loader) -> list[tuple[int, tuple[str, ...]]]:
+    return [(b["_batch_index"], tuple(b["scenario_id"])) for b in loader]
+
+
+@pytest.mark.parametrize("fmt", ["zarr", "webdataset"])
+def test_stream_order_is_independent_of_workers_and_resumable(datasets, fmt):
+    kw = dict(batch_size=2, world_size=1, rank=0, seed=5, epoch=1, columns=["scenario_id", "sdc_pose"])
+    base = ShardBatchStream(datasets[fmt], **kw)
+    assert base.plan.num_batches == 3 and len(base) == 3
+    plain = _ids(DataLoader(base, batch_size=None, num_workers=0))
+    ref = open_dataset(datasets[fmt], columns=["scenario_id"])
+    assert plain == [(b, tuple(ref[i]["scenario_id"] for i in base.plan.batch(b))) for b in range(3)]
+    two = _ids(DataLoader(ShardBatchStream(datasets[fmt], **kw), batch_size=None, num_workers=2))
+    assert two == plain
+    resumed = _ids(DataLoader(ShardBatchStream(datasets[fmt], start_batch=1, **kw), batch_size=None, num_workers=2))
+    assert resumed == plain[1:]
+    with pytest.raises(ValueError, match="start_batch 4 outside"):
+        ShardBatchStream(datasets[fmt], start_batch=4, **kw)
+
+
+def test_stream_ranks_are_disjoint_with_equal_batches(datasets):
+    kw = dict(batch_size=1, world_size=3, seed=0, epoch=0, columns=["scenario_id"])
+    per_rank = [[sid for b in ShardBatchStream(datasets["webdataset"], rank=r, **kw) for sid in b["scenario_id"]]
+                for r in range(3)]
+    assert [len(p) for p in per_rank] == [2, 2, 2]  # 7 samples: one dropped so all ranks step together
+    flat = [s for p in per_rank for s in p]
+    assert len(set(flat)) == 6

@@ -55,12 +55,13 @@ class ValidationReport:
         return "\n".join([head, *(f"FAULT {f}" for f in self.faults), *(f"warning: {w}" for w in self.warnings)])
 
 
-def _check_manifest(ds: Dataset, report: ValidationReport) -> None:
+def _check_manifest(ds: Dataset, report: ValidationReport) -> bool:
+    """Manifest-only checks; False if the manifest is too broken to check the shards against it."""
     m = ds.manifest
     missing = [c for c in _REQUIRED if c not in m.column_names]
     if missing:
         report.faults.append(Fault(f"manifest lacks columns {missing}"))
-        return
+        return False
     pairs = Counter(zip(m["shard"].to_pylist(), m["index_in_shard"].to_pylist()))
     report.faults += [Fault("listed more than once in the manifest", s, i) for (s, i), c in pairs.items() if c > 1]
     ids = Counter(m["scenario_id"].to_pylist())
@@ -72,6 +73,8 @@ def _check_manifest(ds: Dataset, report: ValidationReport) -> None:
     names = m["member_names"].to_pylist()
     if any(n != names[0] for n in names):
         report.faults.append(Fault("manifest rows list different members"))
+        return False
+    return True
 
 
 def _check_disk(root: Path, shards: list[str], report: ValidationReport) -> None:
@@ -151,8 +154,7 @@ def validate_dataset(root: Path) -> ValidationReport:
         report.faults.append(Fault(str(e)))
         return report
     report.num_samples, report.num_shards = len(ds), len(ds.shards)
-    _check_manifest(ds, report)
-    if not report.ok:
+    if not _check_manifest(ds, report):
         return report
     _check_disk(root, ds.shards, report)
     table = ds.manifest.to_pylist()

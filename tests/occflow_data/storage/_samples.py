@@ -187,3 +187,37 @@ def tiny_edge_sample(grid: GridPreset) -> dict:
         out[gt_key("vehicles", f)] = np.zeros((8, 256, 256), np.float32)
     out[gt_key("vehicles", "flow")] = np.zeros((8, 256, 256, 2), np.float32)
     return out
+
+
+def write_dataset(root, fmt: str, samples: list[dict], per_shard: int = 2, grid: GridPreset | None = None):
+    """A dataset directory as the pipeline lays it out: shards/t-<k>.<suffix>, manifest.parquet, metadata.json."""
+    from pathlib import Path
+
+    from occflow_data.schema import CHALLENGE
+    from occflow_data.storage import shard_suffix, write_dataset_metadata, write_manifest, write_shard
+    from occflow_data.storage.metadata import dataset_metadata
+
+    root = Path(root)
+    meta = dataset_metadata(fmt, grid or CHALLENGE, {"gt_classes": ["vehicles"]}, counts={"samples": len(samples)})
+    rows = []
+    for k in range(0, len(samples), per_shard):
+        items = [(s, {"source_file": "synthetic.tfrecord", "source_record": k + j, "source_offset": 100 * (k + j)})
+                 for j, s in enumerate(samples[k : k + per_shard])]
+        rows += write_shard(fmt, root / "shards" / f"t-{k // per_shard}{shard_suffix(fmt)}", items, meta)
+    write_manifest(root, rows)
+    write_dataset_metadata(root, meta)
+    return root
+
+
+def assert_same_sample(expected: dict, got: dict) -> None:
+    """Same keys, and every value equal bit for bit with the same dtype and shape (NaN, -0.0 included)."""
+    assert sorted(got) == sorted(expected)
+    for k, a in expected.items():
+        b = got[k]
+        if isinstance(a, str):
+            assert isinstance(b, str) and a == b, k
+            continue
+        assert isinstance(b, np.ndarray), k
+        assert b.dtype == a.dtype and b.shape == a.shape, (k, b.dtype, a.dtype, b.shape, a.shape)
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), k
+        assert a.tobytes() == b.tobytes(), k

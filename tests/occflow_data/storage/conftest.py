@@ -1,0 +1,44 @@
+"""Fixtures of the storage tests: the sample builders of _samples.py and small datasets of either format."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+from occflow_data.schema import CHALLENGE
+
+
+def load_samples_module() -> ModuleType:
+    """tests/occflow_data/storage/_samples.py as a module (tests are not packages)."""
+    spec = importlib.util.spec_from_file_location("occflow_storage_samples", Path(__file__).with_name("_samples.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="session")
+def builders() -> ModuleType:
+    return load_samples_module()
+
+
+@pytest.fixture(scope="session")
+def challenge_samples(builders) -> list[dict]:
+    """Five challenge-grid samples: three realistic, one of arbitrary floats, one empty."""
+    return [builders.realistic_sample(CHALLENGE, seed=i, num_agents=15) for i in range(3)] + [
+        builders.arbitrary_float_sample(CHALLENGE, seed=7),
+        builders.tiny_edge_sample(CHALLENGE),
+    ]
+
+
+@pytest.fixture(params=["zarr", "webdataset"])
+def fmt(request) -> str:
+    return request.param
+
+
+@pytest.fixture
+def dataset_dir(tmp_path: Path, fmt: str, builders, challenge_samples) -> Path:
+    """A fresh dataset of the five challenge samples, two per shard (3 shards)."""
+    return builders.write_dataset(tmp_path / "ds", fmt, challenge_samples, per_shard=2)

@@ -1,0 +1,132 @@
+import json
+
+import numpy as np
+import pytest
+
+from occflow_data.errors import ShardError
+from occflow_data.schema import CHALLENGE, PAPER, check_sample
+from occflow_data.storage.encoding import (
+    INPUT_3D_MEMBER,
+    decode_sample,
+    encode_input_3d,
+    encode_sample,
+    members_for,
+    unpack_blob,
+)
+
+
+def _header(blob: bytes) -> dict:
+    return unpack_blob(blob)[0]
+
+
+def test_realistic_paper_sample_roundtrips_exactly_and_compactly(builders):
+    s = builders.realistic_sample(PAPER, seed=3, num_agents=50)
+    check_sample(s, PAPER)
+    members = encode_sample(s)
+    assert list(members) == [
+        "scenario_id.json", "sdc_pose.npy", "input_2d.ofb", INPUT_3D_MEMBER,
+        "gt_vehicles_flow.ofb", "gt_vehicles_flow_origin_occupancy.ofb",
+        "gt_vehicles_observed_occupancy.ofb", "gt_vehicles_occluded_occupancy.ofb",
+    ]
+    builders.assert_same_sample(s, decode_sample(members))
+    total = sum(map(len, members.values()))
+    assert total <= 0.35e6, total  # the size target for a paper-preset sample (2D + 3D + vehicle GT)
+    h2d = _header(members["input_2d.ofb"])
+    codecs = {g["rows"][0]: g["codec"] for g in h2d["groups"]}
+    assert codecs[22] == "palette" and codecs[66] == "palette"  # attributes piecewise constant over footprints
+    assert _header(members[INPUT_3D_MEMBER])["kind"] == "voxel_codes"
+    assert _header(members["gt_vehicles_observed_occupancy.ofb"])["groups"][0]["codec"] == "bits"
+
+
+def test_arbitrary_floats_roundtrip_exactly(builders):
+    s = builders.arbitrary_float_sample(CHALLENGE, seed=2)
+    members = encode_sample(s)
+    builders.assert_same_sample(s, decode_sample(members))
+    assert _header(members[INPUT_3D_MEMBER])["kind"] == "voxel_table"  # features are not 0/1
+    occ = _header(members["gt_vehicles_observed_occupancy.ofb"])["groups"][0]["codec"]
+    assert occ in ("palette", "sparse")
+
+
+def test_empty_sample_roundtrips(builders):
+    s = builders.tiny_edge_sample(CHALLENGE)
+    members = encode_sample(s)
+    builders.assert_same_sample(s, decode_sample(members))
+    assert all(g["codec"] == "zeros" for g in _header(members["input_2d.ofb"])["groups"])
+
+
+def _voxels():
+    coords = np.array([[0, 1, 1], [0, 2, 3], [1, 1, 1], [1, 2, 3], [1, 4, 0]], np.int32)
+    feats = np.zeros((5, 6), np.float32)
+    feats[[0, 2], 3] = 1  # a lane pixel, repeated at t = 0, 1
+    feats[[1, 3], 4] = 1  # an edge pixel, repeated
+    feats[4, 0] = 1  # a vehicle at t = 1
+    feats[1, 1] = 1  # a pedestrian on the edge at t = 0
+    return coords, feats
+
+
+def _roundtrip_3d(coords, feats):
+    blob = encode_input_3d(coords, feats)
+    got = decode_sample({INPUT_3D_MEMBER: blob})
+    assert got["input_3d_coords"].dtype == coords.dtype and got["input_3d_feats"].dtype == feats.dtype
+    np.testing.assert_array_equal(got["input_3d_coords"], coords)
+    np.testing.assert_array_equal(got["input_3d_feats"].view(np.uint8), feats.view(np.uint8))
+    return _header(blob)["kind"]
+
+
+def test_3d_road_stored_once_when_repeated():
+    assert _roundtrip_3d(*_voxels()) == "voxel_codes"
+
+
+@pytest.mark.parametrize(
+    "break_it",
+    [
+        lambda c, f: (c[::-1].copy(), f[::-1].copy()),  # not sorted
+        lambda c, f: (c, np.where(np.arange(5)[:, None] == 2, 0, f).astype(np.float32)),  # road missing at t=1
+        lambda c, f: (np.concatenate([c, [[2, 0, 0]]]).astype(np.int32), np.concatenate([f, np.zeros((1, 6))]).astype(np.float32)),  # all-zero voxel
+        lambda c, f: (c, f * np.float32(0.5)),  # not binary
+        lambda c, f: (np.concatenate([c, c[:1]]).astype(np.int32), np.concatenate([f, f[:1]])),  # duplicate voxel
+    ],
+)
+def test_3d_falls_back_to_exact_tables(break_it):
+    coords, feats = break_it(*_voxels())
+    assert _roundtrip_3d(coords, feats) == "voxel_table"
+
+
+def test_columns_decode_only_their_members(builders):
+    s = builders.realistic_sample(CHALLENGE, seed=1, num_agents=5)
+    members = encode_sample(s)
+    assert members_for(members, ["input_3d_feats"]) == [INPUT_3D_MEMBER]
+    got = decode_sample(members, ["gt_vehicles_flow", "input_3d_feats", "scenario_id"])
+    assert sorted(got) == ["gt_vehicles_flow", "input_3d_feats", "scenario_id"]
+    np.testing.assert_array_equal(got["gt_vehicles_flow"], s["gt_vehicles_flow"])
+    with pytest.raises(ValueError, match="unknown columns.*nope"):
+        decode_sample(members, ["nope"])
+
+
+def test_extra_keys_and_dtypes_are_kept():
+    s = {"scenario_id": "x", "weights": np.arange(6, dtype=np.int16).reshape(2, 3), "score": 0.5,
+         "mask": np.array([True, False]), "f4": np.linspace(0, 1, 7, dtype=np.float32)}
+    got = decode_sample(encode_sample(s))
+    assert got["score"] == 0.5 and got["scenario_id"] == "x"
+    for k in ("weights", "mask", "f4"):
+        assert got[k].dtype == s[k].dtype
+        np.testing.assert_array_equal(got[k], s[k])
+
+
+def test_bad_inputs_are_refused():
+    with pytest.raises(ValueError, match="must not contain"):
+        encode_sample({"a.b": np.zeros(3, np.float32)})
+    with pytest.raises(ValueError, match="object array"):
+        encode_sample({"o": np.array([{}, None], dtype=object)})
+    with pytest.raises(ValueError, match="lacks"):
+        encode_sample({"input_3d_coords": np.zeros((0, 3), np.int32)})
+
+
+def test_corrupt_member_is_a_named_shard_error(builders):
+    members = encode_sample(builders.tiny_edge_sample(CHALLENGE))
+    blob = bytearray(members["gt_vehicles_flow.ofb"])
+    blob[0] ^= 0xFF
+    with pytest.raises(ShardError, match="gt_vehicles_flow.ofb.*magic"):
+        decode_sample({"gt_vehicles_flow.ofb": bytes(blob)}, where="x.tar: sample 0")
+    head = json.loads(bytes(blob[8 : 8 + int.from_bytes(blob[4:8], "little")]))
+    assert head["kind"] == "raster"

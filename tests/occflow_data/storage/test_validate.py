@@ -1,0 +1,89 @@
+import json
+
+import pytest
+
+from occflow_data.storage import read_manifest, validate_dataset, write_manifest
+
+
+def _flip(path, offset):
+    raw = bytearray(path.read_bytes())
+    raw[offset] ^= 0x10
+    path.write_bytes(bytes(raw))
+
+
+def test_clean_dataset_passes(dataset_dir):
+    r = validate_dataset(dataset_dir)
+    assert r.ok, r.summary()
+    assert (r.num_samples, r.num_shards, r.samples_checked) == (5, 3, 5)
+
+
+@pytest.mark.parametrize("where", ["first", "member", "last_sample_end", "middle", "end"])
+def test_one_flipped_byte_anywhere_is_caught(dataset_dir, fmt, where):
+    rows = read_manifest(dataset_dir).to_pylist()
+    r = rows[1]  # shard t-0, sample 1
+    shard = dataset_dir / r["shard"]
+    target = shard if fmt == "webdataset" else shard / "data" / "c" / "0"
+    size = target.stat().st_size
+    offset = {
+        "first": 0,  # tar: the first header's name; zarr: the first member's bytes
+        "member": r["member_offsets"][2] + r["member_sizes"][2] // 2,  # inside sample 1's input_2d
+        "last_sample_end": r["member_offsets"][-1] + r["member_sizes"][-1],  # tar padding / zarr chunk fill
+        "middle": size // 2,
+        "end": size - 1,  # tar end-of-archive block; zarr shard index checksum
+    }[where]
+    _flip(target, offset)
+    report = validate_dataset(dataset_dir)
+    assert not report.ok
+    assert all(f.shard == r["shard"] for f in report.faults), report.summary()
+    assert any("CRC-32C" in f.reason for f in report.faults)
+    if where == "member":
+        assert any(f.sample == 1 and "input_2d" in f.reason for f in report.faults), report.summary()
+
+
+@pytest.mark.parametrize("name", ["zarr.json", "data/zarr.json", "index/c/0/0/0"])
+def test_flipped_byte_in_zarr_metadata_and_index_is_caught(tmp_path, builders, challenge_samples, name):
+    root = builders.write_dataset(tmp_path / "ds", "zarr", challenge_samples[:2], per_shard=2)
+    target = root / "shards" / "t-0.zarr" / name
+    _flip(target, target.stat().st_size // 2)
+    report = validate_dataset(root)
+    assert not report.ok and any(name in f.reason for f in report.faults), report.summary()
+
+
+def test_manifest_disagreements_are_faults(dataset_dir):
+    table = read_manifest(dataset_dir)
+    rows = table.to_pylist()
+    write_manifest(dataset_dir, rows + [dict(rows[0])])  # duplicate row
+    report = validate_dataset(dataset_dir)
+    assert any("more than once" in f.reason for f in report.faults)
+    assert any("appears 2 times" in f.reason for f in report.faults)
+
+    write_manifest(dataset_dir, rows[:4])  # a sample dropped from the manifest
+    report = validate_dataset(dataset_dir)
+    shard = rows[4]["shard"]
+    assert any(f.shard == shard and "not in the manifest" in f.reason for f in report.faults), report.summary()
+    assert any("counts samples=5" in f.reason for f in report.faults)
+
+
+def test_missing_and_unlisted_shards(dataset_dir, fmt):
+    import shutil
+
+    rows = read_manifest(dataset_dir).to_pylist()
+    shard = dataset_dir / rows[0]["shard"]
+    moved = shard.with_name("zz-extra" + shard.suffix)
+    shutil.move(shard, moved)
+    report = validate_dataset(dataset_dir)
+    assert any(f.shard == rows[0]["shard"] and "missing" in f.reason for f in report.faults)
+    assert any(f.shard == f"shards/{moved.name}" and "not in the manifest" in f.reason for f in report.faults)
+    (dataset_dir / "shards" / ".t-9.tar.tmp-1-abc").write_bytes(b"partial")
+    assert any("leftover temporary" in w for w in validate_dataset(dataset_dir).warnings)
+
+
+def test_schema_faults(dataset_dir):
+    meta = json.loads((dataset_dir / "metadata.json").read_text())
+    meta["grid"]["margin"] = 3  # samples no longer have the recorded grid's shape
+    (dataset_dir / "metadata.json").write_text(json.dumps(meta))
+    report = validate_dataset(dataset_dir)
+    assert len([f for f in report.faults if "input_2d must have shape" in f.reason]) == 5
+    meta["schema_version"] = 0
+    (dataset_dir / "metadata.json").write_text(json.dumps(meta))
+    assert "schema version 0" in validate_dataset(dataset_dir).summary()

@@ -1,0 +1,38 @@
+"""`occflow-data inspect shard PATH`: summarize a shard or dataset; `--render F.png` draws one sample."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import click
+
+
+@click.group("inspect")
+def inspect_group() -> None:
+    """Look inside rasterized data."""
+
+
+@inspect_group.command("shard")
+@click.argument("path", type=click.Path(exists=True, path_type=Path))
+@click.option("--render", "render_to", type=click.Path(dir_okay=False, path_type=Path), help="Draw a sample to this PNG.")
+@click.option("--index", default=0, show_default=True, help="Sample to draw.")
+@click.option("--max-samples", type=int, default=None, help="Statistics over at most this many samples.")
+def shard(path: Path, render_to: Path | None, index: int, max_samples: int | None) -> None:
+    """Counts, schema, per-channel occupancy and value ranges and sizes of PATH (a shard or a dataset directory)."""
+    from ..storage.inspect import is_dataset_dir, iter_samples, summarize
+    from ..storage.render import render_sample
+    from ..storage import open_dataset
+
+    click.echo(summarize(path, max_samples=max_samples))
+    if render_to is not None:
+        if is_dataset_dir(path):
+            ds = open_dataset(path)
+            if not 0 <= index < len(ds):
+                raise click.BadParameter(f"--index {index} outside 0..{len(ds) - 1}", param_hint="--index")
+            sample = ds[index]
+        else:
+            sample = next(itertools.islice(iter_samples(path), index, None), None)
+            if sample is None:
+                raise click.BadParameter(f"--index {index}: the shard has fewer samples", param_hint="--index")
+        click.echo(f"rendered sample {index} to {render_sample(sample, render_to)}")

@@ -1,0 +1,29 @@
+"""`occflow-data validate DIR`: re-read a dataset and exit non-zero on any fault (naming shard and sample)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+
+@click.command("validate")
+@click.argument("directory", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
+def validate(directory: Path, as_json: bool) -> None:
+    """Check a dataset DIRECTORY: metadata, manifest, shard checksums, every sample's checksum and schema."""
+    from ..storage import validate_dataset
+
+    report = validate_dataset(directory)
+    if as_json:
+        click.echo(json.dumps({
+            "ok": report.ok, "samples": report.num_samples, "shards": report.num_shards,
+            "checked": report.samples_checked, "warnings": report.warnings,
+            "faults": [{"shard": f.shard, "sample": f.sample, "reason": f.reason} for f in report.faults],
+        }))
+    else:
+        click.echo(report.summary(), file=sys.stdout if report.ok else sys.stderr)
+    if not report.ok:
+        sys.exit(1)

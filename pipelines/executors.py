@@ -84,6 +84,11 @@ class LocalExecutor:
         self.close()
 
 
+def _apply(fn: Callable[[Any], Any], item: Any) -> Any:
+    """fn(item); the one function Ray remotes, so `fn` may be any picklable callable (builtins, partials)."""
+    return fn(item)
+
+
 def _import_ray():
     try:
         import ray
@@ -128,8 +133,9 @@ class RayExecutor:
             return
         self._ensure_init()
         ray = self._ray
-        remote_fn = ray.remote(num_cpus=1, max_retries=0)(fn)
-        pending = [remote_fn.remote(item) for item in items]
+        remote_apply = ray.remote(num_cpus=1, max_retries=0)(_apply)
+        fn_ref = ray.put(fn)
+        pending = [remote_apply.remote(fn_ref, item) for item in items]
         try:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)

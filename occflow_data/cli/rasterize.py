@@ -1,0 +1,75 @@
+"""occflow-data rasterize: WOMD record files -> a shard dataset (thin: flags -> RasterizeJobConfig -> library)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import click
+from pipelines.executors import EXECUTORS
+
+from ..errors import OccflowError
+from ..schema import GRID_PRESETS
+from ..storage import FORMATS
+
+
+@click.command("rasterize")
+@click.argument("inputs", nargs=-1)
+@click.option("--out", "-o", type=click.Path(file_okay=False), help="Output dataset directory.")
+@click.option("--format", "fmt", type=click.Choice(FORMATS), help="Shard format (default zarr).")
+@click.option("--grid", type=click.Choice(tuple(GRID_PRESETS)), help="Input grid preset (default paper).")
+@click.option("--workers", type=click.IntRange(min=1), help="Worker processes / local Ray CPUs (default 1: inline).")
+@click.option("--executor", type=click.Choice(EXECUTORS), help="Run tasks in local processes or on Ray.")
+@click.option("--address", help="Ray head HOST:PORT to connect to (ray executor; default: start a local Ray).")
+@click.option("--strict/--no-strict", default=None, help="Stop at the first bad record instead of rejecting it.")
+@click.option("--samples-per-shard", type=click.IntRange(min=1), help="Samples per shard (default 32).")
+@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
+              help="JSON job config (keys of RasterizeJobConfig); flags given override it.")
+@click.option("--gt-classes", help="Comma-separated ground-truth classes: vehicles,pedestrians,cyclists.")
+@click.option("--quiet", is_flag=True, help="No progress bar or summary.")
+@click.pass_context
+def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt: str | None, grid: str | None,
+              workers: int | None, executor: str | None, address: str | None, strict: bool | None,
+              samples_per_shard: int | None, config_file: str | None, gt_classes: str | None, quiet: bool) -> None:
+    """Rasterize WOMD files (Scenario or tf.Example TFRecords, detected per file) into a dataset directory.
+
+    INPUT: files or quoted globs. One task per input file; a rerun skips finished files and redoes unfinished
+    ones, so the command is idempotent and resumable after a crash. Bad records go to DIR/rejects.jsonl.
+
+    \b
+    Examples:
+      occflow-data rasterize 'womd/training.tfrecord-*' --out ds --format zarr --grid paper --workers 8
+      occflow-data rasterize a.tfrecord b.tfrecord --out ds --format webdataset --grid challenge
+      occflow-data rasterize --config job.json --workers 4 --executor ray --address 10.0.0.1:6379
+    """
+    from pipelines.rasterize import JobConfigError, RasterizeJobConfig, rasterize_dataset, raster_config_from_dict
+
+    quiet = quiet or bool((ctx.obj or {}).get("quiet"))
+    flags: dict[str, Any] = {
+        "inputs": inputs or None, "out": out, "format": fmt, "grid": grid, "workers": workers, "executor": executor,
+        "address": address, "strict": strict, "samples_per_shard": samples_per_shard,
+    }
+    overrides = {k: v for k, v in flags.items() if v is not None}
+    overrides["progress"] = not quiet
+    try:
+        if config_file is not None:
+            base = RasterizeJobConfig.from_json_file(config_file, **overrides)
+        else:
+            if "inputs" not in overrides:
+                raise click.UsageError("give INPUT files (or --config with inputs)")
+            if "out" not in overrides:
+                raise click.UsageError("give --out DIR (or --config with out)")
+            base = RasterizeJobConfig.from_dict(overrides)
+        if gt_classes is not None:
+            raster = {**base.raster.to_metadata(), "gt_classes": gt_classes}
+            base = RasterizeJobConfig.from_dict({**base.to_dict(), "raster": raster_config_from_dict(raster)})
+        result = rasterize_dataset(base)
+    except JobConfigError as e:
+        raise click.ClickException(str(e)) from None
+    except OccflowError as e:
+        raise click.ClickException(f"strict mode: {e}") from None
+    if not quiet:
+        click.echo(
+            f"{result.out_dir}: {result.num_samples} samples in {result.num_shards} shards, "
+            f"{result.num_rejects} rejected; {result.tasks_run} files rasterized, {result.tasks_skipped} already done; "
+            f"{result.num_scenes} scenes in {result.seconds:.1f} s ({result.scenes_per_second:.2f} scenes/s)"
+        )

@@ -1,0 +1,79 @@
+"""The ray executor against a real local Ray head on loopback, started and stopped by this module."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("ray")
+
+pytestmark = pytest.mark.ray
+CLI = [sys.executable, "-c", "from occflow_data.cli.main import cli; cli()"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def ray_head():
+    """HOST:PORT of a Ray head (2 CPUs) run by `ray start --block` in its own process group; stopped afterwards."""
+    temp = tempfile.mkdtemp(prefix="rt", dir="/tmp")  # short: Ray's unix socket paths must stay < 108 bytes
+    port = free_port()
+    argv = [
+        str(Path(sys.executable).parent / "ray"), "start", "--head", "--block", "--node-ip-address=127.0.0.1",
+        f"--port={port}", "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats", f"--temp-dir={temp}",
+        f"--ray-client-server-port={free_port()}", f"--dashboard-port={free_port()}", f"--dashboard-agent-listen-port={free_port()}",
+        f"--dashboard-agent-grpc-port={free_port()}", f"--metrics-export-port={free_port()}",
+        f"--runtime-env-agent-port={free_port()}",
+    ]
+    log_path = Path(temp) / "head.log"
+    with open(log_path, "w") as log:
+        head = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        end = time.monotonic() + 180
+        while "Ray runtime started" not in log_path.read_text():
+            if head.poll() is not None or time.monotonic() > end:
+                pytest.fail(f"ray head did not start:\n{log_path.read_text()[-3000:]}")
+            time.sleep(0.5)
+        yield f"127.0.0.1:{port}"
+    finally:
+        # `ray start --block` stops the processes it started on SIGTERM; the group kill catches stragglers.
+        try:
+            head.send_signal(signal.SIGTERM)
+            head.wait(timeout=60)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            pass
+        try:
+            os.killpg(head.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def test_ray_executor_gives_the_local_dataset(ray_head: str, synth_inputs, tmp_path: Path, dataset_digest):
+    files = [str(f) for f in synth_inputs.files[1:]]  # 2 small files
+    common = ["--format", "zarr", "--grid", "challenge", "--samples-per-shard", "1"]
+    subprocess.run([*CLI, "-q", "rasterize", *files, "--out", str(tmp_path / "local"), *common], check=True, timeout=300)
+    proc = subprocess.run(
+        [*CLI, "-v", "rasterize", *files, "--out", str(tmp_path / "ray"), *common, "--executor", "ray",
+         "--address", ray_head, "--workers", "2", "--quiet"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert f"connecting to Ray at {ray_head}" in proc.stderr
+    assert dataset_digest(tmp_path / "ray") == dataset_digest(tmp_path / "local")
+    from occflow_data.storage import validate_dataset
+
+    assert validate_dataset(tmp_path / "ray").ok

@@ -4,6 +4,7 @@ Reading keeps x, y, z (and map points) as float64 and the other state values as 
 states are set to 0 (the valid mask is the only truth; WOMD fills them with interpolated or stale numbers), so a
 scene reads the same from either record format. Map features become MapElements with kinds and roadgraph types
 of SPEC §1; dynamic map states become TrafficLights [T, L] padded to the largest number of lanes in a step.
+States and map points are decoded in bulk from their bytes (wire.py), falling back to the message objects.
 """
 
 from __future__ import annotations
@@ -14,11 +15,16 @@ from ..errors import RecordFormatError
 from ..scenario.scenario import MapElements, Scenario, SourceRef, TrafficLights, Tracks
 from ..scenario.types import MapKind, RoadgraphType
 from .protos import map_pb2, scenario_pb2
+from .wire import POINT_BYTES, decode_fixed_fields, decode_points, skip_fields_below, split_submessages
 
 _STATE_FIELDS = (
     "center_x", "center_y", "center_z", "length", "width", "height", "heading", "velocity_x", "velocity_y", "valid"
 )
 _FLOAT32_FIELDS = ("length", "width", "height", "heading", "velocity_x", "velocity_y")
+_STATE_WIRE = [(name, i + 2, "<f8" if i < 3 else "<f4") for i, name in enumerate(_STATE_FIELDS[:-1])] + [
+    ("valid", 11, "bool")
+]
+_TRACK_STATES_FIELD = 3
 
 # MapFeature oneof name -> (MapKind, attribute holding the points).
 _FEATURE_KINDS = {
@@ -61,6 +67,32 @@ def proto_type_of_roadgraph_type(kind: MapKind, rg_type: int) -> int:
     return 0
 
 
+def _state_values_bulk(tracks) -> dict[str, np.ndarray] | None:
+    """All tracks' states decoded from their serialized bytes (see wire.py); None if they hold anything else."""
+    blocks = []
+    for tr in tracks:
+        raw = tr.SerializeToString()
+        pos = skip_fields_below(raw, _TRACK_STATES_FIELD)
+        if pos is None:
+            return None
+        blocks.append(raw[pos:])
+    buf = b"".join(blocks)
+    bodies = split_submessages(buf, _TRACK_STATES_FIELD)
+    return None if bodies is None else decode_fixed_fields(buf, *bodies, _STATE_WIRE)
+
+
+def _state_values_objects(tracks) -> dict[str, np.ndarray]:
+    """The same through protobuf's message objects (any encoding)."""
+    rows = [
+        (q.center_x, q.center_y, q.center_z, q.length, q.width, q.height, q.heading, q.velocity_x, q.velocity_y,
+         q.valid)
+        for tr in tracks
+        for q in tr.states
+    ]
+    values = np.array(rows, dtype=np.float64).reshape(-1, len(_STATE_FIELDS))
+    return {name: values[:, i] for i, name in enumerate(_STATE_FIELDS)}
+
+
 def tracks_from_proto(tracks, num_steps: int) -> Tracks:
     """Canonical Tracks from the repeated `Scenario.tracks` field; every track must have `num_steps` states."""
     counts = [len(tr.states) for tr in tracks]
@@ -71,53 +103,83 @@ def tracks_from_proto(tracks, num_steps: int) -> Tracks:
             f"(one per timestamp); {len(bad)} track(s) disagree"
         )
     a = len(counts)
-    rows = [
-        (q.center_x, q.center_y, q.center_z, q.length, q.width, q.height, q.heading, q.velocity_x, q.velocity_y,
-         q.valid)
-        for tr in tracks
-        for q in tr.states
-    ]
-    values = np.array(rows, dtype=np.float64).reshape(a, num_steps, len(_STATE_FIELDS))
-    valid = values[..., -1] != 0
-    values[~valid] = 0.0
-    cols = {name: values[..., i] for i, name in enumerate(_STATE_FIELDS[:-1])}
+    cols = _state_values_bulk(tracks) if a else None
+    if cols is None or cols["valid"].shape[0] != a * num_steps:
+        cols = _state_values_objects(tracks)
+    valid = cols["valid"].reshape(a, num_steps) != 0
+
+    def column(name: str, dtype) -> np.ndarray:
+        v = cols[name].reshape(a, num_steps).astype(dtype)  # float32 values are exact in float64 and back
+        v[~valid] = 0
+        return v
+
     return Tracks(
         ids=np.array([tr.id for tr in tracks], dtype=np.int64),
         object_types=np.array([tr.object_type for tr in tracks], dtype=np.int8),
-        x=np.ascontiguousarray(cols["center_x"]),
-        y=np.ascontiguousarray(cols["center_y"]),
-        z=np.ascontiguousarray(cols["center_z"]),
-        **{name: cols[name].astype(np.float32) for name in _FLOAT32_FIELDS},
+        x=column("center_x", np.float64),
+        y=column("center_y", np.float64),
+        z=column("center_z", np.float64),
+        **{name: column(name, np.float32) for name in _FLOAT32_FIELDS},
         valid=valid,
     )
 
 
+def _points_bulk(bodies: list, attrs: list[str | None], counts: list[int]) -> np.ndarray | None:
+    """All polyline/polygon points decoded from the features' serialized bytes (see wire.py), or None."""
+    blocks, numbers = [], []
+    for body, attr, n in zip(bodies, attrs, counts):
+        if attr is None or n == 0:
+            continue
+        number = body.DESCRIPTOR.fields_by_name[attr].number
+        raw = body.SerializeToString()
+        pos = skip_fields_below(raw, number)
+        if pos is None:
+            return None
+        blocks.append(raw[pos : pos + n * POINT_BYTES])
+        numbers.append(np.full(n, number, np.int64))
+    if not blocks:
+        return np.zeros((0, 3), np.float64)
+    return decode_points(b"".join(blocks), np.concatenate(numbers))
+
+
 def map_from_proto(features) -> MapElements:
     """Canonical MapElements from the repeated `Scenario.map_features` field (a stop sign is its position)."""
-    ids, kinds, types, counts, points = [], [], [], [], []
+    ids, kinds, types, counts, bodies, attrs = [], [], [], [], [], []
     for f in features:
         which = f.WhichOneof("feature_data")
         kind, attr = _FEATURE_KINDS.get(which, (MapKind.UNKNOWN, None))
         body = getattr(f, which) if which else None
         if attr is not None:
-            pts = [(p.x, p.y, p.z) for p in getattr(body, attr)]
-        elif kind == MapKind.STOP_SIGN and body.HasField("position"):
-            pts = [(body.position.x, body.position.y, body.position.z)]
+            n = len(getattr(body, attr))
         else:
-            pts = []
+            n = int(kind == MapKind.STOP_SIGN and body.HasField("position"))
         ids.append(f.id)
         kinds.append(int(kind))
         types.append(roadgraph_type_of_feature(kind, getattr(body, "type", 0) if body is not None else 0))
-        counts.append(len(pts))
-        points.extend(pts)
+        counts.append(n)
+        bodies.append(body)
+        attrs.append(attr)
     offsets = np.zeros(len(ids) + 1, dtype=np.int64)
     np.cumsum(counts, out=offsets[1:])
+    stop_signs = [e for e, (k, n) in enumerate(zip(kinds, counts)) if k == MapKind.STOP_SIGN and n]
+    polys = _points_bulk(bodies, attrs, counts)
+    if polys is None:  # any other encoding: read every point through the message objects
+        polys = np.array(
+            [c for body, attr in zip(bodies, attrs) if attr for p in getattr(body, attr) for c in (p.x, p.y, p.z)],
+            dtype=np.float64,
+        ).reshape(-1, 3)
+    points = np.zeros((int(offsets[-1]), 3), np.float64)
+    is_poly = np.repeat(np.array([a is not None for a in attrs], dtype=bool), counts)
+    points[is_poly] = polys
+    for e in stop_signs:
+        pos = bodies[e].position
+        points[offsets[e]] = (pos.x, pos.y, pos.z)
     return MapElements(
         ids=np.array(ids, dtype=np.int64),
         kinds=np.array(kinds, dtype=np.int8),
         types=np.array(types, dtype=np.int16),
         offsets=offsets,
-        points=np.array(points, dtype=np.float64).reshape(-1, 3),
+        points=points,
     )
 
 

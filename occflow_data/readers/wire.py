@@ -1,0 +1,134 @@
+"""Bulk decoding of repeated proto messages of fixed-width fields with numpy: the Scenario reader's hot path.
+
+Protobuf's Python objects cost a few hundred nanoseconds per field access; a WOMD scenario has ~7,500 object
+states and ~20,000 map points. Their serialized bytes have a simple shape (tags in field-number order,
+fixed-width values), so they are decoded here in bulk from `SerializeToString()` of their parents. Anything
+unexpected (an unknown field, another field order, a multi-byte bool) makes these functions return None so the
+caller falls back to the message objects: the result is the same either way, only slower.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+WIRE_VARINT, WIRE_FIXED64, WIRE_LEN, WIRE_FIXED32 = 0, 1, 2, 5
+_WIDTH = {"<f8": (WIRE_FIXED64, 8), "<f4": (WIRE_FIXED32, 4), "bool": (WIRE_VARINT, 1)}
+
+
+def _varint(buf: bytes, pos: int) -> tuple[int, int]:
+    value = shift = 0
+    while True:
+        b = buf[pos]
+        pos += 1
+        value |= (b & 0x7F) << shift
+        if not b & 0x80:
+            return value, pos
+        shift += 7
+
+
+def skip_fields_below(buf: bytes, field_number: int) -> int | None:
+    """Byte position of the first field numbered >= `field_number` (len(buf) if none); None if malformed."""
+    pos, end = 0, len(buf)
+    try:
+        while pos < end:
+            key, after = _varint(buf, pos)
+            if key >> 3 >= field_number:
+                return pos
+            wire = key & 7
+            if wire == WIRE_VARINT:
+                _, pos = _varint(buf, after)
+            elif wire == WIRE_FIXED64:
+                pos = after + 8
+            elif wire == WIRE_FIXED32:
+                pos = after + 4
+            elif wire == WIRE_LEN:
+                n, after = _varint(buf, after)
+                pos = after + n
+            else:
+                return None
+    except IndexError:
+        return None
+    return pos if pos == end else None
+
+
+def split_submessages(buf: bytes, field_number: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Body [start, end) of every length-delimited field in `buf`, which must hold only field `field_number`."""
+    tag = (field_number << 3) | WIRE_LEN
+    starts, lengths = [], []
+    add_start, add_length = starts.append, lengths.append
+    pos, n = 0, len(buf)
+    try:
+        while pos < n:
+            if buf[pos] != tag:
+                return None
+            length = buf[pos + 1]
+            if length < 0x80:
+                pos += 2
+            else:
+                length, pos = _varint(buf, pos + 1)
+            add_start(pos)
+            add_length(length)
+            pos += length
+    except IndexError:
+        return None
+    if pos != n:
+        return None
+    starts_arr = np.array(starts, dtype=np.int64)
+    return starts_arr, starts_arr + np.array(lengths, dtype=np.int64)
+
+
+def decode_fixed_fields(
+    buf: bytes, starts: np.ndarray, ends: np.ndarray, fields: list[tuple[str, int, str]]
+) -> dict[str, np.ndarray] | None:
+    """Decode messages buf[starts[i]:ends[i]] holding any subset of `fields`, in the given (field-number) order.
+
+    Args:
+        fields: (name, field number, "<f8" | "<f4" | "bool") in serialized order.
+
+    Returns:
+        name -> values [M] (float64, float32 or bool; 0 where the field is absent), or None if any message holds
+        something else.
+    """
+    u8 = np.frombuffer(buf, dtype=np.uint8)
+    last = len(u8) - 1
+    cur = starts.copy()
+    out = {}
+    for name, number, kind in fields:
+        wire, width = _WIDTH[kind]
+        has = (cur < ends) & (u8[np.minimum(cur, last)] == ((number << 3) | wire))
+        pos = cur[has]
+        if pos.size and pos.max() + width > last:
+            return None
+        raw = u8[pos[:, None] + 1 + np.arange(width)]  # [k, width] bytes of the values
+        if kind == "bool":
+            if np.any(raw > 1):
+                return None
+            values = np.zeros(len(starts), dtype=np.bool_)
+            values[has] = raw[:, 0] == 1
+        else:
+            values = np.zeros(len(starts), dtype=np.dtype(kind).newbyteorder("="))
+            values[has] = raw.view(kind)[:, 0]
+        out[name] = values
+        cur = cur + has * (1 + width)
+    if np.any(cur != ends):
+        return None
+    return out
+
+
+_POINT = np.dtype([("tag", "u1"), ("len", "u1"), ("tx", "u1"), ("x", "<f8"), ("ty", "u1"), ("y", "<f8"),
+                   ("tz", "u1"), ("z", "<f8")])
+POINT_BYTES = _POINT.itemsize
+
+
+def decode_points(buf: bytes, field_numbers: np.ndarray) -> np.ndarray | None:
+    """float64 [P, 3] from P consecutive MapPoint fields (x, y, z all set) filling `buf`; point i must be field
+    `field_numbers[i]` (< 16) of its parent. None if the bytes are anything else."""
+    count = len(field_numbers)
+    if len(buf) != count * POINT_BYTES:
+        return None
+    recs = np.frombuffer(buf, dtype=_POINT, count=count)
+    tags = (np.asarray(field_numbers) << 3) | WIRE_LEN
+    expected = (("len", 27), ("tx", 0x09), ("ty", 0x11), ("tz", 0x19))
+    if not np.all(recs["tag"] == tags) or not all(np.all(recs[k] == v) for k, v in expected):
+        return None
+    return np.stack([recs["x"], recs["y"], recs["z"]], axis=-1).astype(np.float64)

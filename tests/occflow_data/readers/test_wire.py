@@ -1,0 +1,110 @@
+"""The bulk decoders give exactly what protobuf's message objects give, and refuse anything irregular."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from occflow_data.readers import scenario_proto
+from occflow_data.readers.protos import map_pb2, scenario_pb2
+from occflow_data.readers.tfrecord import iter_records
+from occflow_data.readers.wire import decode_fixed_fields, decode_points, skip_fields_below, split_submessages
+
+STATE_FIELDS = scenario_proto._STATE_WIRE
+
+
+def _states_buffer(states: list[scenario_pb2.ObjectState]) -> bytes:
+    track = scenario_pb2.Track()
+    track.states.extend(states)
+    return track.SerializeToString()
+
+
+def test_states_with_any_subset_of_fields():
+    full = scenario_pb2.ObjectState(center_x=1.25, center_y=-2.5, center_z=1e5 + 1e-7, length=4.5, width=2.0,
+                                    height=1.5, heading=-0.3, velocity_x=0.1, velocity_y=-0.2, valid=True)
+    short = scenario_pb2.ObjectState(center_z=-3.0, valid=False)  # what WOMD stores for most invalid states
+    empty = scenario_pb2.ObjectState()
+    buf = _states_buffer([full, short, empty, full])
+    cols = decode_fixed_fields(buf, *split_submessages(buf, 3), STATE_FIELDS)
+    assert cols["center_x"].tolist() == [1.25, 0.0, 0.0, 1.25]
+    assert cols["center_z"].tolist() == [1e5 + 1e-7, -3.0, 0.0, 1e5 + 1e-7]
+    assert cols["heading"].dtype == np.float32 and cols["heading"].tolist() == [np.float32(-0.3), 0, 0,
+                                                                                 np.float32(-0.3)]
+    assert cols["valid"].tolist() == [True, False, False, True]
+
+
+def test_irregular_bytes_are_refused():
+    good = _states_buffer([scenario_pb2.ObjectState(center_x=1.0, valid=True)])
+    assert decode_fixed_fields(good, *split_submessages(good, 3), STATE_FIELDS) is not None
+    body = bytes([0x58, 0x01, 0x11]) + np.float64(1.0).tobytes()  # valid before center_x: out of order
+    odd = bytes([0x1A, len(body)]) + body
+    assert decode_fixed_fields(odd, *split_submessages(odd, 3), STATE_FIELDS) is None
+    unknown = bytes([0x1A, 3, 0xA0, 0x06, 0x07])  # an unknown varint field 100
+    assert decode_fixed_fields(unknown, *split_submessages(unknown, 3), STATE_FIELDS) is None
+    assert split_submessages(good + b"\x08\x01", 3) is None  # a field other than 3
+    assert split_submessages(good[:-1], 3) is None  # truncated
+    assert skip_fields_below(b"\x08\x96\x01\x10\x02\x1a\x00", 3) == 5
+    assert skip_fields_below(b"\x08", 3) is None
+
+
+def test_points():
+    lane = map_pb2.LaneCenter(type=2, speed_limit_mph=25.0, interpolating=True)
+    lane.polyline.extend([map_pb2.MapPoint(x=i + 0.5, y=-i, z=1e-3 * i) for i in range(5)])
+    lane.entry_lanes.extend([4, 5])
+    raw = lane.SerializeToString()
+    pos = skip_fields_below(raw, 8)
+    got = decode_points(raw[pos : pos + 5 * 29], np.full(5, 8))
+    assert got.tolist() == [[i + 0.5, -i, 1e-3 * i] for i in range(5)]
+    assert decode_points(raw[pos : pos + 5 * 29], np.full(5, 2)) is None  # wrong field number
+    partial = map_pb2.RoadLine()
+    partial.polyline.add(x=1.0, y=2.0)  # no z: another layout
+    raw = partial.SerializeToString()
+    assert decode_points(raw[skip_fields_below(raw, 2) :], np.full(1, 2)) is None
+
+
+def test_real_scenario_bulk_equals_objects(scenario_file: Path):
+    msg = scenario_pb2.Scenario.FromString(next(iter_records(scenario_file)).data)
+    bulk = scenario_proto._state_values_bulk(msg.tracks)
+    objects = scenario_proto._state_values_objects(msg.tracks)
+    assert bulk is not None
+    for name, values in objects.items():
+        np.testing.assert_array_equal(bulk[name].astype(np.float64), values, err_msg=name)
+    bodies = [getattr(f, f.WhichOneof("feature_data")) for f in msg.map_features]
+    attrs = [scenario_proto._FEATURE_KINDS[f.WhichOneof("feature_data")][1] for f in msg.map_features]
+    counts = [len(getattr(b, a)) if a else 0 for b, a in zip(bodies, attrs)]
+    pts = scenario_proto._points_bulk(bodies, attrs, counts)
+    want = [(p.x, p.y, p.z) for b, a in zip(bodies, attrs) if a for p in getattr(b, a)]
+    assert pts is not None and pts.tolist() == [list(p) for p in want]
+
+
+def test_fallback_gives_the_same_scenario(scenario_file: Path):
+    raw = next(iter_records(scenario_file)).data
+    msg = scenario_pb2.Scenario.FromString(raw)
+    want = scenario_proto.scenario_from_proto(msg)
+    # An unknown field inside one state and a point without z force both fallbacks.
+    state = msg.tracks[5].states[7]
+    state.MergeFromString(b"\xa0\x06\x07")
+    lane = next(f.lane for f in msg.map_features if f.HasField("lane"))
+    lane.polyline[0].ClearField("z")
+    assert scenario_proto._state_values_bulk(msg.tracks) is None
+    got = scenario_proto.scenario_from_proto(msg)
+    for name in ("x", "y", "z", "length", "heading", "velocity_y", "valid"):
+        np.testing.assert_array_equal(getattr(got.tracks, name), getattr(want.tracks, name), err_msg=name)
+    e = int(np.flatnonzero(want.map.kinds == 1)[0])
+    expect = want.map.points.copy()
+    expect[want.map.offsets[e], 2] = 0.0
+    np.testing.assert_array_equal(got.map.points, expect)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_synthetic_bulk_equals_objects(seed: int):
+    from occflow_data.synth import generate_scenario
+
+    msg = scenario_proto.scenario_to_proto(generate_scenario(seed, 0))
+    msg = scenario_pb2.Scenario.FromString(msg.SerializeToString())
+    bulk = scenario_proto._state_values_bulk(msg.tracks)
+    assert bulk is not None
+    for name, values in scenario_proto._state_values_objects(msg.tracks).items():
+        np.testing.assert_array_equal(bulk[name].astype(np.float64), values, err_msg=name)

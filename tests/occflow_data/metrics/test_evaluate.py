@@ -1,0 +1,134 @@
+"""evaluate_submissions on in-memory ground truth, and `occflow-data evaluate` end to end on real shards."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from occflow_data import open_dataset
+from occflow_data.cli.main import cli
+from occflow_data.metrics import METRIC_NAMES, compute_per_scenario_metrics
+from occflow_data.metrics.evaluate import GT_COLUMNS, evaluate_submissions
+from occflow_data.metrics.submission import ScenarioPredictionArrays, SubmissionInfo, read_submission, \
+    write_submission_files
+
+INFO = SubmissionInfo("me@example.com", "occflow-test", ("A. Author",), "occflow", "test", "https://example.com",
+                      False, False, False, "1M")
+
+
+def _gt_sample(sid: str, true: dict) -> dict:
+    return {"scenario_id": sid, **{f"gt_vehicles_{k}": v for k, v in true.items()}}
+
+
+def test_scores_matched_scenarios_and_reports_the_rest(official, built_scenes):
+    names = ["blobs_0", "flow_outside", "empty_waypoints", "bucket_edges", "all_empty_truth"]
+    gt = [_gt_sample(n, built_scenes[n][0]) for n in names]
+    preds = {n: built_scenes[n][1] for n in names if n != "bucket_edges"}
+    preds["not_in_gt"] = built_scenes["blobs_1"][1]
+    res = evaluate_submissions(iter(gt), preds)
+    scored = ["blobs_0", "flow_outside", "empty_waypoints", "all_empty_truth"]
+    assert list(res.per_scenario) == scored and res.num_scored == 4
+    assert res.missing_predictions == ["bucket_edges"]
+    assert res.unmatched_predictions == ["not_in_gt"]
+    for n in METRIC_NAMES:
+        for sid in scored:
+            assert res.per_scenario[sid][n] == pytest.approx(official["cases"][sid]["metrics"][n], abs=1e-5)
+        assert res.metrics[n] == pytest.approx(np.mean([official["cases"][s]["metrics"][n] for s in scored]), abs=1e-5)
+    doc = res.to_json()
+    assert set(doc) == set(METRIC_NAMES) | {"num_scenarios", "missing_predictions", "unmatched_predictions",
+                                            "per_scenario"}
+    assert json.loads(json.dumps(doc)) == doc
+    table = res.format_table()
+    assert "scored scenarios: 4" in table and "bucket_edges" in table and "not_in_gt" in table
+    assert f"vehicles_flow_epe" in table
+
+    only = evaluate_submissions(iter(gt), preds, scenario_ids=["blobs_0", "bucket_edges"])
+    assert list(only.per_scenario) == ["blobs_0"] and only.missing_predictions == ["bucket_edges"]
+    assert only.metrics["vehicles_observed_auc"] == pytest.approx(
+        official["cases"]["blobs_0"]["metrics"]["vehicles_observed_auc"], abs=1e-5)
+
+
+def test_duplicate_ground_truth_raises(built_scenes):
+    gt = [_gt_sample("a", built_scenes["small_grid_64"][0])] * 2
+    with pytest.raises(ValueError, match="scenario a appears twice"):
+        evaluate_submissions(iter(gt), {"a": built_scenes["small_grid_64"][1]})
+
+
+def test_nothing_scored_gives_zero_means():
+    res = evaluate_submissions(iter([]), {})
+    assert res.metrics == {n: 0.0 for n in METRIC_NAMES} and res.per_scenario == {}
+
+
+@pytest.fixture(scope="module")
+def rasterized(synth_tfrecord: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """4 synthetic scenes rasterized at the challenge grid by the real CLI."""
+    out = tmp_path_factory.mktemp("evaluate") / "ds"
+    res = CliRunner().invoke(cli, ["-q", "rasterize", str(synth_tfrecord), "--out", str(out), "--grid", "challenge",
+                                   "--format", "zarr"], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    return out
+
+
+def _predictions_from(gt: list[dict], seed: int) -> list[ScenarioPredictionArrays]:
+    """Imperfect predictions: the truth blurred with noise, flow off by up to 3 px."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for s in gt:
+        obs = np.clip(s["gt_vehicles_observed_occupancy"] * 0.8 + rng.random((8, 256, 256)) * 0.2, 0, 1)
+        occ = np.clip(s["gt_vehicles_occluded_occupancy"] * 0.6 + rng.random((8, 256, 256)) * 0.1, 0, 1)
+        flow = s["gt_vehicles_flow"] + rng.uniform(-3, 3, (8, 256, 256, 2))
+        out.append(ScenarioPredictionArrays(s["scenario_id"], obs, occ, flow))
+    return out
+
+
+def test_cli_end_to_end(rasterized: Path, tmp_path: Path):
+    gt = list(open_dataset(rasterized, columns=list(GT_COLUMNS)))
+    assert len(gt) == 4
+    preds = _predictions_from(gt, 0)
+    extra = ScenarioPredictionArrays("not-in-dataset", preds[0].observed_occupancy, preds[0].occluded_occupancy,
+                                     preds[0].flow)
+    paths = write_submission_files(tmp_path / "sub", preds[1:] + [extra], INFO, num_shards=2)
+
+    res = CliRunner().invoke(cli, ["evaluate", "--shards", str(rasterized), "--predictions", str(paths[0]),
+                                   str(paths[1]), "--json"], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout.strip().splitlines()[-1])
+    assert doc["num_scenarios"] == 3
+    assert doc["missing_predictions"] == [gt[0]["scenario_id"]]
+    assert doc["unmatched_predictions"] == ["not-in-dataset"]
+
+    # Expected: the metrics of the dequantized predictions against the shards' ground truth.
+    sub = read_submission(tmp_path / "sub")
+    true = {k: np.stack([s[f"gt_vehicles_{k}"] for s in gt[1:]]) for k in
+            ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")}
+    pred = {k: np.stack([sub[s["scenario_id"]][k] for s in gt[1:]]) for k in
+            ("observed_occupancy", "occluded_occupancy", "flow")}
+    rows = compute_per_scenario_metrics(true, pred)
+    for s, row in zip(gt[1:], rows):
+        assert doc["per_scenario"][s["scenario_id"]] == pytest.approx(row, abs=1e-9)
+    for n in METRIC_NAMES:
+        assert doc[n] == pytest.approx(np.mean([r[n] for r in rows]), abs=1e-9)
+    assert 0.5 < doc["vehicles_observed_auc"] <= 1.0 and 0.0 < doc["vehicles_flow_epe"] < 3.0
+
+    table = CliRunner().invoke(cli, ["evaluate", "--shards", str(rasterized), "--predictions", str(tmp_path / "sub")])
+    assert table.exit_code == 0, table.output
+    assert "scored scenarios: 3" in table.output and f"{doc['vehicles_observed_iou']:.6f}" in table.output
+
+    ids = tmp_path / "ids.txt"
+    ids.write_text("\n".join(s["scenario_id"] for s in gt[1:3]) + "\n")
+    bad = CliRunner().invoke(cli, ["evaluate", "--shards", str(rasterized), "--predictions", str(tmp_path / "sub"),
+                                   "--scenario-ids", str(ids)])
+    assert bad.exit_code != 0 and "is not in the scenario-id list" in bad.output
+
+    junk = tmp_path / "junk.binproto"
+    junk.write_bytes(b"\xff\xff\xff\xff")
+    bad = CliRunner().invoke(cli, ["evaluate", "--shards", str(rasterized), "--predictions", str(junk)])
+    assert bad.exit_code != 0 and "junk.binproto: not a ChallengeSubmission proto" in bad.output
+
+    none = write_submission_files(tmp_path / "none", [extra], INFO, num_shards=1)
+    bad = CliRunner().invoke(cli, ["evaluate", "--shards", str(rasterized), "--predictions", str(none[0])])
+    assert bad.exit_code != 0 and "no scenario of the submission is in the dataset" in bad.output

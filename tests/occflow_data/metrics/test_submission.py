@@ -1,0 +1,197 @@
+"""Challenge submission files: quantization, naming, sharding, filtering, and rejection of malformed files."""
+
+from __future__ import annotations
+
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from occflow_data.metrics.submission import (
+    ScenarioPredictionArrays,
+    SubmissionError,
+    SubmissionInfo,
+    quantize_flow,
+    quantize_occupancy,
+    read_scenario_ids,
+    read_submission,
+    submission_file_name,
+    write_submission_files,
+)
+from occflow_data.readers.protos import occupancy_flow_submission_pb2 as pb
+
+INFO = SubmissionInfo(
+    account_name="me@example.com",
+    unique_method_name="occflow-test",
+    authors=("A. Author", "B. Author"),
+    affiliation="occflow",
+    description="test submission",
+    method_link="https://example.com/method",
+    uses_lidar_data=False,
+    uses_camera_data=False,
+    uses_public_model_pretraining=True,
+    num_model_parameters="1.5M",
+    public_model_names=("timm/regnetx_320",),
+)
+
+
+def _prediction(sid: str, seed: int) -> ScenarioPredictionArrays:
+    rng = np.random.default_rng(seed)
+    return ScenarioPredictionArrays(
+        scenario_id=sid,
+        observed_occupancy=rng.random((8, 256, 256), dtype=np.float32),
+        occluded_occupancy=rng.random((8, 256, 256), dtype=np.float32),
+        flow=((rng.random((8, 256, 256, 2), dtype=np.float32) - 0.5) * 300).astype(np.float32),
+    )
+
+
+def test_quantization_rounds_half_to_even_and_clips():
+    p = np.array([0.0, 1.0, 0.5 / 255, 1.5 / 255, 254.5 / 255, -0.2, 1.7, 0.4], np.float32)
+    np.testing.assert_array_equal(quantize_occupancy(p), np.round(np.clip(p, 0, 1) * np.float32(255)).astype(np.uint8))
+    assert quantize_occupancy(np.array([0.0, 1.0, -3.0, 9.0], np.float32)).tolist() == [0, 255, 0, 255]
+    f = np.array([-200.0, -128.4, -127.5, -0.5, 0.5, 1.5, 126.6, 127.5, 400.0], np.float32)
+    assert quantize_flow(f).tolist() == [-128, -128, -128, 0, 0, 2, 127, 127, 127]
+    assert quantize_flow(f).dtype == np.int8
+
+
+def test_file_names():
+    assert submission_file_name(3, 150) == "occupancy_flow_submission.binproto-00003-of-00150"
+    with pytest.raises(ValueError, match="outside"):
+        submission_file_name(2, 2)
+
+
+def test_round_trip_shards_filter_and_dequantize(tmp_path: Path):
+    preds = [_prediction(f"sid{i}", i) for i in range(5)]
+    paths = write_submission_files(tmp_path / "sub", iter(preds), INFO, num_shards=2,
+                                   scenario_ids=["sid0", "sid1", "sid3", "sid4", "never"])
+    assert [p.name for p in paths] == ["occupancy_flow_submission.binproto-00000-of-00002",
+                                       "occupancy_flow_submission.binproto-00001-of-00002"]
+    assert sorted(q.name for q in (tmp_path / "sub").iterdir()) == [p.name for p in paths]  # no temporaries left
+    msgs = [pb.ChallengeSubmission.FromString(p.read_bytes()) for p in paths]
+    assert [[s.scenario_id for s in m.scenario_predictions] for m in msgs] == [["sid0", "sid3"], ["sid1", "sid4"]]
+    m = msgs[0]
+    assert (m.account_name, m.unique_method_name, list(m.authors), m.num_model_parameters) == \
+        ("me@example.com", "occflow-test", ["A. Author", "B. Author"], "1.5M")
+    assert m.uses_public_model_pretraining and not m.uses_lidar_data and list(m.public_model_names) == ["timm/regnetx_320"]
+    wp = m.scenario_predictions[1].waypoints[6]
+    raw = np.frombuffer(zlib.decompress(wp.all_vehicles_flow), np.int8).reshape(256, 256, 2)
+    np.testing.assert_array_equal(raw, quantize_flow(preds[3].flow[6]))
+    raw = np.frombuffer(zlib.decompress(wp.observed_vehicles_occupancy), np.uint8).reshape(256, 256)
+    np.testing.assert_array_equal(raw, quantize_occupancy(preds[3].observed_occupancy[6]))
+
+    got = read_submission(tmp_path / "sub")  # a directory of files
+    assert sorted(got) == ["sid0", "sid1", "sid3", "sid4"] and len(got) == 4
+    assert got.info == INFO
+    assert got.source("sid4") == (paths[1], 1)
+    for p in (preds[0], preds[4]):
+        arr = got[p.scenario_id]
+        assert arr["observed_occupancy"].dtype == np.float32 and arr["flow"].dtype == np.float32
+        np.testing.assert_array_equal(arr["observed_occupancy"], quantize_occupancy(p.observed_occupancy) / np.float32(255))
+        np.testing.assert_array_equal(arr["occluded_occupancy"], quantize_occupancy(p.occluded_occupancy) / np.float32(255))
+        np.testing.assert_array_equal(arr["flow"], quantize_flow(p.flow).astype(np.float32))
+        assert np.abs(arr["observed_occupancy"] - p.observed_occupancy).max() <= 0.5 / 255 + 1e-7
+    assert sorted(read_submission([paths[1]], scenario_ids=["sid1", "sid4", "x"])) == ["sid1", "sid4"]
+
+
+def test_empty_shards_are_still_written(tmp_path: Path):
+    paths = write_submission_files(tmp_path, [_prediction("only", 0)], INFO, num_shards=3)
+    assert len(paths) == 3
+    assert sorted(read_submission(paths)) == ["only"]
+
+
+def test_writer_rejects_bad_arguments(tmp_path: Path):
+    with pytest.raises(ValueError, match="predicted twice"):
+        write_submission_files(tmp_path, [_prediction("a", 0), _prediction("a", 1)], INFO, num_shards=1)
+    with pytest.raises(ValueError, match="num_shards"):
+        write_submission_files(tmp_path, [], INFO, num_shards=0)
+    with pytest.raises(ValueError, match=r"flow must have shape \(8, 256, 256, 2\)"):
+        ScenarioPredictionArrays("a", np.zeros((8, 256, 256)), np.zeros((8, 256, 256)), np.zeros((8, 256, 256)))
+    with pytest.raises(ValueError, match="non-finite"):
+        ScenarioPredictionArrays("a", np.full((8, 256, 256), np.nan), np.zeros((8, 256, 256)), np.zeros((8, 256, 256, 2)))
+    with pytest.raises(ValueError, match="SubmissionInfo.account_name must be a non-empty string"):
+        SubmissionInfo("", "m", ("a",), "x", "d", "l", False, False, False, "1")
+    with pytest.raises(ValueError, match="authors"):
+        SubmissionInfo("me", "m", (), "x", "d", "l", False, False, False, "1")
+    with pytest.raises(ValueError, match="uses_camera_data must be a bool"):
+        SubmissionInfo("me", "m", ("a",), "x", "d", "l", False, "no", False, "1")
+
+
+def _valid_message(ids: list[str]) -> pb.ChallengeSubmission:
+    m = pb.ChallengeSubmission()
+    m.account_name, m.unique_method_name, m.affiliation = "me", "m", "x"
+    m.description, m.method_link, m.num_model_parameters = "d", "l", "1"
+    m.uses_lidar_data = m.uses_camera_data = m.uses_public_model_pretraining = False
+    m.authors.append("a")
+    for sid in ids:
+        sp = m.scenario_predictions.add()
+        sp.scenario_id = sid
+        for _ in range(8):
+            wp = sp.waypoints.add()
+            wp.observed_vehicles_occupancy = zlib.compress(bytes(256 * 256))
+            wp.occluded_vehicles_occupancy = zlib.compress(bytes(256 * 256))
+            wp.all_vehicles_flow = zlib.compress(bytes(256 * 256 * 2))
+    return m
+
+
+def _write(path: Path, m: pb.ChallengeSubmission) -> Path:
+    path.write_bytes(m.SerializeToString())
+    return path
+
+
+def test_reader_rejects_malformed_files(tmp_path: Path):
+    good = _write(tmp_path / "good", _valid_message(["s1", "s2"]))
+    assert sorted(read_submission(good)) == ["s1", "s2"]
+
+    junk = tmp_path / "junk"
+    junk.write_bytes(b"\xff\xff\xff\xff not a proto")
+    with pytest.raises(SubmissionError, match=r"junk: not a ChallengeSubmission proto"):
+        read_submission(junk)
+
+    m = _valid_message(["s1"])
+    m.ClearField("account_name")
+    with pytest.raises(SubmissionError, match=r"missing \['account_name'\]"):
+        read_submission(_write(tmp_path / "noacct", m))
+
+    m = _valid_message(["s1", "s2"])
+    del m.scenario_predictions[1].waypoints[7]
+    with pytest.raises(SubmissionError, match=r"short, record 1: scenario s2 has 7 waypoints, expected 8"):
+        read_submission(_write(tmp_path / "short", m))
+
+    m = _valid_message(["s1"])
+    m.scenario_predictions[0].waypoints[3].all_vehicles_flow = zlib.compress(bytes(256 * 256))
+    with pytest.raises(SubmissionError, match=r"scenario s1: waypoint 3 all_vehicles_flow holds 65536 bytes, "
+                                              r"expected 131072"):
+        read_submission(_write(tmp_path / "size", m))
+
+    m = _valid_message(["s1"])
+    m.scenario_predictions[0].waypoints[2].observed_vehicles_occupancy = b"not zlib"
+    with pytest.raises(SubmissionError, match=r"scenario s1: waypoint 2 observed_vehicles_occupancy is not zlib"):
+        read_submission(_write(tmp_path / "zlib", m))
+
+    m = _valid_message(["s1"])
+    m.scenario_predictions[0].waypoints[0].ClearField("occluded_vehicles_occupancy")
+    with pytest.raises(SubmissionError, match=r"scenario s1: waypoint 0 lacks occluded_vehicles_occupancy"):
+        read_submission(_write(tmp_path / "field", m))
+
+    m = _valid_message(["s1"])
+    m.scenario_predictions.add()
+    with pytest.raises(SubmissionError, match=r"noid, record 1: a scenario prediction has no scenario_id"):
+        read_submission(_write(tmp_path / "noid", m))
+
+    other = _write(tmp_path / "other", _valid_message(["s3", "s2"]))
+    with pytest.raises(SubmissionError, match=r"other, record 1: scenario s2 is predicted again \(first in .*good"):
+        read_submission([good, other])
+
+    with pytest.raises(SubmissionError, match=r"good, record 1: scenario s2 is not in the scenario-id list"):
+        read_submission(good, scenario_ids=["s1"])
+
+    (tmp_path / "emptydir").mkdir()
+    with pytest.raises(SubmissionError, match="no occupancy_flow_submission.binproto"):
+        read_submission(tmp_path / "emptydir")
+
+
+def test_read_scenario_ids(tmp_path: Path):
+    f = tmp_path / "testing_scenario_ids.txt"
+    f.write_text("a1b2\n\nc3d4\r\ne5f6,g7\n")
+    assert read_scenario_ids(f) == ["a1b2", "c3d4", "e5f6", "g7"]

@@ -27,7 +27,7 @@ from ..schema.grids import (
     STEPS_PER_WAYPOINT,
 )
 from ..schema.sample import GT_CLASSES, gt_key
-from .frames import sdc_frame, world_to_sdc_f32
+from .frames import sdc_frame, world_to_sdc, world_to_sdc_f32
 from .reference_trig import eigen_sincos_f32
 
 GT_OBJECT_TYPES: dict[str, ObjectType] = {
@@ -63,16 +63,14 @@ def resolve_gt_classes(classes: tuple[str, ...] | list[str]) -> tuple[str, ...]:
     return tuple(c for c in GT_CLASSES if c in wanted)
 
 
-def box_point_cells(
-    scenario: Scenario, agents: np.ndarray, steps: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def box_point_cells(scenario: Scenario, agents: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Output-grid cells of the 768 sampled box points of each (agent, step) pair.
 
     Args:
         scenario: the scene; its SDC defines the frame.
         agents, steps: int [P] track rows and time steps of the pairs.
     Returns:
-        col, row: float32 [P, 768] integer-valued cell coordinates (possibly outside [0, 256)).
+        col, row: int32 [P, 768] cell coordinates, possibly outside [0, 256).
     """
     tr = scenario.tracks
     frame = sdc_frame(scenario)
@@ -81,12 +79,37 @@ def box_point_cells(
     sin_yaw, cos_yaw = eigen_sincos_f32(yaw)
     length = tr.length[agents, steps].astype(_F)
     width = tr.width[agents, steps].astype(_F)
-    px = (cos_yaw * length)[:, None] * _UNIT_U - (sin_yaw * width)[:, None] * _UNIT_V + x[:, None]
-    py = (sin_yaw * length)[:, None] * _UNIT_U + (cos_yaw * width)[:, None] * _UNIT_V + y[:, None]
     ppm = _F(OUTPUT_PIXELS_PER_METER)
-    col = np.round(px * ppm) + _F(SDC_COL)
-    row = np.round(-py * ppm) + _F(SDC_ROW)
+    # px = (cos * L * u - sin * W * v) + x, py = (sin * L * u + cos * W * v) + y, evaluated in place, left to right.
+    tmp = np.multiply((sin_yaw * width)[:, None], _UNIT_V)
+    p = np.multiply((cos_yaw * length)[:, None], _UNIT_U)
+    p -= tmp
+    p += x[:, None]
+    p *= ppm
+    np.rint(p, out=p)
+    p += _F(SDC_COL)
+    col = p.astype(np.int32)
+    np.multiply((cos_yaw * width)[:, None], _UNIT_V, out=tmp)
+    np.multiply((sin_yaw * length)[:, None], _UNIT_U, out=p)
+    p += tmp
+    p += y[:, None]
+    p *= -ppm  # == (-py) * ppm exactly
+    np.rint(p, out=p)
+    p += _F(SDC_ROW)
+    row = p.astype(np.int32)
     return col, row
+
+
+def may_touch_grid(scenario: Scenario, agents: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """Conservative bool [P]: False only where every sampled point of the pair's box falls outside the output grid."""
+    tr = scenario.tracks
+    x, y = world_to_sdc(sdc_frame(scenario), tr.x[agents, steps], tr.y[agents, steps])
+    ppm = OUTPUT_PIXELS_PER_METER
+    # Box points lie within half the diagonal of the centre; 2 px more cover rounding and float32 error.
+    reach = 0.5 * np.hypot(tr.length[agents, steps], tr.width[agents, steps]) * ppm + 2.0
+    cx, cy = x * ppm + SDC_COL, -y * ppm + SDC_ROW
+    lo, hi = -0.5, OUTPUT_SIZE - 0.5
+    return (cx + reach >= lo) & (cx - reach <= hi) & (cy + reach >= lo) & (cy - reach <= hi)
 
 
 def _check_timeline(scenario: Scenario) -> None:
@@ -120,45 +143,56 @@ def compute_ground_truth(scenario: Scenario, classes: tuple[str, ...] = ("vehicl
     for ci, c in enumerate(classes):
         class_of_agent[tr.object_types == int(GT_OBJECT_TYPES[c])] = ci
 
-    # Every valid (agent, rendered step) pair of the wanted classes; j indexes RENDER_STEPS.
+    # The valid (agent, rendered step) pairs of the wanted classes whose box may reach the grid, plus the pair one
+    # waypoint earlier of each (its points are where their flow comes from); j indexes RENDER_STEPS.
     valid = tr.valid[:, RENDER_STEPS] & (class_of_agent >= 0)[:, None]
     agent, j = np.nonzero(valid)
+    near = np.zeros(valid.shape, np.bool_)
+    near[agent, j] = may_touch_grid(scenario, agent, RENDER_STEPS[j])
+    need = near.copy()
+    need[:, :-1] |= near[:, 1:]
+    agent, j = np.nonzero(need & valid)
+    # Ordered by class, then step: consecutive points then scatter into the same plane (cache-friendly).
+    order = np.lexsort((agent, j, class_of_agent[agent]))
+    agent, j = agent[order], j[order]
     pair_of = np.full(valid.shape, -1, np.int64)
     pair_of[agent, j] = np.arange(agent.size)
     col, row = box_point_cells(scenario, agent, RENDER_STEPS[j])
-    inside = (col >= 0) & (col < OUTPUT_SIZE) & (row >= 0) & (row < OUTPUT_SIZE)
-    cell = np.where(inside, row * OUTPUT_SIZE + col, 0).astype(np.int64)
+    # Cell index in a plane of 256 * 256 cells plus one trash slot that takes the points outside the grid.
+    stride = _CELLS + 1
+    cell = np.where(((col | row) >> 8) == 0, (row << 8) | col, _CELLS)
 
     cls = class_of_agent[agent]
     observed = tr.valid[agent, :NUM_HISTORY_STEPS].any(axis=1)
-    # Occupancy planes, [class, {observed, occluded, flow origin}, waypoint]; a pair at step j is waypoint j-1's
-    # observed or occluded occupancy and waypoint j's flow-origin occupancy.
-    occ = np.zeros(nc * 3 * nk * _CELLS, np.bool_)
+    # Occupancy planes [class, {observed, occluded, flow origin}, waypoint]: a pair at rendered step j is waypoint
+    # j-1's observed or occluded occupancy and waypoint j's flow-origin occupancy.
+    occ = np.zeros((nc * 3 * nk, stride), np.bool_)
+    flat_occ = occ.reshape(-1)
     end = j >= 1
-    plane = (cls * 3 + np.where(observed, 0, 1)) * nk + (j - 1)
-    occ[(plane[end, None] * _CELLS + cell[end])[inside[end]]] = True
+    plane = (cls[end] * 3 + np.where(observed[end], 0, 1)) * nk + (j[end] - 1)
+    flat_occ[plane[:, None] * stride + cell[end]] = True
     start = j < nk
-    plane = (cls * 3 + 2) * nk + j
-    occ[(plane[start, None] * _CELLS + cell[start])[inside[start]]] = True
-    occ = occ.reshape(nc, 3, nk, OUTPUT_SIZE, OUTPUT_SIZE).astype(_F)
+    plane = (cls[start] * 3 + 2) * nk + j[start]
+    flat_occ[plane[:, None] * stride + cell[start]] = True
+    occ = occ[:, :_CELLS].astype(_F).reshape(nc, 3, nk, OUTPUT_SIZE, OUTPUT_SIZE)
 
     # Backward flow of every point valid at both ends of a waypoint and inside the grid at its end.
     cur = pair_of[agent[end], j[end]]
     prev = pair_of[agent[end], j[end] - 1]
-    both = prev >= 0
-    cur, prev = cur[both], prev[both]
-    keep = inside[cur]
-    flat = ((cls[cur] * nk + j[cur] - 1)[:, None] * _CELLS + cell[cur])[keep]
-    dx = (col[prev] - col[cur])[keep]
-    dy = (row[prev] - row[cur])[keep]
-    size = nc * nk * _CELLS
-    count = np.bincount(flat, minlength=size).astype(_F)
-    flow = np.zeros((size, 2), _F)
-    hit = count > 0
-    # Sums of integers are exact; dividing in float32 rounds as the reference's divide_no_nan does.
-    flow[hit, 0] = np.bincount(flat, weights=dx, minlength=size)[hit].astype(_F) / count[hit]
-    flow[hit, 1] = np.bincount(flat, weights=dy, minlength=size)[hit].astype(_F) / count[hit]
-    flow = flow.reshape(nc, nk, OUTPUT_SIZE, OUTPUT_SIZE, 2)
+    cur, prev = cur[prev >= 0], prev[prev >= 0]
+    flat = ((cls[cur] * nk + j[cur] - 1)[:, None] * stride + cell[cur]).ravel()
+    count = np.bincount(flat, minlength=nc * nk * stride)
+    hit = np.flatnonzero(count > 0)
+    n = count[hit]
+    hit_cell = hit % stride
+    flow = np.zeros((count.size, 2), _F)
+    for axis, (pos, at) in enumerate(((col, hit_cell & 0xFF), (row, hit_cell >> 8))):
+        # Every point counted in a cell is at that cell at the later step, so sum(dx) = sum(earlier col) - n * col.
+        total = np.bincount(flat, weights=pos[prev].ravel(), minlength=count.size)[hit] - n * at
+        # Integer sums are exact; the float64 quotient rounds to the float32 one (53 >= 2 * 24 + 2 bits), which is
+        # what the reference's float32 divide_no_nan gives.
+        flow[hit, axis] = total / n
+    flow = flow.reshape(nc, nk, stride, 2)[:, :, :_CELLS].reshape(nc, nk, OUTPUT_SIZE, OUTPUT_SIZE, 2)
 
     out: dict[str, np.ndarray] = {}
     for ci, c in enumerate(classes):

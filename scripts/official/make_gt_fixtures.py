@@ -120,16 +120,17 @@ def to_arrays(grids: occupancy_flow_grids.WaypointGrids) -> dict[str, np.ndarray
     return out
 
 
-def time_official(inputs, config, repeats: int) -> list[float]:
-    """Wall time (s) of the official GT for one scene, eager mode, after one warm-up run."""
+def time_official(inputs, config, repeats: int) -> tuple[list[float], list[float]]:
+    """Wall and process CPU times (s) of the official GT for one scene, eager mode, after one warm-up run."""
     official_ground_truth(inputs, config)
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         grids = official_ground_truth(inputs, config)
         _ = [w.numpy() for w in grids.vehicles.flow]
-        times.append(time.perf_counter() - t0)
-    return times
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return wall, cpu
 
 
 def main() -> None:
@@ -153,14 +154,20 @@ def main() -> None:
             scenario_id, inputs = make_inputs(record)
             arrays = to_arrays(official_ground_truth(inputs, config))
             np.savez_compressed(args.out / f"{scenario_id}.npz", **arrays)
-            times = time_official(inputs, config, args.repeats)
+            wall, cpu = time_official(inputs, config, args.repeats)
             report["scenes"][scenario_id] = {
                 "file": fname,
-                "official_gt_seconds_median": statistics.median(times),
-                "official_gt_seconds_all": times,
-                "cells": {k: int(np.count_nonzero(v)) for k, v in arrays.items()},
+                "official_gt_wall_seconds_median": statistics.median(wall),
+                "official_gt_cpu_seconds_median": statistics.median(cpu),
+                "official_gt_wall_seconds_all": wall,
+                "nonzero": {k: int(np.count_nonzero(v)) for k, v in arrays.items()},
             }
-            print(scenario_id, fname, f"official GT {statistics.median(times) * 1e3:.1f} ms/scene (median)")
+            print(
+                scenario_id,
+                fname,
+                f"official GT: {statistics.median(wall) * 1e3:.0f} ms wall, {statistics.median(cpu) * 1e3:.0f} ms CPU"
+                f" per scene (median of {args.repeats})",
+            )
     print(json.dumps(report, indent=1))
 
 

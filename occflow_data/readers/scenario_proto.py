@@ -15,7 +15,7 @@ from ..errors import RecordFormatError
 from ..scenario.scenario import MapElements, Scenario, SourceRef, TrafficLights, Tracks
 from ..scenario.types import MapKind, RoadgraphType
 from .protos import map_pb2, scenario_pb2
-from .wire import POINT_BYTES, decode_fixed_fields, decode_points, skip_fields_below, split_submessages
+from .wire import POINT_BYTES, decode_fixed_fields, decode_points, field_bodies, skip_fields_below, split_submessages
 
 _STATE_FIELDS = (
     "center_x", "center_y", "center_z", "length", "width", "height", "heading", "velocity_x", "velocity_y", "valid"
@@ -25,6 +25,9 @@ _STATE_WIRE = [(name, i + 2, "<f8" if i < 3 else "<f4") for i, name in enumerate
     ("valid", 11, "bool")
 ]
 _TRACK_STATES_FIELD = 3
+_SCENARIO_TRACKS_FIELD = 2
+_SCENARIO_MAP_FIELD = 8
+_FEATURE_BODY_FIELDS = frozenset(range(3, 11))  # the MapFeature oneof
 
 # MapFeature oneof name -> (MapKind, attribute holding the points).
 _FEATURE_KINDS = {
@@ -35,6 +38,14 @@ _FEATURE_KINDS = {
     "crosswalk": (MapKind.CROSSWALK, "polygon"),
     "speed_bump": (MapKind.SPEED_BUMP, "polygon"),
     "driveway": (MapKind.DRIVEWAY, "polygon"),
+}
+_POINTS_FIELD = {  # field number of the points in each message type
+    ("polyline", "LaneCenter"): map_pb2.LaneCenter.POLYLINE_FIELD_NUMBER,
+    ("polyline", "RoadLine"): map_pb2.RoadLine.POLYLINE_FIELD_NUMBER,
+    ("polyline", "RoadEdge"): map_pb2.RoadEdge.POLYLINE_FIELD_NUMBER,
+    ("polygon", "Crosswalk"): map_pb2.Crosswalk.POLYGON_FIELD_NUMBER,
+    ("polygon", "SpeedBump"): map_pb2.SpeedBump.POLYGON_FIELD_NUMBER,
+    ("polygon", "Driveway"): map_pb2.Driveway.POLYGON_FIELD_NUMBER,
 }
 _KIND_ONEOF = {kind: name for name, (kind, _) in _FEATURE_KINDS.items()}
 _FIXED_TYPES = {
@@ -67,11 +78,14 @@ def proto_type_of_roadgraph_type(kind: MapKind, rg_type: int) -> int:
     return 0
 
 
-def _state_values_bulk(tracks) -> dict[str, np.ndarray] | None:
-    """All tracks' states decoded from their serialized bytes (see wire.py); None if they hold anything else."""
+def _state_values_bulk(tracks, serialized: list | None = None) -> dict[str, np.ndarray] | None:
+    """All tracks' states decoded from their serialized bytes (see wire.py); None if they hold anything else.
+
+    `serialized` are the tracks' bytes as found in the record (else they are serialized again).
+    """
     blocks = []
-    for tr in tracks:
-        raw = tr.SerializeToString()
+    for i, tr in enumerate(tracks):
+        raw = serialized[i] if serialized is not None else tr.SerializeToString()
         pos = skip_fields_below(raw, _TRACK_STATES_FIELD)
         if pos is None:
             return None
@@ -93,8 +107,11 @@ def _state_values_objects(tracks) -> dict[str, np.ndarray]:
     return {name: values[:, i] for i, name in enumerate(_STATE_FIELDS)}
 
 
-def tracks_from_proto(tracks, num_steps: int) -> Tracks:
-    """Canonical Tracks from the repeated `Scenario.tracks` field; every track must have `num_steps` states."""
+def tracks_from_proto(tracks, num_steps: int, serialized: list | None = None) -> Tracks:
+    """Canonical Tracks from the repeated `Scenario.tracks` field; every track must have `num_steps` states.
+
+    `serialized`: optional bytes of each track as stored in the record, to skip serializing them again.
+    """
     counts = [len(tr.states) for tr in tracks]
     bad = [i for i, c in enumerate(counts) if c != num_steps]
     if bad:
@@ -103,7 +120,7 @@ def tracks_from_proto(tracks, num_steps: int) -> Tracks:
             f"(one per timestamp); {len(bad)} track(s) disagree"
         )
     a = len(counts)
-    cols = _state_values_bulk(tracks) if a else None
+    cols = _state_values_bulk(tracks, serialized) if a else None
     if cols is None or cols["valid"].shape[0] != a * num_steps:
         cols = _state_values_objects(tracks)
     valid = cols["valid"].reshape(a, num_steps) != 0
@@ -124,26 +141,51 @@ def tracks_from_proto(tracks, num_steps: int) -> Tracks:
     )
 
 
-def _points_bulk(bodies: list, attrs: list[str | None], counts: list[int]) -> np.ndarray | None:
-    """All polyline/polygon points decoded from the features' serialized bytes (see wire.py), or None."""
-    blocks, numbers = [], []
-    for body, attr, n in zip(bodies, attrs, counts):
+def _points_bulk(
+    bodies: list, attrs: list[str | None], counts: list[int], serialized: list | None = None
+) -> np.ndarray | None:
+    """All polyline/polygon points decoded from the features' serialized bytes (see wire.py), or None.
+
+    `serialized` are the oneof bodies' bytes as found in the record (else they are serialized again).
+    """
+    blocks, numbers, sizes = [], [], []
+    for i, (body, attr, n) in enumerate(zip(bodies, attrs, counts)):
         if attr is None or n == 0:
             continue
-        number = body.DESCRIPTOR.fields_by_name[attr].number
-        raw = body.SerializeToString()
+        number = _POINTS_FIELD[attr, type(body).__name__]
+        raw = serialized[i] if serialized is not None else body.SerializeToString()
+        if raw is None:
+            return None
         pos = skip_fields_below(raw, number)
         if pos is None:
             return None
         blocks.append(raw[pos : pos + n * POINT_BYTES])
-        numbers.append(np.full(n, number, np.int64))
+        numbers.append(number)
+        sizes.append(n)
     if not blocks:
         return np.zeros((0, 3), np.float64)
-    return decode_points(b"".join(blocks), np.concatenate(numbers))
+    return decode_points(b"".join(blocks), np.repeat(np.array(numbers, np.int64), sizes))
 
 
-def map_from_proto(features) -> MapElements:
-    """Canonical MapElements from the repeated `Scenario.map_features` field (a stop sign is its position)."""
+def _oneof_bytes(serialized: list) -> list | None:
+    """The bytes of each serialized MapFeature's oneof body (None where it has none); None if ambiguous."""
+    out = []
+    for raw in serialized:
+        fields = field_bodies(raw, _FEATURE_BODY_FIELDS)
+        if fields is None:
+            return None
+        found = [b for bodies in fields.values() for b in bodies]
+        if len(found) > 1:  # several oneof members on the wire: leave the "last one wins" rule to protobuf
+            return None
+        out.append(found[0] if found else None)
+    return out
+
+
+def map_from_proto(features, serialized: list | None = None) -> MapElements:
+    """Canonical MapElements from the repeated `Scenario.map_features` field (a stop sign is its position).
+
+    `serialized`: optional bytes of each feature as stored in the record, to skip serializing them again.
+    """
     ids, kinds, types, counts, bodies, attrs = [], [], [], [], [], []
     for f in features:
         which = f.WhichOneof("feature_data")
@@ -162,7 +204,8 @@ def map_from_proto(features) -> MapElements:
     offsets = np.zeros(len(ids) + 1, dtype=np.int64)
     np.cumsum(counts, out=offsets[1:])
     stop_signs = [e for e, (k, n) in enumerate(zip(kinds, counts)) if k == MapKind.STOP_SIGN and n]
-    polys = _points_bulk(bodies, attrs, counts)
+    oneof_bytes = _oneof_bytes(serialized) if serialized is not None and len(serialized) == len(bodies) else None
+    polys = _points_bulk(bodies, attrs, counts, oneof_bytes)
     if polys is None:  # any other encoding: read every point through the message objects
         polys = np.array(
             [c for body, attr in zip(bodies, attrs) if attr for p in getattr(body, attr) for c in (p.x, p.y, p.z)],
@@ -210,12 +253,15 @@ def traffic_lights_from_proto(dynamic_map_states, num_steps: int) -> TrafficLigh
     return TrafficLights(lane_ids=lane_ids, states=states, stop_points=stop_points, valid=valid)
 
 
-def scenario_from_proto(msg: scenario_pb2.Scenario, source: SourceRef | None = None) -> Scenario:
+def scenario_from_proto(
+    msg: scenario_pb2.Scenario, source: SourceRef | None = None, raw: bytes | None = None
+) -> Scenario:
     """Canonical Scenario from a parsed `waymo.open_dataset.Scenario`.
 
     Args:
         msg: the parsed proto.
         source: where it was read from, kept on the result.
+        raw: the bytes `msg` was parsed from, if at hand (saves serializing parts again for bulk decoding).
 
     Returns:
         The scenario; `sdc_index` is -1 when the proto has no sdc_track_index.
@@ -226,7 +272,10 @@ def scenario_from_proto(msg: scenario_pb2.Scenario, source: SourceRef | None = N
     num_steps = len(msg.timestamps_seconds)
     if num_steps == 0 and len(msg.tracks):
         num_steps = len(msg.tracks[0].states)
-    tracks = tracks_from_proto(msg.tracks, num_steps)
+    parts = field_bodies(raw, frozenset({_SCENARIO_TRACKS_FIELD, _SCENARIO_MAP_FIELD})) if raw is not None else None
+    raw_tracks = parts[_SCENARIO_TRACKS_FIELD] if parts and len(parts[2]) == len(msg.tracks) else None
+    raw_map = parts[_SCENARIO_MAP_FIELD] if parts and len(parts[8]) == len(msg.map_features) else None
+    tracks = tracks_from_proto(msg.tracks, num_steps, raw_tracks)
     timestamps = np.array(msg.timestamps_seconds, dtype=np.float64)
     if timestamps.shape[0] != num_steps:
         timestamps = np.full(num_steps, np.nan)
@@ -239,7 +288,7 @@ def scenario_from_proto(msg: scenario_pb2.Scenario, source: SourceRef | None = N
         tracks_to_predict=np.array([r.track_index for r in msg.tracks_to_predict], dtype=np.int64),
         difficulty=np.array([r.difficulty for r in msg.tracks_to_predict], dtype=np.int8),
         objects_of_interest=np.array(msg.objects_of_interest, dtype=np.int64),
-        map=map_from_proto(msg.map_features),
+        map=map_from_proto(msg.map_features, raw_map),
         traffic_lights=traffic_lights_from_proto(msg.dynamic_map_states, num_steps),
         source=source,
     )

@@ -51,23 +51,75 @@ def skip_fields_below(buf: bytes, field_number: int) -> int | None:
     return pos if pos == end else None
 
 
+def field_bodies(buf: bytes | memoryview, numbers: frozenset[int]) -> dict[int, list[memoryview]] | None:
+    """Bodies of the length-delimited fields numbered in `numbers` of one message, in order; None if malformed."""
+    view = memoryview(buf)
+    out: dict[int, list[memoryview]] = {n: [] for n in numbers}
+    pos, end = 0, len(view)
+    try:
+        while pos < end:
+            key, pos = _varint(view, pos)
+            wire = key & 7
+            if wire == WIRE_LEN:
+                n, pos = _varint(view, pos)
+                if key >> 3 in out:
+                    out[key >> 3].append(view[pos : pos + n])
+                pos += n
+            elif wire == WIRE_VARINT:
+                _, pos = _varint(view, pos)
+            elif wire == WIRE_FIXED64:
+                pos += 8
+            elif wire == WIRE_FIXED32:
+                pos += 4
+            else:
+                return None
+    except IndexError:
+        return None
+    return out if pos == end else None
+
+
 def split_submessages(buf: bytes, field_number: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """Body [start, end) of every length-delimited field in `buf`, which must hold only field `field_number`."""
+    """Body [start, end) of every length-delimited field in `buf`, which must hold only field `field_number`.
+
+    Submessages shorter than 128 bytes (one-byte length) are split without a Python loop: every byte equal to
+    the tag is a candidate frame start pointing at the next one, and the chain from byte 0 is followed by
+    pointer doubling (log2(count) numpy gathers). Longer submessages take the plain loop.
+    """
     tag = (field_number << 3) | WIRE_LEN
+    u8 = np.frombuffer(buf, dtype=np.uint8)
+    n = len(u8)
+    if n < 2 or u8[0] != tag:
+        return None
+    cand = np.flatnonzero(u8[:-1] == tag)
+    lens = u8[cand + 1].astype(np.int64)
+    nxt = cand + 2 + lens
+    m = len(cand)
+    end_node, dead_node = m, m + 1
+    idx = np.minimum(np.searchsorted(cand, nxt), m - 1)
+    jump = np.where((cand[idx] == nxt) & (lens < 0x80), idx, np.where(nxt == n, end_node, dead_node))
+    jump[lens >= 0x80] = dead_node
+    jump = np.r_[jump, end_node, dead_node]
+    chain = np.zeros(1, dtype=np.int64)
+    while chain[-1] < m:
+        chain = np.r_[chain, jump[chain]]  # chain[k + len] = next^len(chain[k])
+        jump = jump[jump]
+    stop = int(np.argmax(chain >= m))
+    if chain[stop] != end_node:
+        return _split_loop(buf, tag)  # a long submessage or a malformed buffer
+    starts = cand[chain[:stop]] + 2
+    return starts, starts + lens[chain[:stop]]
+
+
+def _split_loop(buf: bytes, tag: int) -> tuple[np.ndarray, np.ndarray] | None:
     starts, lengths = [], []
-    add_start, add_length = starts.append, lengths.append
     pos, n = 0, len(buf)
     try:
         while pos < n:
             if buf[pos] != tag:
                 return None
-            length = buf[pos + 1]
-            if length < 0x80:
-                pos += 2
-            else:
-                length, pos = _varint(buf, pos + 1)
-            add_start(pos)
-            add_length(length)
+            length, pos = _varint(buf, pos + 1)
+            starts.append(pos)
+            lengths.append(length)
             pos += length
     except IndexError:
         return None

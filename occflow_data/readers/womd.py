@@ -77,7 +77,7 @@ def scenario_from_record(record: Record, path: str, fmt: Format) -> Scenario:
     source = SourceRef(path=path, record=record.index, offset=record.offset, format=fmt)
     try:
         if fmt == "scenario":
-            return scenario_from_proto(scenario_pb2.Scenario.FromString(record.data), source)
+            return scenario_from_proto(scenario_pb2.Scenario.FromString(record.data), source, raw=record.data)
         if fmt == "tf_example":
             return scenario_from_example(example_pb2.Example.FromString(record.data), source)
     except DecodeError as e:

@@ -108,3 +108,18 @@ def test_synthetic_bulk_equals_objects(seed: int):
     assert bulk is not None
     for name, values in scenario_proto._state_values_objects(msg.tracks).items():
         np.testing.assert_array_equal(bulk[name].astype(np.float64), values, err_msg=name)
+
+
+def test_split_by_doubling_matches_the_loop():
+    from occflow_data.readers.wire import _split_loop
+
+    rng = np.random.default_rng(0)
+    bodies = [rng.integers(0, 256, size=int(n), dtype=np.uint8).tobytes() for n in rng.integers(0, 120, 300)]
+    buf = b"".join(bytes([0x1A, len(b)]) + b for b in bodies)  # random payloads are full of 0x1a bytes
+    got, want = split_submessages(buf, 3), _split_loop(buf, 0x1A)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+    assert [buf[s:e] for s, e in zip(*got)] == bodies
+    long = b"\x1a\x90\x01" + bytes(144) + b"\x1a\x02ab"  # a two-byte length takes the loop
+    assert [x.tolist() for x in split_submessages(long, 3)] == [[3, 149], [147, 151]]
+    assert split_submessages(buf + b"\x1a\x05ab", 3) is None  # the last frame runs past the end

@@ -336,7 +336,7 @@ def clean_task_outputs(out_dir: Path, name: str, keep_complete_shards: bool = Fa
         for entry in os.listdir(d):
             if not _owned_by(name, entry):
                 continue
-            is_temp = entry.startswith(".") or _TMP_MARK in entry or ".tmp" in entry
+            is_temp = entry.startswith(".")  # temp names (ours and storage's) are hidden files
             if keep_complete_shards and sub == SHARDS_DIR and not is_temp:
                 continue
             _remove(d / entry)
@@ -385,6 +385,10 @@ def run_task(task: RasterizeTask) -> TaskResult:
                 rejects.append(_reject_row(err, task.name, task.input_path, scenario.scenario_id))
                 report()
                 continue
+            except Exception as e:  # a bug, not bad input: fail the job, saying where
+                raise RuntimeError(
+                    f"{task.input_path}, record {src.record}: rasterizing scenario {scenario.scenario_id!r} failed: {e!r}"
+                ) from e
             extra = {
                 "source_file": task.input_path,
                 "source_record": int(src.record),
@@ -396,7 +400,6 @@ def run_task(task: RasterizeTask) -> TaskResult:
 
     rows: list[dict] = []
     shards: list[str] = []
-    failure = None
     stream = samples()
     try:
         for k in itertools.count():
@@ -407,7 +410,10 @@ def run_task(task: RasterizeTask) -> TaskResult:
             name = shard_name(task.name, k, task.format)
             rows.extend(write_shard(task.format, shards_dir / name, chunk, task.dataset_meta))
             shards.append(name)
-    except errors.OccflowError as err:  # strict mode: stop here, keep the complete shards
+    except errors.OccflowError as err:
+        if not task.strict:  # bad input was rejected above, so this is a fault of the output side: fail the job
+            raise
+        # strict mode: stop at the first bad record, keeping the complete shards
         failure = _reject_row(err, task.name, task.input_path)
         clean_task_outputs(out_dir, task.name, keep_complete_shards=True)
         return TaskResult(task.name, task.input_path, num_samples + len(rejects) + 1, num_samples,

@@ -34,6 +34,7 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
 
     INPUT: files or quoted globs. One task per input file; a rerun skips finished files and redoes unfinished
     ones, so the command is idempotent and resumable after a crash. Bad records go to DIR/rejects.jsonl.
+    With --address, every Ray node must see the INPUT files and --out at the same paths (a shared filesystem).
 
     \b
     Examples:
@@ -66,7 +67,7 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
     except JobConfigError as e:
         raise click.ClickException(str(e)) from None
     except OccflowError as e:
-        raise click.ClickException(f"strict mode: {e}") from None
+        raise click.ClickException(f"{'--strict: ' if base.strict else ''}{e}") from None
     if not quiet:
         click.echo(
             f"{result.out_dir}: {result.num_samples} samples in {result.num_shards} shards, "

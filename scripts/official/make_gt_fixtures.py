@@ -165,8 +165,9 @@ def main() -> None:
             print(
                 scenario_id,
                 fname,
-                f"official GT: {statistics.median(wall) * 1e3:.0f} ms wall, {statistics.median(cpu) * 1e3:.0f} ms CPU"
-                f" per scene (median of {args.repeats})",
+                # benchmarks/rasterize.py parses "<id> <file> official GT <ms> ms/scene".
+                f"official GT {statistics.median(wall) * 1e3:.1f} ms/scene (median wall of {args.repeats}),"
+                f" {statistics.median(cpu) * 1e3:.0f} ms CPU",
             )
     print(json.dumps(report, indent=1))
 

@@ -122,6 +122,30 @@ def test_observed_and_occluded_agents() -> None:
         assert not flow[k, ..., 1].any()
 
 
+def test_observed_means_valid_at_any_history_step_including_the_current_one() -> None:
+    now = B.Box(row=60, col=60, valid=B.valid_steps(range(10, 91)))  # first seen at the current step
+    first = B.Box(row=90, col=90, valid=B.valid_steps([0, *range(20, 91)]))  # only at step 0 in the history
+    late = B.Box(row=120, col=120, valid=B.valid_steps(range(11, 91)))  # one step too late
+    gt = compute_ground_truth(B.gt_scene([now, first, late]))
+    np.testing.assert_array_equal(gt["gt_vehicles_observed_occupancy"], _waypoints(lambda k: B.rect(60, 60) + B.rect(90, 90)))
+    np.testing.assert_array_equal(gt["gt_vehicles_occluded_occupancy"], _waypoints(lambda k: B.rect(120, 120)))
+
+
+def test_rounds_half_to_even_in_float32() -> None:
+    # Zero-size boxes put all 768 points on the centre. float32(x * float32(3.2)) is exactly k + 0.5 for these x.
+    ties = {0.15625: 0.5, -0.15625: -0.5, 0.46875: 1.5, -0.46875: -1.5}
+    for x_m, pixels in ties.items():
+        assert np.float32(x_m) * np.float32(3.2) == np.float32(pixels)
+    boxes = [
+        B.Box(row=B.SDC_ROW - 3.2 * y, col=B.SDC_COL + 3.2 * x, length_px=0.0, width_px=0.0)
+        for x, y in [(0.15625, 10.0), (-0.15625, 20.0), (0.46875, 30.0), (-0.46875, 40.0), (10.0, 0.15625), (20.0, 0.46875)]
+    ]
+    occ = compute_ground_truth(B.gt_scene(boxes))["gt_vehicles_observed_occupancy"][0]
+    # col = round(x * 3.2) + 128 and row = round(-y * 3.2) + 192, ties to even.
+    want = [(160, 128), (128, 128), (96, 130), (64, 126), (192, 160), (190, 192)]
+    assert sorted(map(tuple, np.argwhere(occ).tolist())) == sorted(want)
+
+
 def test_flow_of_a_translating_box() -> None:
     # 5 px right and 2 px up per second: backward flow (earlier - later) is (-5, +2) on the box at the later step.
     car = B.Box(row=B.moving(150, -2), col=B.moving(50, 5))

@@ -66,6 +66,7 @@ class MultiScaleLatent(nn.Module):
         lc, gc = latent_channels, global_channels
         self.present = nn.ModuleList(_head(channels, channels, 2 * lc) for _ in range(num_levels))
         self.future = nn.ModuleList(_head(channels + target_channels, channels, 2 * lc) for _ in range(num_levels))
+        self.present_global_conv = conv_bn_act(channels, channels, 3)
         self.present_global = nn.Sequential(nn.Linear(channels, channels), nn.SiLU(), nn.Linear(channels, 2 * gc))
         self.future_global_conv = conv_bn_act(channels + target_channels, channels, 3)
         self.future_global = nn.Sequential(nn.Linear(channels, channels), nn.SiLU(), nn.Linear(channels, 2 * gc))
@@ -87,7 +88,7 @@ class MultiScaleLatent(nn.Module):
             kls.append(gaussian_kl(mu_f, ls_f, mu_p, ls_p).sum(1).mean())
             zs.append(mu_f + torch.exp(ls_f) * torch.randn_like(mu_f) if sample else mu_p)
         top = xs[-1]
-        mu_p, ls_p = _split(self.present_global(top.mean((2, 3))))  # [B, gc]
+        mu_p, ls_p = _split(self.present_global(self.present_global_conv(top).mean((2, 3))))  # [B, gc]
         if ys is None:
             z_g = mu_p
         else:

@@ -1,0 +1,81 @@
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from occflow_data.schema.grids import CHALLENGE, PAPER
+from hope_model.aggregator import MultiScaleLatent, future_targets, gaussian_kl
+
+
+def test_gaussian_kl_values():
+    mu, ls = torch.randn(5), torch.randn(5)
+    assert torch.equal(gaussian_kl(mu, ls, mu, ls), torch.zeros(5))
+    # KL(N(1, 1) || N(0, 4)) = log 2 + (1 + 1) / 8 - 1/2
+    got = gaussian_kl(torch.tensor(1.0), torch.tensor(0.0), torch.tensor(0.0), torch.tensor(math.log(2)))
+    assert float(got) == pytest.approx(math.log(2) + 0.25 - 0.5, rel=1e-6)
+
+
+def _targets(batch_size: int, grid):
+    obs = torch.zeros(batch_size, 8, 256, 256)
+    obs[:, 3, 10, 20] = 1
+    flow = torch.zeros(batch_size, 8, 256, 256, 2)
+    flow[:, 2, 5, 6] = torch.tensor([4.0, -2.0])
+    batch = {
+        "gt_vehicles_observed_occupancy": obs,
+        "gt_vehicles_occluded_occupancy": torch.zeros_like(obs),
+        "gt_vehicles_flow": flow,
+    }
+    return future_targets(batch, grid, 0.5)
+
+
+def test_future_targets_layout_and_padding():
+    y = _targets(1, PAPER)
+    assert y.shape == (1, 32, 384, 384)  # 256 output cells + 64 a side
+    assert y[0, 3, 64 + 10, 64 + 20] == 1 and y.sum() == 1 + 0.5 * (4 - 2)
+    assert y[0, 16 + 2 * 2, 64 + 5, 64 + 6] == 2.0 and y[0, 16 + 2 * 2 + 1, 64 + 5, 64 + 6] == -1.0
+    assert _targets(1, CHALLENGE).shape == (1, 32, 256, 256)
+    assert future_targets({}, CHALLENGE, 1.0) is None
+
+
+def _levels(batch_size: int):
+    return [torch.randn(batch_size, 8, 128 // 2**i, 128 // 2**i) for i in range(6)]
+
+
+@torch.no_grad()
+def test_kl_is_zero_when_future_equals_present():
+    torch.manual_seed(0)
+    lat = MultiScaleLatent(8, 6, 3, 4, 32).eval()
+    pairs = [(p[0], f[0]) for p, f in zip(lat.present, lat.future)] + [(lat.present_global_conv, lat.future_global_conv)]
+    with torch.no_grad():
+        for pres, fut in pairs:  # conv_bn_act on the features; the future one also sees the targets
+            fut[0].weight.normal_()
+            fut[0].weight[:, :8] = pres[0].weight
+            fut[1].load_state_dict(pres[1].state_dict())
+        for p, f in zip(lat.present, lat.future):
+            f[1].load_state_dict(p[1].state_dict())
+        lat.future_global.load_state_dict(lat.present_global.state_dict())
+    zero = torch.zeros(2, 32, 256, 256)  # no future information: future == present at every pixel and scale
+    _, kl = lat(_levels(2), zero)
+    assert abs(float(kl)) < 1e-6
+    _, kl = lat(_levels(2), _targets(2, CHALLENGE))  # with information the future one moves away
+    assert float(kl) > 1e-6
+
+
+def test_sampling_in_training_mean_in_eval_and_missing_targets():
+    torch.manual_seed(0)
+    lat = MultiScaleLatent(8, 6, 3, 4, 32)
+    xs, y = _levels(1), _targets(1, CHALLENGE)
+    lat.train()
+    a, kl = lat(xs, y)
+    b, _ = lat(xs, y)
+    assert kl.ndim == 0 and float(kl) > 0
+    assert not torch.allclose(a[0], b[0])  # sampled from the future distribution
+    with pytest.raises(ValueError, match="needs the gt_vehicles_"):
+        lat(xs, None)
+    lat.eval()
+    c, kl0 = lat(xs, None)
+    d, kl1 = lat(xs, y)
+    assert float(kl0) == 0 and float(kl1) > 0
+    assert all(torch.equal(u, v) for u, v in zip(c, d))  # the present mean, targets or not

@@ -1,0 +1,26 @@
+from __future__ import annotations
+
+import timm
+import torch
+
+from hope_model.encoders import RegNetEncoder
+
+
+def test_features_at_strides_2_to_32():
+    enc = RegNetEncoder("regnetx_002", 98)
+    assert enc.reduction() == [2, 4, 8, 16, 32]
+    feats = enc(torch.zeros(1, 98, 64, 64))
+    assert [f.shape[1] for f in feats] == enc.channels()
+    assert [f.shape[-1] for f in feats] == [32, 16, 8, 4, 2]
+
+
+def test_pretrained_file_loads_a_local_state_dict(tmp_path):
+    torch.manual_seed(0)
+    src = timm.create_model("regnetx_002", pretrained=False, in_chans=98)
+    path = tmp_path / "regnet.pth"
+    torch.save(src.state_dict(), path)
+    fresh = RegNetEncoder("regnetx_002", 98)
+    loaded = RegNetEncoder("regnetx_002", 98, pretrained_file=str(path))
+    w = src.state_dict()["stem.conv.weight"]
+    assert torch.equal(loaded.body.state_dict()["stem.conv.weight"], w)
+    assert not torch.equal(fresh.body.state_dict()["stem.conv.weight"], w)

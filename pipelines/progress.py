@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,9 @@ class JobProgress:
         self._lock = threading.Lock()
         self._start = time.monotonic()
         self._bar = tqdm(total=total_files, initial=done_files, unit="file", disable=not enabled, dynamic_ncols=True)
+        self._log_redirect = logging_redirect_tqdm() if enabled else None  # log lines print above the bar
+        if self._log_redirect is not None:
+            self._log_redirect.__enter__()
         self._queue = progress_queue
         self._stop = threading.Event()
         self._thread = None
@@ -83,6 +87,9 @@ class JobProgress:
             self._thread.join(timeout=2)
         self._refresh()
         self._bar.close()
+        if self._log_redirect is not None:
+            self._log_redirect.__exit__(None, None, None)
+            self._log_redirect = None
 
     def __enter__(self) -> "JobProgress":
         return self

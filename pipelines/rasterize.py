@@ -513,6 +513,9 @@ def _check_output_dir(out_dir: Path, config: RasterizeJobConfig, task_names: set
 
 
 def _write_resolved_config(out_dir: Path, config: RasterizeJobConfig, inputs: list[Path]) -> None:
+    """DIR/resolved_config.json: the config (paths made absolute) and the input files with their task names."""
+    patterns = tuple(os.path.abspath(os.path.expanduser(p)) for p in config.inputs)
+    config = dataclasses.replace(config, inputs=patterns, out=str(out_dir))
     doc = {
         "config": config.to_dict(),
         "inputs": [{"path": str(p), "task": task_name(p)} for p in inputs],

@@ -18,6 +18,7 @@ from occflow_data.raster.ground_truth import (
     may_touch_grid,
     resolve_gt_classes,
 )
+from occflow_data.raster.reference_trig import eigen_sincos_f32, glibc_sincos_f32
 from occflow_data.scenario import ObjectType
 from occflow_data.schema import GT_CLASSES, GT_FIELDS, gt_key
 
@@ -192,6 +193,92 @@ def test_points_leaving_and_entering_the_grid() -> None:
     np.testing.assert_array_equal(obs[1], B.rect(50, 25))
     np.testing.assert_array_equal(flow[1, ..., 0], -20 * B.rect(50, 25))
     assert not flow[1, ..., 1].any()
+
+
+def _with_track_position(scene, row: int, x: np.ndarray, y: np.ndarray):
+    """`scene` with track `row` moved to world (x, y) at every step (float32 values kept exactly)."""
+    tracks = scene.tracks
+    xs, ys = tracks.x.copy(), tracks.y.copy()
+    xs[row], ys[row] = np.float64(x), np.float64(y)
+    return replace(scene, tracks=replace(tracks, x=xs, y=ys))
+
+
+def _cells(px: np.ndarray, py: np.ndarray) -> set[tuple[int, int]]:
+    """In-grid (row, col) of SDC-frame float32 points, rounded as the reference does."""
+    ppm = np.float32(3.2)
+    col = (np.rint(px * ppm) + np.float32(128)).astype(int)
+    row = (np.rint(py * -ppm) + np.float32(192)).astype(int)
+    keep = (col >= 0) & (col < 256) & (row >= 0) & (row < 256)
+    return set(zip(row[keep].tolist(), col[keep].tolist()))
+
+
+def _occupied(gt: dict) -> set[tuple[int, int]]:
+    return set(map(tuple, np.argwhere(gt["gt_vehicles_observed_occupancy"][0]).tolist()))
+
+
+def test_box_yaw_sin_cos_are_tensorflows_not_numpys() -> None:
+    # Find a yaw where numpy's float32 sin differs from TF's (Eigen's), and a box whose cells depend on it.
+    yaws = np.linspace(0.3, 1.2, 4000, dtype=np.float32)
+    s_tf, c_tf = eigen_sincos_f32(yaws)
+    differs = np.flatnonzero((np.sin(yaws) != s_tf) | (np.cos(yaws) != c_tf))
+    if differs.size == 0:
+        pytest.skip("numpy's float32 sin/cos equal Eigen's on this machine")
+    width = np.float32(2.0)  # a zero-length box: 16 distinct points x - (sin W) v, y + (cos W) v
+    v = (np.arange(16) / 15 - 0.5).astype(np.float32)
+    y = np.float32(10.0)
+    for i in differs[:50]:
+        yaw = yaws[i]
+        variants = [(s_tf[i], c_tf[i]), (np.sin(yaw), np.cos(yaw))]
+        x0 = np.float32(0.15625) - s_tf[i]  # puts the v = -0.5 point next to the half-pixel tie at 0.5 px
+        for x in (x0.view(np.int32) + np.arange(-300, 300, dtype=np.int32)).view(np.float32):
+            tf_cells, np_cells = (_cells(-(s * width) * v + x, (c * width) * v + y) for s, c in variants)
+            if tf_cells != np_cells:
+                break
+        else:
+            continue
+        break
+    else:
+        pytest.skip("no box found whose cells tell numpy's sin/cos from TF's")
+    scene = B.gt_scene([B.Box(row=0, col=0, yaw=float(yaw), length_px=0.0, width_px=3.2 * 2.0)])
+    gt = compute_ground_truth(_with_track_position(scene, 1, x, y))
+    assert _occupied(gt) == tf_cells != np_cells
+
+
+def test_sdc_rotation_sin_cos_are_tensorflows_not_numpys() -> None:
+    # Find an SDC heading where numpy's cos/sin of the rotation differ from glibc's (TF's one-element kernel), and a
+    # zero-size box whose cell depends on it.
+    headings = np.linspace(0.5, 1.0, 2000, dtype=np.float32)
+    angles = (np.float32(np.pi / 2) - headings).astype(np.float32)
+    found = None
+    for h, a in zip(headings, angles):
+        sg, cg = glibc_sincos_f32(a)
+        sn, cn = np.sin(a), np.cos(a)
+        if (sg, cg) == (sn, cn):
+            continue
+        # Points (dx, 0) rotate to (c dx, s dx); try dx next to every half-pixel tie of c dx along the row.
+        ties = (np.arange(20, 110) + 0.5) / (3.2 * float(cg))
+        base = ties.astype(np.float32).view(np.int32)
+        dx = (base[:, None] + np.arange(-40, 40, dtype=np.int32)).ravel().view(np.float32)
+        zero = np.float32(0)
+        glibc_pts = (cg * dx - sg * zero, sg * dx + cg * zero)
+        numpy_pts = (cn * dx - sn * zero, sn * dx + cn * zero)
+        ppm = np.float32(3.2)
+        key = lambda p: (np.rint(p[0] * ppm), np.rint(p[1] * -ppm))  # noqa: E731
+        (gc, gr), (nc, nr) = key(glibc_pts), key(numpy_pts)
+        hit = np.flatnonzero(((gc != nc) | (gr != nr)) & (np.abs(gc) < 120) & (np.abs(gr) < 180))
+        if hit.size:
+            found = h, dx[hit[0]]
+            break
+    if found is None:
+        pytest.skip("numpy's float32 sin/cos equal glibc's on every heading tried")
+    h, x = found
+    a = np.float32(np.float32(np.pi / 2) - h)
+    (sg, cg), (sn, cn) = glibc_sincos_f32(a), (np.sin(a), np.cos(a))
+    tf_cells = _cells(np.array([cg * x]), np.array([sg * x]))
+    np_cells = _cells(np.array([cn * x]), np.array([sn * x]))
+    scene = B.gt_scene([B.Box(row=0, col=0, length_px=0.0, width_px=0.0)], sdc_yaw=float(h))
+    gt = compute_ground_truth(_with_track_position(scene, 1, x, np.float32(0)))
+    assert _occupied(gt) == tf_cells != np_cells
 
 
 def test_far_away_boxes_are_culled_only_when_no_point_can_reach_the_grid() -> None:

@@ -158,46 +158,42 @@ def compute_ground_truth(scenario: Scenario, classes: tuple[str, ...] = ("vehicl
     pair_of = np.full(valid.shape, -1, np.int64)
     pair_of[agent, j] = np.arange(agent.size)
     col, row = box_point_cells(scenario, agent, RENDER_STEPS[j])
-    # Cell index in a plane of 256 * 256 cells plus one trash slot that takes the points outside the grid.
-    stride = _CELLS + 1
-    cell = np.where(((col | row) >> 8) == 0, (row << 8) | col, _CELLS)
+    inside = ((col | row) >> 8) == 0
+    cell = (row << 8) | col  # the cell's index in its 256 x 256 plane, where inside
 
+    # Occupancy: one plane per (class, observed or occluded, rendered step); points off the grid go to a trash slot.
+    # Waypoint k's observed and occluded occupancy are step k+1's planes, its flow origin step k's two together.
     cls = class_of_agent[agent]
-    observed = tr.valid[agent, :NUM_HISTORY_STEPS].any(axis=1)
-    # Occupancy planes [class, {observed, occluded, flow origin}, waypoint]: a pair at rendered step j is waypoint
-    # j-1's observed or occluded occupancy and waypoint j's flow-origin occupancy.
-    occ = np.zeros((nc * 3 * nk, stride), np.bool_)
-    flat_occ = occ.reshape(-1)
-    end = j >= 1
-    plane = (cls[end] * 3 + np.where(observed[end], 0, 1)) * nk + (j[end] - 1)
-    flat_occ[plane[:, None] * stride + cell[end]] = True
-    start = j < nk
-    plane = (cls[start] * 3 + 2) * nk + j[start]
-    flat_occ[plane[:, None] * stride + cell[start]] = True
-    occ = occ[:, :_CELLS].astype(_F).reshape(nc, 3, nk, OUTPUT_SIZE, OUTPUT_SIZE)
+    occluded = ~tr.valid[agent, :NUM_HISTORY_STEPS].any(axis=1)
+    plane = (cls * 2 + occluded) * (nk + 1) + j
+    trash = nc * 2 * (nk + 1) * _CELLS
+    seen = np.zeros(trash + 1, np.bool_)
+    seen[np.where(inside, plane[:, None] * _CELLS + cell, trash)] = True
+    seen = seen[:trash].reshape(nc, 2, nk + 1, OUTPUT_SIZE, OUTPUT_SIZE)
 
     # Backward flow of every point valid at both ends of a waypoint and inside the grid at its end.
-    cur = pair_of[agent[end], j[end]]
-    prev = pair_of[agent[end], j[end] - 1]
+    later = j >= 1
+    cur = pair_of[agent[later], j[later]]
+    prev = pair_of[agent[later], j[later] - 1]
     cur, prev = cur[prev >= 0], prev[prev >= 0]
-    flat = ((cls[cur] * nk + j[cur] - 1)[:, None] * stride + cell[cur]).ravel()
-    count = np.bincount(flat, minlength=nc * nk * stride)
+    trash = nc * nk * _CELLS
+    flat = np.where(inside[cur], ((cls[cur] * nk + j[cur] - 1) * _CELLS)[:, None] + cell[cur], trash).ravel()
+    count = np.bincount(flat, minlength=trash + 1)[:trash]
     hit = np.flatnonzero(count > 0)
     n = count[hit]
-    hit_cell = hit % stride
-    flow = np.zeros((count.size, 2), _F)
-    for axis, (pos, at) in enumerate(((col, hit_cell & 0xFF), (row, hit_cell >> 8))):
+    flow = np.zeros((trash, 2), _F)
+    for axis, (pos, at) in enumerate(((col, hit & 0xFF), (row, (hit >> 8) & 0xFF))):
         # Every point counted in a cell is at that cell at the later step, so sum(dx) = sum(earlier col) - n * col.
-        total = np.bincount(flat, weights=pos[prev].ravel(), minlength=count.size)[hit] - n * at
+        total = np.bincount(flat, weights=pos[prev].ravel(), minlength=trash + 1)[hit] - n * at
         # Integer sums are exact; the float64 quotient rounds to the float32 one (53 >= 2 * 24 + 2 bits), which is
         # what the reference's float32 divide_no_nan gives.
         flow[hit, axis] = total / n
-    flow = flow.reshape(nc, nk, stride, 2)[:, :, :_CELLS].reshape(nc, nk, OUTPUT_SIZE, OUTPUT_SIZE, 2)
+    flow = flow.reshape(nc, nk, OUTPUT_SIZE, OUTPUT_SIZE, 2)
 
     out: dict[str, np.ndarray] = {}
     for ci, c in enumerate(classes):
-        out[gt_key(c, "observed_occupancy")] = occ[ci, 0]
-        out[gt_key(c, "occluded_occupancy")] = occ[ci, 1]
-        out[gt_key(c, "flow_origin_occupancy")] = occ[ci, 2]
+        out[gt_key(c, "observed_occupancy")] = seen[ci, 0, 1:].astype(_F)
+        out[gt_key(c, "occluded_occupancy")] = seen[ci, 1, 1:].astype(_F)
+        out[gt_key(c, "flow_origin_occupancy")] = (seen[ci, 0, :-1] | seen[ci, 1, :-1]).astype(_F)
         out[gt_key(c, "flow")] = flow[ci]
     return out

@@ -619,7 +619,16 @@ def rasterize_dataset(config: RasterizeJobConfig) -> JobResult:
         except BlockingIOError:
             raise JobConfigError(f"another rasterize run is writing {out_dir}") from None
         _check_output_dir(out_dir, config, set(names))
+        _clean_merge_temps(out_dir)
         return _run(config, out_dir, inputs, names, t0)
+
+
+def _clean_merge_temps(out_dir: Path) -> None:
+    """Remove temp files a killed run left beside the merged files (their finals are written by rename)."""
+    finals = (MANIFEST, METADATA, REJECTS, RESOLVED_CONFIG)
+    for entry in os.listdir(out_dir):
+        if any(entry.startswith(f".{final}.tmp-") for final in finals):
+            _remove(out_dir / entry)
 
 
 def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path], names: list[str], t0: float) -> JobResult:

@@ -151,13 +151,15 @@ def test_unfinished_task_is_redone_identically(synth_inputs, tmp_path: Path, dat
     # what a kill while task `a` wrote its second shard leaves: no part file, a temp shard, no merged files
     (out / "_parts" / f"{a}.parquet").unlink()
     (out / "manifest.parquet").unlink()
-    leftover = out / "shards" / f".{a}-00001.zarr.tmp-4242"
+    leftover = out / "shards" / f".{a}-00001.zarr.tmp-4242-0a1b2c3d"
     leftover.mkdir()
     (leftover / "zarr.json").write_text("{}")
+    merge_temp = out / ".manifest.parquet.tmp-4242-0a1b2c3d"
+    merge_temp.write_bytes(b"PAR1")
     untouched = {k: v for k, v in dataset_mtimes(out).items() if b in k}
     res = run(synth_inputs.files, out, format="zarr", grid="challenge", samples_per_shard=2)
     assert (res.tasks_run, res.tasks_skipped) == (1, 2)
-    assert not leftover.exists()
+    assert not leftover.exists() and not merge_temp.exists()
     assert dataset_digest(out) == want
     assert {k: v for k, v in dataset_mtimes(out).items() if b in k} == untouched
 

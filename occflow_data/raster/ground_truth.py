@@ -117,7 +117,8 @@ def _check_timeline(scenario: Scenario) -> None:
         src = scenario.source
         raise ScenarioValidationError(
             f"scenario {scenario.scenario_id}: ground truth needs current step {CURRENT_STEP} and "
-            f"{RENDER_STEPS[-1] + 1} steps, got current step {scenario.current_time_index} and {scenario.num_steps} steps",
+            f"{RENDER_STEPS[-1] + 1} steps, got current step {scenario.current_time_index} and "
+            f"{scenario.num_steps} steps",
             *((src.path, src.record) if src else (None, None)),
         )
 

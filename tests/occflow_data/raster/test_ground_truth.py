@@ -42,7 +42,10 @@ def _waypoints(f) -> np.ndarray:
 
 @pytest.mark.parametrize(
     "file_name, scenario_id",
-    [("motion_data_one_example.tfrecord", "a3bb37c25ce56418"), ("motion_data_one_scenario.tfrecord", "637f20cafde22ff8")],
+    [
+        ("motion_data_one_example.tfrecord", "a3bb37c25ce56418"),
+        ("motion_data_one_scenario.tfrecord", "637f20cafde22ff8"),
+    ],
 )
 def test_matches_official_ground_truth_on_real_scenes(womd_dir: Path, file_name: str, scenario_id: str) -> None:
     from occflow_data.readers.womd import read_scenarios
@@ -105,14 +108,16 @@ def test_observed_and_occluded_agents() -> None:
     gt = compute_ground_truth(B.gt_scene([seen, hidden, glimpsed, gone]))
 
     hidden_at = lambda k: B.rect(120, 40 + 5 * (k + 1))  # noqa: E731  (waypoint k ends at step 10 + 10(k+1))
-    glimpsed_at = lambda k: B.rect(200, 200) if k >= 2 else ZERO  # noqa: E731  (valid again from step 40, waypoint 2's end)
+    glimpsed_at = lambda k: B.rect(200, 200) if k >= 2 else ZERO  # noqa: E731  (back at step 40, waypoint 2's end)
     np.testing.assert_array_equal(
         gt["gt_vehicles_observed_occupancy"], _waypoints(lambda k: B.rect(60, 60) + glimpsed_at(k))
     )
     np.testing.assert_array_equal(gt["gt_vehicles_occluded_occupancy"], _waypoints(hidden_at))
     # Flow origin: everyone valid at step 10 + 10k, observed or not.
     origin = _waypoints(
-        lambda k: B.rect(60, 60) + (B.rect(120, 40 + 5 * k) if k >= 1 else ZERO) + (B.rect(200, 200) if k >= 3 else ZERO)
+        lambda k: B.rect(60, 60)
+        + (B.rect(120, 40 + 5 * k) if k >= 1 else ZERO)
+        + (B.rect(200, 200) if k >= 3 else ZERO)
     )
     np.testing.assert_array_equal(gt["gt_vehicles_flow_origin_occupancy"], origin)
     # Flow needs both ends valid: the hidden car has none at waypoint 0 (invalid at step 10), (-5, 0) after.
@@ -128,7 +133,8 @@ def test_observed_means_valid_at_any_history_step_including_the_current_one() ->
     first = B.Box(row=90, col=90, valid=B.valid_steps([0, *range(20, 91)]))  # only at step 0 in the history
     late = B.Box(row=120, col=120, valid=B.valid_steps(range(11, 91)))  # one step too late
     gt = compute_ground_truth(B.gt_scene([now, first, late]))
-    np.testing.assert_array_equal(gt["gt_vehicles_observed_occupancy"], _waypoints(lambda k: B.rect(60, 60) + B.rect(90, 90)))
+    both = B.rect(60, 60) + B.rect(90, 90)
+    np.testing.assert_array_equal(gt["gt_vehicles_observed_occupancy"], _waypoints(lambda k: both))
     np.testing.assert_array_equal(gt["gt_vehicles_occluded_occupancy"], _waypoints(lambda k: B.rect(120, 120)))
 
 
@@ -139,7 +145,7 @@ def test_rounds_half_to_even_in_float32() -> None:
         assert np.float32(x_m) * np.float32(3.2) == np.float32(pixels)
     boxes = [
         B.Box(row=B.SDC_ROW - 3.2 * y, col=B.SDC_COL + 3.2 * x, length_px=0.0, width_px=0.0)
-        for x, y in [(0.15625, 10.0), (-0.15625, 20.0), (0.46875, 30.0), (-0.46875, 40.0), (10.0, 0.15625), (20.0, 0.46875)]
+        for x, y in [(0.15625, 10), (-0.15625, 20), (0.46875, 30), (-0.46875, 40), (10, 0.15625), (20, 0.46875)]
     ]
     occ = compute_ground_truth(B.gt_scene(boxes))["gt_vehicles_observed_occupancy"][0]
     # col = round(x * 3.2) + 128 and row = round(-y * 3.2) + 192, ties to even.
@@ -318,7 +324,8 @@ def test_classes_are_rendered_separately_and_only_when_asked() -> None:
         np.testing.assert_array_equal(gt[gt_key(cls, "observed_occupancy")], _waypoints(lambda k: B.rect(r, c)))
     only_peds = compute_ground_truth(scene, ("pedestrians",))
     assert set(only_peds) == {gt_key(c, f) for c in ("vehicles", "pedestrians") for f in GT_FIELDS}
-    np.testing.assert_array_equal(only_peds[gt_key("pedestrians", "flow_origin_occupancy")], _waypoints(lambda k: B.rect(90, 90)))
+    peds = only_peds[gt_key("pedestrians", "flow_origin_occupancy")]
+    np.testing.assert_array_equal(peds, _waypoints(lambda k: B.rect(90, 90)))
     assert resolve_gt_classes(()) == ("vehicles",)
     assert resolve_gt_classes(("cyclists", "vehicles")) == ("vehicles", "cyclists")
     assert resolve_gt_classes(GT_CLASSES[::-1]) == GT_CLASSES

@@ -45,9 +45,9 @@ def test_ports_stay_within_two_ulp_of_the_true_values() -> None:
     x = np.linspace(-8.0, 8.0, 20001, dtype=np.float32)
     true_s, true_c = np.sin(x.astype(np.float64)), np.cos(x.astype(np.float64))
     s, c = eigen_sincos_f32(x)
-    ulp = np.spacing(np.abs(np.float32(true_s))).astype(np.float64)
-    assert np.all(np.abs(s - true_s) <= 2 * np.maximum(ulp, np.spacing(np.float32(1e-7))))
-    assert np.all(np.abs(c - true_c) <= 2 * np.maximum(np.spacing(np.abs(np.float32(true_c))), np.spacing(np.float32(1e-7))))
+    two_ulp = lambda v: 2 * np.maximum(np.spacing(np.abs(np.float32(v))), np.spacing(np.float32(1e-7)))  # noqa: E731
+    assert np.all(np.abs(s - true_s) <= two_ulp(true_s))
+    assert np.all(np.abs(c - true_c) <= two_ulp(true_c))
     for a in x[::500]:
         gs, gc = glibc_sincos_f32(a)
         assert abs(gs - np.sin(np.float64(a))) <= np.spacing(np.float32(abs(gs))) + 1e-12

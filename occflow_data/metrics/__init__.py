@@ -1,6 +1,7 @@
 """Official-parity occupancy-flow metrics (SPEC §4) and challenge submission files, in numpy (no TensorFlow, no torch)."""
 
 from .auc import NUM_THRESHOLDS, pr_auc
+from .evaluate import EvaluationResult, evaluate_submissions
 from .occupancy_flow import (
     METRIC_NAMES,
     PRED_KEYS,
@@ -14,6 +15,14 @@ from .occupancy_flow import (
     soft_iou,
 )
 from .registry import MetricResult, get_metric, metric_names, register_metric
+from .submission import (
+    ScenarioPredictionArrays,
+    SubmissionError,
+    SubmissionInfo,
+    SubmissionPredictions,
+    read_submission,
+    write_submission_files,
+)
 from .warp import warp_flow_origin
 
 __all__ = [
@@ -21,17 +30,25 @@ __all__ = [
     "NUM_THRESHOLDS",
     "PRED_KEYS",
     "TRUE_KEYS",
+    "EvaluationResult",
     "MetricResult",
+    "ScenarioPredictionArrays",
+    "SubmissionError",
+    "SubmissionInfo",
+    "SubmissionPredictions",
     "WaypointInputs",
     "compute_occupancy_flow_metrics",
     "compute_per_scenario_metrics",
     "compute_waypoint_metrics",
+    "evaluate_submissions",
     "flow_epe",
     "get_metric",
     "mean_metrics",
     "metric_names",
     "pr_auc",
+    "read_submission",
     "register_metric",
     "soft_iou",
     "warp_flow_origin",
+    "write_submission_files",
 ]

@@ -155,3 +155,13 @@ def test_bad_inputs_raise_naming_the_key(built_scenes):
         compute_occupancy_flow_metrics(true, {k: v[:, :, :32, :32] for k, v in pred.items()})
     with pytest.raises(ValueError, match="unknown metric 'vehicles_foo'"):
         compute_waypoint_metrics(true, pred, names=["vehicles_foo"])
+
+
+def test_importing_the_metrics_pulls_in_neither_torch_nor_tensorflow():
+    import subprocess
+    import sys
+
+    code = ("import sys, occflow_data.metrics, occflow_data.cli.evaluate; "
+            "print(sorted(m for m in ('torch', 'tensorflow') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

@@ -5,7 +5,7 @@ waymo-open-dataset-tf-2-11-0==1.6.1, tensorflow-graphics 2021.12.3, tensorflow-a
 project. It rebuilds every scene of tests/fixtures/metrics/scenes.py (integer-hash generators, bit-identical across
 numpy versions), scores each one alone (batch of 1) with
 `waymo_open_dataset.utils.occupancy_flow_metrics.compute_occupancy_flow_metrics`, records the per-waypoint values of
-the same module's private helpers (same skip rules), and scores the POOLED_BATCHES as one batch to document how the
+the same module's private helpers (same skip rules) and a digest of its `_flow_warp` output, and scores the POOLED_BATCHES as one batch to document how the
 official code aggregates a batch.
 
     /work/venvs/waymo-metrics/bin/python scripts/official_metrics/make_metric_fixtures.py \
@@ -15,6 +15,7 @@ official code aggregates a batch.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import importlib.metadata
 import json
 import sys
@@ -64,6 +65,15 @@ def official_means(trues: list[dict], preds: list[dict]) -> dict[str, float]:
     m = occupancy_flow_metrics.compute_occupancy_flow_metrics(
         config=_config(h, w), true_waypoints=_waypoint_grids(trues, True), pred_waypoints=_waypoint_grids(preds, False))
     return {n: float(getattr(m, n)) for n in NAMES}
+
+
+def official_warp_digest(true: dict, pred: dict) -> str:
+    """sha256 of the official `_flow_warp` output as float32 [8, H, W] C-order bytes."""
+    h, w = true["observed_occupancy"].shape[1:]
+    warped = occupancy_flow_metrics._flow_warp(config=_config(h, w), true_waypoints=_waypoint_grids([true], True),
+                                               pred_waypoints=_waypoint_grids([pred], False))
+    arr = np.stack([x.numpy()[0, :, :, 0] for x in warped]).astype(np.float32)
+    return hashlib.sha256(np.ascontiguousarray(arr).tobytes()).hexdigest()
 
 
 def official_waypoints(true: dict, pred: dict) -> dict[str, list[float | None]]:
@@ -119,6 +129,7 @@ def main() -> None:
             "shape": list(true["observed_occupancy"].shape),
             "metrics": means,
             "waypoints": official_waypoints(true, pred),
+            "warp_sha256": official_warp_digest(true, pred),
         }
         print(name, json.dumps(means))
     pooled = {}

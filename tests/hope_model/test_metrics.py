@@ -73,6 +73,16 @@ def test_batch_means_equal_numpy_and_official(batch):
         assert float(means[n]) == pytest.approx(np.mean([official[c]["metrics"][n] for c in CASES[:2]]), abs=1e-5)
 
 
+def test_warp_is_bit_identical_to_the_official_one(batch):
+    import hashlib
+
+    true, pred = batch
+    official = json.loads((FIXTURES / "official_metrics.json").read_text())["cases"]
+    got = warp_flow_origin_torch(torch.from_numpy(true["flow_origin_occupancy"]), torch.from_numpy(pred["flow"])).numpy()
+    for i, case in enumerate(CASES):
+        assert hashlib.sha256(np.ascontiguousarray(got[i]).tobytes()).hexdigest() == official[case]["warp_sha256"], case
+
+
 def test_auc_and_warp_on_other_shapes():
     g = torch.Generator().manual_seed(0)
     true = (torch.rand(3, 5, 9, 11, generator=g) < 0.3).float()

@@ -56,3 +56,13 @@ def test_samples_beyond_the_border_read_zero(target):
 def test_shape_mismatch_raises():
     with pytest.raises(ValueError, match="flow must have shape"):
         warp_flow_origin(np.zeros((4, 4), np.float32), np.zeros((4, 4), np.float32))
+
+
+def test_bit_identical_to_the_official_warp(official, built_scenes):
+    """sha256 of the official `_flow_warp` output (float32 [8, H, W]) on every fixture scene, incl. flow_outside."""
+    import hashlib
+
+    for name, (true, pred) in built_scenes.items():
+        got = warp_flow_origin(true["flow_origin_occupancy"], pred["flow"])
+        assert got.dtype == np.float32
+        assert hashlib.sha256(np.ascontiguousarray(got).tobytes()).hexdigest() == official["cases"][name]["warp_sha256"], name

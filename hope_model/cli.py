@@ -154,12 +154,15 @@ def train_main(config_file, model_options, quiet, **flags) -> None:
 @click.option("--render", "render_dir", help="Also draw truth-vs-prediction PNGs per waypoint and a GIF here.")
 @click.option("--render-limit", default=4, show_default=True, type=int, help="Scenarios to draw.")
 @click.option("--amp", is_flag=True, help="bf16 autocast on GPU.")
-@click.option("--account-name", default="", help="ChallengeSubmission.account_name.")
+@click.option("--account-name", help="ChallengeSubmission.account_name (registered e-mail) [default: unset].")
 @click.option("--method-name", help="ChallengeSubmission.unique_method_name [default: from the models].")
-@click.option("--authors", default="", help="Comma-separated author names.")
-@click.option("--affiliation", default="")
+@click.option("--authors", help="Comma-separated author names [default: unset].")
+@click.option("--affiliation", help="[default: unset]")
+@click.option("--method-link", help="URL describing the method [default: unset].")
+@click.option("--description", help="[default: from the models]")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar, errors only.")
-def predict_main(checkpoints, weights, account_name, method_name, authors, affiliation, quiet, **opts) -> None:
+def predict_main(checkpoints, weights, account_name, method_name, authors, affiliation, method_link, description,
+                 quiet, **opts) -> None:
     """Write challenge submission files for rasterized shards from one checkpoint or an ensemble.
 
     \b
@@ -174,11 +177,10 @@ def predict_main(checkpoints, weights, account_name, method_name, authors, affil
     from .predict import PredictConfig, predict
 
     _setup_logging(quiet)
-    submission = {"account_name": account_name, "affiliation": affiliation}
+    submission = {"account_name": account_name, "affiliation": affiliation, "method_link": method_link,
+                  "description": description, "unique_method_name": method_name}
     if authors:
-        submission["authors"] = [a.strip() for a in authors.split(",") if a.strip()]
-    if method_name:
-        submission["unique_method_name"] = method_name
+        submission["authors"] = tuple(a.strip() for a in authors.split(",") if a.strip())
     try:
         w = parse_weights(weights)
     except ValueError as e:

@@ -87,16 +87,6 @@ def load_model(path: str | Path, device: torch.device | str = "cpu") -> LoadedMo
     return LoadedModel(Path(path), model, args, model_config(**args))
 
 
-def read_scenario_ids(path: str | Path) -> list[str]:
-    """Scenario ids of a text file, one per line (blank lines and '#' comments skipped)."""
-    ids = []
-    for line in Path(path).read_text().splitlines():
-        line = line.strip()
-        if line and not line.startswith("#"):
-            ids.append(line)
-    return ids
-
-
 def _manifest_ids(shards: str | Path) -> list[str]:
     from occflow_data.storage import read_manifest
 
@@ -129,7 +119,9 @@ def iter_predictions(cfg: PredictConfig, models: list[LoadedModel], device: torc
     ds = ShardDataset(cfg.shards, columns=columns)
     rows = list(range(len(ds)))
     if cfg.scenario_ids_file:
-        wanted = set(read_scenario_ids(cfg.scenario_ids_file))
+        from occflow_data.metrics.submission import read_scenario_ids
+
+        wanted = set(read_scenario_ids(Path(cfg.scenario_ids_file)))
         rows = [i for i, sid in enumerate(_manifest_ids(cfg.shards)) if sid in wanted]
     loader = DataLoader(
         Subset(ds, rows), batch_size=cfg.batch_size, shuffle=False, num_workers=cfg.num_workers,
@@ -158,7 +150,12 @@ def predict(cfg: PredictConfig) -> list[Path]:
         SchemaMismatchError: a checkpoint's grid preset differs from the dataset's (or the schema version does).
         ValueError: bad weights.
     """
-    from occflow_data.metrics.submission import ScenarioPredictionArrays, SubmissionInfo, write_submission_files
+    from occflow_data.metrics.submission import (
+        ScenarioPredictionArrays,
+        SubmissionInfo,
+        read_scenario_ids,
+        write_submission_files,
+    )
     from occflow_data.storage import open_dataset
 
     if not cfg.checkpoints:
@@ -176,7 +173,7 @@ def predict(cfg: PredictConfig) -> list[Path]:
             )
     cfg = PredictConfig(**{**cfg.__dict__, "weights": None if weights is None else tuple(weights)})
     num_shards = cfg.num_shards or max(1, len(open_dataset(cfg.shards).shards))
-    scenario_ids = read_scenario_ids(cfg.scenario_ids_file) if cfg.scenario_ids_file else None
+    scenario_ids = read_scenario_ids(Path(cfg.scenario_ids_file)) if cfg.scenario_ids_file else None
     rendered = 0
 
     def arrays() -> Iterator:
@@ -199,13 +196,24 @@ def predict(cfg: PredictConfig) -> list[Path]:
 
 
 def _submission_defaults(cfg: PredictConfig, models: list[LoadedModel]) -> dict:
+    """SubmissionInfo fields: what the models tell (name, size, pretraining), placeholders, then cfg.submission."""
     n_params = sum(sum(p.numel() for p in m.model.parameters()) for m in models)
-    variants = "+".join(f"{m.model_args['variant']}/{m.model_args['preset']}" for m in models)
+    variants = "+".join(f"{m.model_args['variant']}-{m.model_args['preset']}" for m in models)
+    pretrained = sorted({str(getattr(m.hope_cfg, name)) for m in models
+                         for name in ("regnet_pretrained_file", "swin_pretrained_file") if getattr(m.hope_cfg, name)})
+    tta = cfg.tta or any(getattr(m.hope_cfg, "tta", False) for m in models)
     d = {
-        "account_name": "",
-        "unique_method_name": f"HOPE-{variants}{'-TTA' if cfg.tta else ''}",
-        "description": f"HOPE ensemble of {len(models)} model(s): {variants}",
-        "num_model_parameters": str(n_params),
+        "account_name": "unset",
+        "unique_method_name": f"HOPE-{variants}{'-TTA' if tta else ''}",
+        "authors": ("unset",),
+        "affiliation": "unset",
+        "description": f"HOPE occupancy-flow model ({len(models)} checkpoint(s): {variants}{', TTA' if tta else ''})",
+        "method_link": "unset",
+        "uses_lidar_data": False,
+        "uses_camera_data": False,
+        "uses_public_model_pretraining": bool(pretrained),
+        "num_model_parameters": f"{n_params / 1e6:.2f}M",
+        "public_model_names": tuple(pretrained),
     }
-    d.update(cfg.submission)
+    d.update({k: v for k, v in cfg.submission.items() if v not in (None, "", ())})
     return d

@@ -1,0 +1,104 @@
+"""hope-predict end to end on real shards: ensemble + TTA + scenario filter + pictures, scored by occflow-data evaluate."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+
+from hope_model import create_model
+from hope_model.checkpoint import save_checkpoint
+from hope_model.cli import predict_main
+from hope_model.ensemble import ensemble
+from hope_model.tta import predict as predict_one
+from occflow_data.cli.main import cli as occflow_cli
+from occflow_data.errors import SchemaMismatchError
+from occflow_data.metrics.submission import read_submission
+from occflow_data.storage import open_dataset
+from occflow_data.torch_adapters import collate_samples
+
+_HELPER = Path(__file__).with_name("_train_data.py")
+
+
+def _helper():
+    spec = importlib.util.spec_from_file_location("occflow_train_data", _HELPER)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    root = tmp_path_factory.mktemp("predict")
+    h = _helper()
+    shards = h.write_dataset(root / "ds", h.rasterized_samples(3, seed=11), "webdataset", per_shard=2)
+    ckpts = []
+    for i, variant in enumerate(("swin", "3d")):
+        torch.manual_seed(i)
+        args = dict(variant=variant, preset="tiny", grid="challenge")
+        model = create_model(**args)
+        ckpts.append(save_checkpoint(root / f"{variant}.pt", {"model": model.state_dict(), "model_args": args}))
+    return root, shards, ckpts
+
+
+def test_ensemble_tta_submission_is_scored_by_evaluate(setup):
+    root, shards, ckpts = setup
+    ds = open_dataset(shards)
+    ids = [ds[i]["scenario_id"] for i in range(len(ds))]
+    (root / "ids.txt").write_text(f"{ids[0]}\n{ids[2]}\n")
+    out, pics = root / "sub", root / "pics"
+    res = CliRunner().invoke(predict_main, [
+        "--checkpoint", str(ckpts[0]), "--checkpoint", str(ckpts[1]), "--weights", "3,1", "--tta",
+        "--shards", str(shards), "--out", str(out), "--scenario-ids", str(root / "ids.txt"),
+        "--render", str(pics), "--render-limit", "1", "--device", "cpu", "--quiet",
+    ], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    files = sorted(out.iterdir())
+    assert [f.name for f in files] == ["occupancy_flow_submission.binproto-00000-of-00002",
+                                       "occupancy_flow_submission.binproto-00001-of-00002"]
+    sub = read_submission(files)
+    assert sorted(sub) == sorted([ids[0], ids[2]])
+
+    # The submitted arrays are the 0.75/0.25 ensemble of the two models, each with TTA, quantized.
+    batch = collate_samples([ds[2]])
+    preds = []
+    for i, variant in enumerate(("swin", "3d")):
+        torch.manual_seed(i)
+        m = create_model(variant, "tiny", "challenge").eval()
+        m.load_state_dict(torch.load(ckpts[i], weights_only=True)["model"])
+        preds.append(predict_one(m, batch, tta=True, input_size=256))
+    want = ensemble(preds, [0.75, 0.25])
+    got = sub[ids[2]]
+    occ = np.round(np.clip(want["observed_occupancy"][0].numpy(), 0, 1) * 255)
+    assert np.abs(got["observed_occupancy"] * 255 - occ).max() <= 1.0 + 1e-3
+    single = np.round(np.clip(preds[0]["observed_occupancy"][0].numpy(), 0, 1) * 255)
+    assert np.abs(got["observed_occupancy"] * 255 - single).max() > 2  # the second model did count
+    flow = np.clip(np.round(want["flow"][0].numpy()), -128, 127)
+    assert np.abs(got["flow"] - flow).max() <= 1.0
+
+    # pictures of the first scenario: 8 PNGs and a GIF
+    assert sorted(p.name for p in pics.iterdir()) == sorted([f"{ids[0]}_wp{k}.png" for k in range(8)] + [f"{ids[0]}.gif"])
+
+    # occflow-data evaluate accepts the files and scores both scenarios
+    ev = CliRunner().invoke(occflow_cli, ["evaluate", "--shards", str(shards), "--predictions", str(files[0]),
+                                          "--predictions", str(files[1]), "--json"], catch_exceptions=False)
+    assert ev.exit_code == 0, ev.output
+    result = json.loads(ev.output.strip().splitlines()[-1])
+    assert sorted(result["per_scenario"]) == sorted([ids[0], ids[2]])
+    assert 0.0 <= result["vehicles_flow_warped_occupancy_auc"] <= 1.0
+
+
+def test_grid_mismatch_is_a_clear_error(setup, tmp_path):
+    root, shards, _ = setup
+    model = create_model("swin", "tiny", "paper")
+    ckpt = save_checkpoint(tmp_path / "paper.pt", {"model": model.state_dict(),
+                                                   "model_args": dict(variant="swin", preset="tiny", grid="paper")})
+    from hope_model.predict import PredictConfig, predict
+
+    with pytest.raises(SchemaMismatchError, match="grid preset 'paper', the dataset is at 'challenge'"):
+        predict(PredictConfig(checkpoints=(str(ckpt),), shards=str(shards), out=str(tmp_path / "o"), progress=False))

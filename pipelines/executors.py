@@ -105,6 +105,10 @@ class RayExecutor:
     Args:
         address: "HOST:PORT" of a running Ray head (or "auto"); None starts a local instance for this executor.
         num_cpus: CPUs of the local instance when `address` is None (ignored when connecting to a cluster).
+
+    A head with token authentication (Ray enables it when ~/.ray/auth_token exists) needs RAY_AUTH_MODE=token
+    (and RAY_AUTH_TOKEN_PATH if the token lives elsewhere) in this process's environment: Ray does not turn it
+    on by itself for an explicit address.
     """
 
     def __init__(self, address: str | None = None, num_cpus: int | None = None):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -27,9 +28,19 @@ def free_port() -> int:
 
 
 @pytest.fixture(scope="module")
-def ray_head():
-    """HOST:PORT of a Ray head (2 CPUs) run by `ray start --block` in its own process group; stopped afterwards."""
+def ray_env():
+    """Environment of the head and its drivers: token auth with a fresh token, so ~/.ray plays no part."""
     temp = tempfile.mkdtemp(prefix="rt", dir="/tmp")  # short: Ray's unix socket paths must stay < 108 bytes
+    token = Path(temp) / "auth_token"
+    token.write_text(secrets.token_hex(32))
+    yield temp, {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN_PATH": str(token)}
+    shutil.rmtree(temp, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def ray_head(ray_env):
+    """HOST:PORT of a Ray head (2 CPUs) run by `ray start --block` in its own process group; stopped afterwards."""
+    temp, env = ray_env
     port = free_port()
     argv = [
         str(Path(sys.executable).parent / "ray"), "start", "--head", "--block", "--node-ip-address=127.0.0.1",
@@ -40,7 +51,7 @@ def ray_head():
     ]
     log_path = Path(temp) / "head.log"
     with open(log_path, "w") as log:
-        head = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        head = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, env=env)
     try:
         end = time.monotonic() + 180
         while "Ray runtime started" not in log_path.read_text():
@@ -59,17 +70,16 @@ def ray_head():
             os.killpg(head.pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
-        shutil.rmtree(temp, ignore_errors=True)
 
 
-def test_ray_executor_gives_the_local_dataset(ray_head: str, synth_inputs, tmp_path: Path, dataset_digest):
+def test_ray_executor_gives_the_local_dataset(ray_head: str, ray_env, synth_inputs, tmp_path: Path, dataset_digest):
     files = [str(f) for f in synth_inputs.files[1:]]  # 2 small files
     common = ["--format", "zarr", "--grid", "challenge", "--samples-per-shard", "1"]
     subprocess.run([*CLI, "-q", "rasterize", *files, "--out", str(tmp_path / "local"), *common], check=True, timeout=300)
     proc = subprocess.run(
         [*CLI, "-v", "rasterize", *files, "--out", str(tmp_path / "ray"), *common, "--executor", "ray",
          "--address", ray_head, "--workers", "2", "--quiet"],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True, text=True, timeout=300, env=ray_env[1],
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert f"connecting to Ray at {ray_head}" in proc.stderr

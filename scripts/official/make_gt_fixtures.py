@@ -15,6 +15,8 @@ as tests/fixtures/gt/<scenario_id>.npz, keyed like our samples (gt_vehicles_flow
 Usage (from the repo root):
     /work/venvs/waymo-gt/bin/python scripts/official/make_gt_fixtures.py \
         --womd-dir ../shared/data/womd --out tests/fixtures/gt [--repeats 5]
+Other files (e.g. synthetic scenes written by `occflow-data synth`) instead of the samples:
+    ... make_gt_fixtures.py --example-files A.tfrecord --scenario-files B.tfrecord --out DIR --repeats 0
 """
 
 from __future__ import annotations
@@ -135,10 +137,21 @@ def time_official(inputs, config, repeats: int) -> tuple[list[float], list[float
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--womd-dir", type=Path, required=True)
+    ap.add_argument("--womd-dir", type=Path, help="the sample files' directory")
+    ap.add_argument("--example-files", type=Path, nargs="*", default=[], help="tf.Example TFRecords instead")
+    ap.add_argument("--scenario-files", type=Path, nargs="*", default=[], help="Scenario TFRecords instead")
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=5, help="timed runs per scene (0: no timing)")
     args = ap.parse_args()
+    inputs_of = [(f, inputs_from_tf_example) for f in args.example_files]
+    inputs_of += [(f, inputs_from_scenario) for f in args.scenario_files]
+    if not inputs_of:
+        if args.womd_dir is None:
+            ap.error("give --womd-dir or --example-files / --scenario-files")
+        inputs_of = [
+            (args.womd_dir / EXAMPLE_FILE, inputs_from_tf_example),
+            (args.womd_dir / SCENARIO_FILE, inputs_from_scenario),
+        ]
     args.out.mkdir(parents=True, exist_ok=True)
     config = challenge_config()
     report = {
@@ -148,12 +161,15 @@ def main() -> None:
         "libc": "-".join(platform.libc_ver()),
         "scenes": {},
     }
-    for fname, make_inputs in ((EXAMPLE_FILE, inputs_from_tf_example), (SCENARIO_FILE, inputs_from_scenario)):
-        records = [r.numpy() for r in tf.data.TFRecordDataset(str(args.womd_dir / fname))]
-        for record in records:
+    for path, make_inputs in inputs_of:
+        fname = path.name
+        for record in (r.numpy() for r in tf.data.TFRecordDataset(str(path))):
             scenario_id, inputs = make_inputs(record)
             arrays = to_arrays(official_ground_truth(inputs, config))
             np.savez_compressed(args.out / f"{scenario_id}.npz", **arrays)
+            if args.repeats <= 0:
+                print(scenario_id, fname, "saved")
+                continue
             wall, cpu = time_official(inputs, config, args.repeats)
             report["scenes"][scenario_id] = {
                 "file": fname,

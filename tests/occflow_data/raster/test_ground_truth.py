@@ -68,6 +68,48 @@ def test_matches_official_ground_truth_on_real_scenes(womd_dir: Path, file_name:
     assert np.count_nonzero(expected["gt_vehicles_flow"]) > 10_000
 
 
+def _scene_from_tracks(tracks: dict[str, np.ndarray], scenario_id: str):
+    """A map-less Scenario from the stored tracks of one synthetic scene (see tests/fixtures/gt/README.md)."""
+    from occflow_data.scenario import MapElements, Scenario, TrafficLights, Tracks
+
+    f = {k.split("/", 1)[1]: v for k, v in tracks.items() if k.startswith(scenario_id + "/")}
+    a, t = f["valid"].shape
+    zeros = np.zeros((a, t), np.float32)
+    tr = Tracks(
+        ids=np.arange(a, dtype=np.int64),
+        object_types=f["object_types"],
+        x=f["x"].astype(np.float64),
+        y=f["y"].astype(np.float64),
+        z=np.zeros((a, t)),
+        length=f["length"],
+        width=f["width"],
+        height=zeros,
+        heading=f["heading"],
+        velocity_x=zeros,
+        velocity_y=zeros,
+        valid=f["valid"],
+    )
+    return Scenario(scenario_id, np.arange(t) * 0.1, 10, int(f["sdc_index"]), tr, np.zeros(0, np.int64),
+                    np.zeros(0, np.int8), np.zeros(0, np.int64), MapElements.empty(), TrafficLights.empty(t))
+
+
+def test_matches_official_ground_truth_on_synthetic_scenes() -> None:
+    with np.load(FIXTURES / "synthetic_tracks.npz") as f:
+        tracks = {k: f[k] for k in f.files}
+    scene_ids = sorted({k.split("/")[0] for k in tracks})
+    assert len(scene_ids) == 3
+    for sid in scene_ids:
+        scene = _scene_from_tracks(tracks, sid)
+        scene.validate()
+        gt = compute_ground_truth(scene, ALL_CLASSES)
+        with np.load(FIXTURES / "synthetic" / f"{sid}.npz") as expected:
+            assert set(expected.files) == set(gt)
+            for key in expected.files:
+                assert np.abs(gt[key] - expected[key]).max() <= (1e-4 if key.endswith("_flow") else 0), (sid, key)
+            assert expected["gt_vehicles_occluded_occupancy"].sum() > 1000
+            assert expected["gt_pedestrians_observed_occupancy"].sum() > 100
+
+
 # --- hand-built scenes -----------------------------------------------------------------------------------------
 
 

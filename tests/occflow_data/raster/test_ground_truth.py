@@ -110,6 +110,21 @@ def test_matches_official_ground_truth_on_synthetic_scenes() -> None:
             assert expected["gt_pedestrians_observed_occupancy"].sum() > 100
 
 
+def test_same_scene_from_either_record_format_gives_identical_ground_truth(tmp_path: Path) -> None:
+    from occflow_data.readers.womd import read_scenarios
+    from occflow_data.synth import generate_scenarios, write_example_tfrecord, write_scenario_tfrecord
+
+    scenes = generate_scenarios(2, seed=5)
+    write_scenario_tfrecord(tmp_path / "s.tfrecord", scenes)
+    write_example_tfrecord(tmp_path / "e.tfrecord", scenes)
+    for a, b in zip(read_scenarios(tmp_path / "s.tfrecord"), read_scenarios(tmp_path / "e.tfrecord")):
+        assert a.scenario_id == b.scenario_id
+        ga, gb = compute_ground_truth(a, ALL_CLASSES), compute_ground_truth(b, ALL_CLASSES)
+        assert ga["gt_vehicles_observed_occupancy"].sum() > 1000
+        for key in ga:
+            np.testing.assert_array_equal(ga[key], gb[key], err_msg=key)
+
+
 # --- hand-built scenes -----------------------------------------------------------------------------------------
 
 

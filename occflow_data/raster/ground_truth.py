@@ -179,13 +179,18 @@ def compute_ground_truth(scenario: Scenario, classes: tuple[str, ...] = ("vehicl
     cur, prev = cur[prev >= 0], prev[prev >= 0]
     trash = nc * nk * _CELLS
     flat = np.where(inside[cur], ((cls[cur] * nk + j[cur] - 1) * _CELLS)[:, None] + cell[cur], trash).ravel()
-    count = np.bincount(flat, minlength=trash + 1)[:trash]
-    hit = np.flatnonzero(count > 0)
-    n = count[hit]
+    # Number the cells that get flow, then sum per number: small bincounts instead of grid-sized ones.
+    used = np.zeros(trash + 1, np.bool_)
+    used[flat] = True
+    hit = np.flatnonzero(used[:trash])
+    number = np.full(trash + 1, hit.size, np.int32)
+    number[hit] = np.arange(hit.size, dtype=np.int32)
+    ids = number[flat]
+    n = np.bincount(ids, minlength=hit.size + 1)[:-1]
     flow = np.zeros((trash, 2), _F)
     for axis, (pos, at) in enumerate(((col, hit & 0xFF), (row, (hit >> 8) & 0xFF))):
         # Every point counted in a cell is at that cell at the later step, so sum(dx) = sum(earlier col) - n * col.
-        total = np.bincount(flat, weights=pos[prev].ravel(), minlength=trash + 1)[hit] - n * at
+        total = np.bincount(ids, weights=pos[prev].ravel(), minlength=hit.size + 1)[:-1] - n * at
         # Integer sums are exact; the float64 quotient rounds to the float32 one (53 >= 2 * 24 + 2 bits), which is
         # what the reference's float32 divide_no_nan gives.
         flow[hit, axis] = total / n

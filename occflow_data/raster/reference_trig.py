@@ -4,7 +4,9 @@ TensorFlow evaluates `tf.sin`/`tf.cos` on float32 with Eigen: whole SIMD packets
 `psincos_float` (a float32 Cody-Waite reduction and minimax polynomials), while elements that do not fill a packet
 (e.g. a tensor of one element, like the SDC rotation angle) go through `std::sin(float)`, i.e. glibc's `sinf`/`cosf`
 (a double-precision evaluation rounded to float). numpy's own float32 sin/cos agree with neither everywhere: they
-differ from Eigen's on about 5% of angles and from glibc's on about 15%, by one ulp. These ports reproduce both paths.
+differ from Eigen's on about 5% of angles and from glibc's on about 15%, by one ulp. These ports reproduce both paths
+as TensorFlow's x86-64 pip wheels run them (no FMA in Eigen; glibc >= 2.28 without TOINT_INTRINSICS), checked bit
+for bit against TF 2.13.1 (tests/fixtures/gt/tf_sincos.npz); other builds (aarch64, FMA-enabled) may differ by an ulp.
 """
 
 from __future__ import annotations

@@ -241,6 +241,13 @@ def _all_gather(obj, dist: DistInfo) -> list:
     return out
 
 
+def sync_buffers(model: nn.Module, dist: DistInfo) -> None:
+    """Give every rank rank 0's buffers (BatchNorm running statistics drift apart between DDP's forward syncs)."""
+    if dist.enabled:
+        for b in model.buffers():
+            torch.distributed.broadcast(b, src=0)
+
+
 def _barrier(dist: DistInfo) -> None:
     if dist.enabled:
         torch.distributed.barrier()
@@ -431,6 +438,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
     samples_log = JsonlLog(run / f"samples-rank{dist.rank}.jsonl", cfg.data.record_samples)
 
     def checkpoint(path: Path) -> None:
+        sync_buffers(model, dist)
         rng = _all_gather(capture_rng(), dist)
         if dist.is_main:
             epoch, batch_in_epoch = divmod(step, steps_per_epoch)
@@ -458,6 +466,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
     def validate() -> dict | None:
         if eval_loader is None:
             return None
+        sync_buffers(model, dist)
         return evaluate(model, eval_loader, dist, autocast)
 
     # ---- loop
@@ -528,6 +537,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
                 checkpoint(ckpt_path)
             if halt_after is not None and done_here >= halt_after:
                 bar.close()
+                sync_buffers(model, dist)
                 return TrainResult(step, ckpt_path, best, last_eval, _all_gather(weights_sha256(model), dist))
             if step >= total_steps:
                 break
@@ -542,6 +552,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
              "swa": {"count": swa.count, "best": swa.best}, "best": best},
         )
     _barrier(dist)
+    sync_buffers(model, dist)
     hashes = _all_gather(weights_sha256(model), dist)
     metrics_log.write({"step": step, "event": "done", "weights_sha256": hashes, "best": best})
     return TrainResult(step, ckpt_path, best, last_eval, hashes)

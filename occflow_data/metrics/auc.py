@@ -27,13 +27,16 @@ def pr_auc_buckets(true: np.ndarray, pred: np.ndarray) -> tuple[np.ndarray, np.n
     """
     lead = pred.shape[:-2]
     n = int(np.prod(lead, dtype=np.int64))
-    p = np.clip(np.asarray(pred, dtype=np.float32), np.float32(0.0), np.float32(1.0))
-    bucket = np.ceil(p * np.float32(NUM_THRESHOLDS - 1)) - np.float32(1.0)
-    bucket = np.maximum(bucket, np.float32(0.0)).astype(np.int64).reshape(n, -1)
-    label = (np.asarray(true) != 0).reshape(n, -1)
+    b = np.clip(np.asarray(pred, dtype=np.float32), np.float32(0.0), np.float32(1.0))
+    b *= np.float32(NUM_THRESHOLDS - 1)
+    np.ceil(b, out=b)
+    b -= np.float32(1.0)
+    np.maximum(b, np.float32(0.0), out=b)
     # One histogram over (curve, bucket, label): index = (curve * T + bucket) * 2 + label.
-    curve = (np.arange(n, dtype=np.int64) * NUM_THRESHOLDS)[:, None]
-    idx = (curve + bucket) * 2 + label
+    idx = b.astype(np.intp).reshape(n, -1)
+    idx += (np.arange(n, dtype=np.intp) * NUM_THRESHOLDS)[:, None]
+    idx *= 2
+    idx += (np.asarray(true) != 0).reshape(n, -1)
     hist = np.bincount(idx.ravel(), minlength=n * NUM_THRESHOLDS * 2).reshape(lead + (NUM_THRESHOLDS, 2))
     return hist[..., 1], hist[..., 0]
 

@@ -55,11 +55,18 @@ def flow_epe(true_flow: np.ndarray, pred_flow: np.ndarray) -> np.ndarray:
     Args:
       true_flow, pred_flow: float32 [..., H, W, 2] (dx, dy).
     """
-    mask = ((true_flow[..., 0] != 0) | (true_flow[..., 1] != 0)).astype(np.float32)
-    diff = (true_flow - pred_flow) * mask[..., None]
-    epe = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])
+    tx, ty = true_flow[..., 0], true_flow[..., 1]
+    mask = (tx != 0) | (ty != 0)
+    # (T - P) * mask, then sqrt(dx*dx + dy*dy), in float32 as the reference (masked cells give 0).
+    dx = tx - pred_flow[..., 0]
+    dy = ty - pred_flow[..., 1]
+    dx *= dx
+    dy *= dy
+    dx += dy
+    epe = np.sqrt(dx, out=dx)
+    epe *= mask
     total = epe.sum(axis=(-2, -1), dtype=np.float64).astype(np.float32)
-    count = mask.sum(axis=(-2, -1), dtype=np.float64).astype(np.float32)
+    count = np.count_nonzero(mask, axis=(-2, -1)).astype(np.float32)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(count == 0, np.float32(0.0), total / count).astype(np.float32)
 

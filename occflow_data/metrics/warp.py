@@ -18,11 +18,14 @@ _PAD = 2  # one zero border from the metric code, one from tensorflow_graphics' 
 
 def _axis_query(index: np.ndarray, offset: np.ndarray, size_padded: int) -> tuple[np.ndarray, np.ndarray]:
     """Clamped integer floor and clamped float32 alpha of the padded sample coordinate along one axis."""
-    one = np.float32(1.0)
-    q = ((index + offset) + one) + one
-    floor = np.minimum(np.maximum(np.float32(0.0), np.floor(q)), np.float32(size_padded - 2))
-    alpha = np.minimum(np.maximum(np.float32(0.0), q - floor), one)
-    return floor.astype(np.intp), alpha
+    q = index + offset
+    q += np.float32(1.0)  # two separate float32 additions, as the reference does
+    q += np.float32(1.0)
+    floor = np.floor(q)
+    np.clip(floor, np.float32(0.0), np.float32(size_padded - 2), out=floor)
+    q -= floor
+    np.clip(q, np.float32(0.0), np.float32(1.0), out=q)
+    return floor.astype(np.intp), q
 
 
 def warp_flow_origin(origin: np.ndarray, flow: np.ndarray) -> np.ndarray:
@@ -44,16 +47,25 @@ def warp_flow_origin(origin: np.ndarray, flow: np.ndarray) -> np.ndarray:
     hp, wp = h + 2 * _PAD, w + 2 * _PAD
     padded = np.zeros((n, hp, wp), np.float32)
     padded[:, _PAD : _PAD + h, _PAD : _PAD + w] = origin.reshape(n, h, w)
-    flat = padded.reshape(-1)
+    # The 4 corners of every possible top-left cell, as one 16-byte item, so that one gather fetches all 4.
+    corners = np.empty((n, hp - 1, wp - 1, 4), np.float32)
+    corners[..., 0], corners[..., 1] = padded[:, :-1, :-1], padded[:, :-1, 1:]
+    corners[..., 2], corners[..., 3] = padded[:, 1:, :-1], padded[:, 1:, 1:]
+    corners = corners.view(np.complex128).reshape(-1)
 
     flow = flow.reshape(n, h, w, 2)
     cols = np.arange(w, dtype=np.float32)[None, None, :]
     rows = np.arange(h, dtype=np.float32)[None, :, None]
     x0, ax = _axis_query(cols, flow[..., 0], wp)
     y0, ay = _axis_query(rows, flow[..., 1], hp)
-    base = (np.arange(n, dtype=np.intp) * (hp * wp))[:, None, None] + y0 * wp + x0
-    tl, tr = flat[base], flat[base + 1]
-    bl, br = flat[base + wp], flat[base + wp + 1]
+    y0 *= wp - 1
+    y0 += x0
+    y0 += (np.arange(n, dtype=np.intp) * ((hp - 1) * (wp - 1)))[:, None, None]
+    quad = corners.take(y0).view(np.float32).reshape(n, h, w, 4)
+    tl, tr, bl, br = quad[..., 0], quad[..., 1], quad[..., 2], quad[..., 3]
     top = ax * (tr - tl) + tl
     bottom = ax * (br - bl) + bl
-    return (ay * (bottom - top) + top).reshape(origin.shape)
+    bottom -= top
+    bottom *= ay
+    bottom += top
+    return bottom.reshape(origin.shape)

@@ -56,8 +56,29 @@ def collate_samples(samples: Sequence[dict]) -> dict:
         elif isinstance(values[0], str):
             batch[key] = list(values)
         else:
-            batch[key] = torch.from_numpy(np.stack([np.asarray(v) for v in values], axis=0))
+            batch[key] = _stack(key, [np.asarray(v) for v in values])
     return batch
+
+
+def _stack(key: str, arrays: list[np.ndarray]) -> torch.Tensor:
+    """Stack with one copy at most: straight into shared memory inside a DataLoader worker (what it would copy the
+    batch into anyway), none for a single sample in the main process."""
+    shape = arrays[0].shape
+    for i, a in enumerate(arrays):
+        if a.shape != shape:
+            raise ValueError(f"{key}: sample {i} has shape {a.shape}, sample 0 has {shape}")
+    in_worker = get_worker_info() is not None
+    if len(arrays) == 1 and not in_worker:
+        a = arrays[0] if arrays[0].flags.writeable else arrays[0].copy()
+        return torch.from_numpy(a).unsqueeze(0)
+    first = torch.from_numpy(arrays[0] if arrays[0].flags.writeable else arrays[0].copy())
+    out = torch.empty((len(arrays),) + tuple(shape), dtype=first.dtype)
+    if in_worker:
+        out.share_memory_()
+    out[0].copy_(first)
+    for b, a in enumerate(arrays[1:], 1):
+        out[b].copy_(torch.from_numpy(a if a.flags.writeable else a.copy()))
+    return out
 
 
 class _LazyStore:

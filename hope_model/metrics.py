@@ -22,11 +22,12 @@ def pr_auc_torch(true: torch.Tensor, pred: torch.Tensor) -> torch.Tensor:
     """Keras' interpolated PR-AUC (100 thresholds) over the last two axes; labels true != 0; float32 [...]."""
     lead = pred.shape[:-2]
     n = math.prod(lead)
-    p = pred.float().clamp(0.0, 1.0)
-    bucket = (torch.ceil(p * (NUM_THRESHOLDS - 1)) - 1.0).clamp_min(0.0).long().reshape(n, -1)
-    label = (true != 0).reshape(n, -1).long()
-    curve = (torch.arange(n, device=pred.device) * NUM_THRESHOLDS)[:, None]
-    idx = ((curve + bucket) * 2 + label).reshape(-1)
+    b = pred.float().clamp(0.0, 1.0)  # a new tensor: the in-place steps below leave `pred` alone
+    b.mul_(NUM_THRESHOLDS - 1).ceil_().sub_(1.0).clamp_min_(0.0)
+    idx = b.long().reshape(n, -1)
+    idx.add_((torch.arange(n, device=pred.device) * NUM_THRESHOLDS)[:, None]).mul_(2)
+    idx.add_((true != 0).reshape(n, -1))
+    idx = idx.reshape(-1)
     hist = torch.bincount(idx, minlength=n * NUM_THRESHOLDS * 2).reshape(*lead, NUM_THRESHOLDS, 2)
     tp = hist[..., 1].flip(-1).cumsum(-1).flip(-1).float()
     fp = hist[..., 0].flip(-1).cumsum(-1).flip(-1).float()
@@ -47,28 +48,29 @@ def pr_auc_torch(true: torch.Tensor, pred: torch.Tensor) -> torch.Tensor:
 
 def soft_iou_torch(true: torch.Tensor, pred: torch.Tensor) -> torch.Tensor:
     """Soft IoU over the last two axes (means in float64, then float32 as the reference); float32 [...]."""
-    inter = (pred.float() * true.float()).double().mean((-2, -1)).float()
-    t = true.double().mean((-2, -1)).float()
-    p = pred.double().mean((-2, -1)).float()
+    inter = (pred.float() * true.float()).mean((-2, -1), dtype=torch.float64).float()
+    t = true.mean((-2, -1), dtype=torch.float64).float()
+    p = pred.mean((-2, -1), dtype=torch.float64).float()
     den = (p + t) - inter
     return torch.where(den == 0, torch.zeros_like(den), inter / den)
 
 
 def flow_epe_torch(true_flow: torch.Tensor, pred_flow: torch.Tensor) -> torch.Tensor:
     """Mean end-point error over cells with true flow != (0, 0); [..., H, W, 2] -> float32 [...]."""
-    true_flow, pred_flow = true_flow.float(), pred_flow.float()
-    mask = ((true_flow[..., 0] != 0) | (true_flow[..., 1] != 0)).float()
-    diff = (true_flow - pred_flow) * mask[..., None]
-    epe = torch.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])
-    total = epe.double().sum((-2, -1)).float()
-    count = mask.double().sum((-2, -1)).float()
+    tx, ty = true_flow[..., 0].float().contiguous(), true_flow[..., 1].float().contiguous()
+    mask = (tx != 0) | (ty != 0)
+    dx = tx - pred_flow[..., 0].float()
+    dy = ty - pred_flow[..., 1].float()
+    epe = dx.mul_(dx).add_(dy.mul_(dy)).sqrt_().mul_(mask)
+    total = epe.sum((-2, -1), dtype=torch.float64).float()
+    count = mask.sum((-2, -1)).float()
     return torch.where(count == 0, torch.zeros_like(total), total / count)
 
 
 def _axis_query(index: torch.Tensor, offset: torch.Tensor, size_padded: int) -> tuple[torch.Tensor, torch.Tensor]:
-    q = ((index + offset) + 1.0) + 1.0
-    floor = torch.floor(q).clamp(0.0, float(size_padded - 2))
-    alpha = (q - floor).clamp(0.0, 1.0)
+    q = (index + offset).add_(1.0).add_(1.0)  # two float32 additions, as the reference does
+    floor = torch.floor(q).clamp_(0.0, float(size_padded - 2))
+    alpha = q.sub_(floor).clamp_(0.0, 1.0)
     return floor.long(), alpha
 
 
@@ -81,14 +83,14 @@ def warp_flow_origin_torch(origin: torch.Tensor, flow: torch.Tensor) -> torch.Te
     flow = flow.float().reshape(n, h, w, 2)
     cols = torch.arange(w, dtype=torch.float32, device=origin.device)[None, None, :]
     rows = torch.arange(h, dtype=torch.float32, device=origin.device)[None, :, None]
-    x0, ax = _axis_query(cols, flow[..., 0], wp)
-    y0, ay = _axis_query(rows, flow[..., 1], hp)
-    base = (torch.arange(n, device=origin.device) * (hp * wp))[:, None, None] + y0 * wp + x0
+    x0, ax = _axis_query(cols, flow[..., 0].contiguous(), wp)
+    y0, ay = _axis_query(rows, flow[..., 1].contiguous(), hp)
+    base = y0.mul_(wp).add_(x0).add_((torch.arange(n, device=origin.device) * (hp * wp))[:, None, None])
     tl, tr = flat.take(base), flat.take(base + 1)
     bl, br = flat.take(base + wp), flat.take(base + wp + 1)
-    top = ax * (tr - tl) + tl
-    bottom = ax * (br - bl) + bl
-    return (ay * (bottom - top) + top).reshape(origin.shape)
+    top = tr.sub_(tl).mul_(ax).add_(tl)
+    bottom = br.sub_(bl).mul_(ax).add_(bl)
+    return bottom.sub_(top).mul_(ay).add_(top).reshape(origin.shape)
 
 
 def _check(arrays: Mapping[str, torch.Tensor], keys: tuple[str, ...], which: str) -> None:

@@ -44,7 +44,7 @@ def test_scores_matched_scenarios_and_reports_the_rest(official, built_scenes):
     assert json.loads(json.dumps(doc)) == doc
     table = res.format_table()
     assert "scored scenarios: 4" in table and "bucket_edges" in table and "not_in_gt" in table
-    assert f"vehicles_flow_epe" in table
+    assert "vehicles_flow_epe" in table
 
     only = evaluate_submissions(iter(gt), preds, scenario_ids=["blobs_0", "bucket_edges"])
     assert list(only.per_scenario) == ["blobs_0"] and only.missing_predictions == ["bucket_edges"]

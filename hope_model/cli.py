@@ -171,7 +171,7 @@ def predict_main(checkpoints, weights, account_name, method_name, authors, affil
       hope-predict --checkpoint runs/swin/swa.pt --checkpoint runs/3d/swa.pt --weights 0.6,0.4 --tta \\
           --shards test --scenario-ids testing_scenario_ids.txt --out sub --device cuda
       hope-predict --checkpoint runs/a/last.pt --shards val --out sub --render pictures
-      occflow-data evaluate --shards val --predictions sub/occupancy_flow_submission.binproto-* --json
+      occflow-data evaluate --shards val --predictions sub/ --json
     """
     from .ensemble import parse_weights
     from .predict import PredictConfig, predict

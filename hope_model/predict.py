@@ -82,7 +82,13 @@ def load_model(path: str | Path, device: torch.device | str = "cpu") -> LoadedMo
     ckpt = load_checkpoint(path)
     args = dict(ckpt["model_args"])
     model = create_model(**args)
-    model.load_state_dict(ckpt["model"])
+    try:
+        model.load_state_dict(ckpt["model"])
+    except RuntimeError as e:
+        raise ValueError(
+            f"{path}: its weights do not fit the model {args} builds with this code version "
+            f"(written by another hope_model version, {ckpt.get('code_version', 'unknown')}?): {' '.join(str(e).split())[:400]}"
+        ) from e
     model.to(device).eval()
     return LoadedModel(Path(path), model, args, model_config(**args))
 

@@ -26,6 +26,7 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader, Subset
 
+from occflow_data._version import __version__
 from occflow_data.errors import SchemaMismatchError
 from occflow_data.schema import SCHEMA_VERSION, gt_key
 from occflow_data.torch_adapters import ShardBatchStream, ShardDataset, collate_samples, to_device
@@ -446,6 +447,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
                 "model": model.state_dict(),
                 "model_args": model_args,
                 "config": cfg.to_dict(),
+                "code_version": __version__,
                 "optimizer": optimizer.state_dict(),
                 "scaler": scaler.state_dict(),
                 "step": step,
@@ -549,6 +551,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
         save_checkpoint(
             run / "swa.pt",
             {"model": swa_model_state, "model_args": model_args, "config": cfg.to_dict(), "step": step,
+             "code_version": __version__,
              "swa": {"count": swa.count, "best": swa.best}, "best": best},
         )
     _barrier(dist)

@@ -76,8 +76,9 @@ def test_ensemble_tta_submission_is_scored_by_evaluate(setup):
     got = sub[ids[2]]
     occ = np.round(np.clip(want["observed_occupancy"][0].numpy(), 0, 1) * 255)
     assert np.abs(got["observed_occupancy"] * 255 - occ).max() <= 1.0 + 1e-3
-    single = np.round(np.clip(preds[0]["observed_occupancy"][0].numpy(), 0, 1) * 255)
-    assert np.abs(got["observed_occupancy"] * 255 - single).max() > 2  # the second model did count
+    single = preds[0]["observed_occupancy"][0].numpy() * 255
+    # the second model did count: the submission is the ensemble, measurably not model 0 alone
+    assert np.abs(got["observed_occupancy"] * 255 - single).mean() > 3 * np.abs(got["observed_occupancy"] * 255 - occ).mean()
     flow = np.clip(np.round(want["flow"][0].numpy()), -128, 127)
     assert np.abs(got["flow"] - flow).max() <= 1.0
 

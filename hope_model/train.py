@@ -435,7 +435,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
     eval_loader = _eval_loader(cfg, dist, columns)
     metrics_log = JsonlLog(run / "metrics.jsonl", dist.is_main)
     if dist.is_main:
-        _write_json(run / "config.json", {**cfg.to_dict(), "model_args": model_args, "world_size": dist.world_size})
+        _write_json(run / "config.json", cfg.to_dict())  # feeds back as --config
     samples_log = JsonlLog(run / f"samples-rank{dist.rank}.jsonl", cfg.data.record_samples)
 
     def checkpoint(path: Path) -> None:

@@ -85,8 +85,8 @@ def test_killed_run_resumes_to_the_same_weights(data, tmp_path):
     assert ck["data"] == {"epoch": 1, "batch_in_epoch": 1, "seed": 3, "batch_size": 1, "world_size": 1}
     assert ck["config"]["optim"]["lr"] == 2.5e-4 and ck["config"]["optim"]["weight_decay"] == 0.01
     assert set(ck["optimizer"]) == {"state", "param_groups"} and ck["step"] == 4
-    cfg_json = json.loads((tmp_path / "full" / "config.json").read_text())
-    assert cfg_json["max_steps"] == 4 and cfg_json["model_args"]["grid"] == "challenge"
+    again = resolve_train_config(str(tmp_path / "full" / "config.json"), {"resume": True})
+    assert again == _cfg(data, tmp_path / "full", resume=True)  # RUN/config.json feeds back as --config
 
 
 def test_resume_refuses_another_batch_size(data, tmp_path):

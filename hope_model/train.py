@@ -387,6 +387,9 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
 
     ckpt_path = run / "last.pt"
     ckpt = load_checkpoint(ckpt_path) if cfg.resume and ckpt_path.is_file() else None
+    if cfg.resume:
+        log.info("resuming from %s at step %d" if ckpt else "no %s yet: starting a new run",
+                 *((ckpt_path, ckpt["step"]) if ckpt else (ckpt_path,)))
     if ckpt is not None:
         model_args = dict(ckpt["model_args"])
         _check_resumable(ckpt, cfg, dist)

@@ -27,6 +27,7 @@ def test_round_trip_and_rng(tmp_path):
     assert (random.random(), np.random.rand(), torch.rand(2).tolist()) == expected
 
 
+@pytest.mark.filterwarnings("ignore:Detected pickle protocol")
 def test_refuses_foreign_and_code_carrying_files(tmp_path):
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         load_checkpoint(tmp_path / "missing.pt")

@@ -17,12 +17,13 @@ import functools
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from ..schema.grids import NUM_WAYPOINTS
-from .auc import pr_auc
 from .registry import MetricResult, get_metric, metric_names, register_metric
 from .warp import warp_flow_origin
+from .waypoint_scores import epe_from_sums, iou_from_sums, metric_results, plane_epe, waypoint_scratch, waypoint_sums
 
 TRUE_KEYS = ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")
 PRED_KEYS = ("observed_occupancy", "occluded_occupancy", "flow")
@@ -35,18 +36,20 @@ METRIC_NAMES = (
     "vehicles_flow_warped_occupancy_auc",
     "vehicles_flow_warped_occupancy_iou",
 )
-_CHUNK = 4  # scenarios scored together (bounds memory; every array op is vectorized over a chunk)
 
 
 def soft_iou(true: np.ndarray, pred: np.ndarray) -> np.ndarray:
     """Soft IoU over the last two axes: I = mean(P*T), I / (mean(P) + mean(T) - I), 0 where that is 0; float32 [...]."""
-    f32 = np.float32
-    inter = (pred * true).mean(axis=(-2, -1), dtype=np.float64).astype(f32)
-    t = true.mean(axis=(-2, -1), dtype=np.float64).astype(f32)
-    p = pred.mean(axis=(-2, -1), dtype=np.float64).astype(f32)
-    den = (p + t) - inter
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(den == 0, f32(0.0), inter / den).astype(f32)
+    true = np.ascontiguousarray(true, dtype=np.float32)
+    pred = np.ascontiguousarray(pred, dtype=np.float32)
+    *lead, h, w = pred.shape
+    t, p = true.reshape(-1, h, w), pred.reshape(-1, h, w)
+    prod = np.empty((h, w), np.float32)
+    sums = np.zeros((len(p), 3))
+    for i in range(len(p)):
+        np.multiply(p[i], t[i], out=prod)
+        sums[i] = cv2.sumElems(prod)[0], cv2.sumElems(t[i])[0], cv2.sumElems(p[i])[0]
+    return iou_from_sums(sums, h * w).reshape(lead)
 
 
 def flow_epe(true_flow: np.ndarray, pred_flow: np.ndarray) -> np.ndarray:
@@ -55,25 +58,24 @@ def flow_epe(true_flow: np.ndarray, pred_flow: np.ndarray) -> np.ndarray:
     Args:
       true_flow, pred_flow: float32 [..., H, W, 2] (dx, dy).
     """
-    tx, ty = true_flow[..., 0], true_flow[..., 1]
-    mask = (tx != 0) | (ty != 0)
-    # (T - P) * mask, then sqrt(dx*dx + dy*dy), in float32 as the reference (masked cells give 0).
-    dx = tx - pred_flow[..., 0]
-    dy = ty - pred_flow[..., 1]
-    dx *= dx
-    dy *= dy
-    dx += dy
-    epe = np.sqrt(dx, out=dx)
-    epe *= mask
-    total = epe.sum(axis=(-2, -1), dtype=np.float64).astype(np.float32)
-    count = np.count_nonzero(mask, axis=(-2, -1)).astype(np.float32)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(count == 0, np.float32(0.0), total / count).astype(np.float32)
+    tflow = np.ascontiguousarray(true_flow, dtype=np.float32)
+    pflow = np.ascontiguousarray(pred_flow, dtype=np.float32)
+    *lead, h, w, _ = tflow.shape
+    t, p = tflow.reshape(-1, h, w, 2), pflow.reshape(-1, h, w, 2)
+    s = waypoint_scratch(h, w)
+    sums = np.zeros((len(t), 2))
+    for i in range(len(t)):
+        cv2.split(p[i], [s.px, s.py])
+        plane_epe(t[i], s, sums[i])
+    return epe_from_sums(sums).reshape(lead)
 
 
 @dataclass(frozen=True)
 class WaypointInputs:
-    """True and predicted grids of B scenarios, float32; occupancies [B, 8, H, W], flows [B, 8, H, W, 2] (dx, dy)."""
+    """True and predicted grids of B scenarios, float32; occupancies [B, 8, H, W], flows [B, 8, H, W, 2] (dx, dy).
+
+    `only_valid`: compute the built-in metrics only at the waypoints the skip rule keeps (0 elsewhere).
+    """
 
     true_observed: np.ndarray
     true_occluded: np.ndarray
@@ -82,6 +84,7 @@ class WaypointInputs:
     pred_observed: np.ndarray
     pred_occluded: np.ndarray
     pred_flow: np.ndarray
+    only_valid: bool = False
 
     @functools.cached_property
     def has_observed(self) -> np.ndarray:
@@ -112,48 +115,31 @@ class WaypointInputs:
         pred_all = np.clip(self.pred_observed + self.pred_occluded, np.float32(0.0), np.float32(1.0))
         return pred_all * warp_flow_origin(self.true_flow_origin, self.pred_flow)
 
-
-@register_metric("vehicles_observed_auc")
-def _observed_auc(x: WaypointInputs) -> MetricResult:
-    return MetricResult(pr_auc(x.true_observed, x.pred_observed), x.has_observed)
-
-
-@register_metric("vehicles_observed_iou")
-def _observed_iou(x: WaypointInputs) -> MetricResult:
-    return MetricResult(soft_iou(x.true_observed, x.pred_observed), x.has_observed)
-
-
-@register_metric("vehicles_occluded_auc")
-def _occluded_auc(x: WaypointInputs) -> MetricResult:
-    return MetricResult(pr_auc(x.true_occluded, x.pred_occluded), x.has_occluded)
+    @functools.cached_property
+    def builtin_results(self) -> dict[str, MetricResult]:
+        """All 7 SPEC §4 metrics at once, one waypoint plane at a time (raises ValueError on non-finite inputs)."""
+        true = {"observed_occupancy": self.true_observed, "occluded_occupancy": self.true_occluded,
+                "flow_origin_occupancy": self.true_flow_origin, "flow": self.true_flow}
+        pred = {"observed_occupancy": self.pred_observed, "occluded_occupancy": self.pred_occluded,
+                "flow": self.pred_flow}
+        return metric_results(waypoint_sums(true, pred, self.only_valid))
 
 
-@register_metric("vehicles_occluded_iou")
-def _occluded_iou(x: WaypointInputs) -> MetricResult:
-    return MetricResult(soft_iou(x.true_occluded, x.pred_occluded), x.has_occluded)
+def _builtin(name: str) -> None:
+    register_metric(name)(lambda x: x.builtin_results[name])
 
 
-@register_metric("vehicles_flow_epe")
-def _flow_epe(x: WaypointInputs) -> MetricResult:
-    return MetricResult(flow_epe(x.true_flow, x.pred_flow), x.has_flow)
-
-
-@register_metric("vehicles_flow_warped_occupancy_auc")
-def _flow_warped_auc(x: WaypointInputs) -> MetricResult:
-    return MetricResult(pr_auc(x.true_all, x.flow_grounded_pred), x.has_flow)
-
-
-@register_metric("vehicles_flow_warped_occupancy_iou")
-def _flow_warped_iou(x: WaypointInputs) -> MetricResult:
-    return MetricResult(soft_iou(x.true_all, x.flow_grounded_pred), x.has_flow)
+for _name in METRIC_NAMES:
+    _builtin(_name)
 
 
 def _as_grids(arrays: Mapping[str, np.ndarray], keys: tuple[str, ...], which: str) -> dict[str, np.ndarray]:
-    """Check keys, shapes ([B, 8, H, W], flow [..., 2]) and finiteness; return float32 arrays."""
+    """Check keys and shapes ([B, 8, H, W], flow [..., 2]); return C-contiguous float32 arrays (finiteness is checked
+    plane by plane while scoring)."""
     missing = [k for k in keys if k not in arrays]
     if missing:
         raise ValueError(f"{which} lacks {missing}; it needs {list(keys)}")
-    out = {k: np.asarray(arrays[k], dtype=np.float32) for k in keys}
+    out = {k: np.ascontiguousarray(arrays[k], dtype=np.float32) for k in keys}
     ref = out["observed_occupancy"].shape
     if len(ref) != 4 or ref[1] != NUM_WAYPOINTS:
         raise ValueError(f"{which}['observed_occupancy'] must have shape [B, {NUM_WAYPOINTS}, H, W], got {ref}")
@@ -161,13 +147,12 @@ def _as_grids(arrays: Mapping[str, np.ndarray], keys: tuple[str, ...], which: st
         want = ref + (2,) if k == "flow" else ref
         if a.shape != want:
             raise ValueError(f"{which}[{k!r}] must have shape {want}, got {a.shape}")
-        if not np.isfinite(a).all():
-            raise ValueError(f"{which}[{k!r}] holds non-finite values")
     return out
 
 
-def waypoint_inputs(true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray]) -> WaypointInputs:
-    """Validated metric inputs from the `true` (TRUE_KEYS) and `pred` (PRED_KEYS) dicts of [B, 8, H, W(, 2)] arrays."""
+def waypoint_inputs(true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray],
+                    only_valid: bool = False) -> WaypointInputs:
+    """Checked metric inputs from the `true` (TRUE_KEYS) and `pred` (PRED_KEYS) dicts of [B, 8, H, W(, 2)] arrays."""
     t = _as_grids(true, TRUE_KEYS, "true")
     p = _as_grids(pred, PRED_KEYS, "pred")
     if t["observed_occupancy"].shape != p["observed_occupancy"].shape:
@@ -182,11 +167,13 @@ def waypoint_inputs(true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarra
         pred_observed=p["observed_occupancy"],
         pred_occluded=p["occluded_occupancy"],
         pred_flow=p["flow"],
+        only_valid=only_valid,
     )
 
 
 def compute_waypoint_metrics(
-    true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray], names: Iterable[str] | None = None
+    true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray], names: Iterable[str] | None = None,
+    only_valid: bool = False,
 ) -> dict[str, MetricResult]:
     """Every metric (or `names`) per scenario and waypoint, with the skip rule as the valid mask.
 
@@ -194,6 +181,7 @@ def compute_waypoint_metrics(
       true: observed_occupancy, occluded_occupancy, flow_origin_occupancy [B, 8, H, W], flow [B, 8, H, W, 2].
       pred: observed_occupancy, occluded_occupancy [B, 8, H, W] in [0, 1], flow [B, 8, H, W, 2] in pixels.
       names: registered metric names; default all of them.
+      only_valid: leave out (value 0) the waypoints the skip rule drops, instead of computing them too.
 
     Returns:
       name -> MetricResult(value float32 [B, 8], valid bool [B, 8]).
@@ -202,7 +190,8 @@ def compute_waypoint_metrics(
       ValueError: on a missing key, a wrong shape, non-finite values or an unknown metric name.
     """
     fns = {n: get_metric(n) for n in (metric_names() if names is None else names)}
-    x = waypoint_inputs(true, pred)
+    x = waypoint_inputs(true, pred, only_valid=only_valid)
+    x.builtin_results  # noqa: B018 -- checks every plane for finiteness, whichever metrics are asked for
     return {n: fn(x) for n, fn in fns.items()}
 
 
@@ -212,18 +201,11 @@ def compute_per_scenario_metrics(true: Mapping[str, np.ndarray], pred: Mapping[s
     Args, Raises: as `compute_occupancy_flow_metrics`.
 
     Returns:
-      One dict per scenario, METRIC_NAMES -> float.
+      One dict per scenario, METRIC_NAMES -> float; a scenario's numbers do not depend on the rest of the batch.
     """
-    if "observed_occupancy" not in true or np.ndim(true["observed_occupancy"]) != 4:
-        waypoint_inputs(true, pred)  # raises, naming what is wrong
-    rows: list[dict[str, float]] = []
-    for start in range(0, len(true["observed_occupancy"]), _CHUNK):
-        part_t = {k: v[start : start + _CHUNK] for k, v in true.items() if k in TRUE_KEYS}
-        part_p = {k: v[start : start + _CHUNK] for k, v in pred.items() if k in PRED_KEYS}
-        res = compute_waypoint_metrics(part_t, part_p, METRIC_NAMES)
-        per = {n: r.per_scenario() for n, r in res.items()}
-        rows.extend({n: float(per[n][i]) for n in METRIC_NAMES} for i in range(len(per[METRIC_NAMES[0]])))
-    return rows
+    res = compute_waypoint_metrics(true, pred, METRIC_NAMES, only_valid=True)
+    per = {n: r.per_scenario() for n, r in res.items()}
+    return [{n: float(per[n][i]) for n in METRIC_NAMES} for i in range(len(per[METRIC_NAMES[0]]))]
 
 
 def mean_metrics(per_scenario: Iterable[Mapping[str, float]]) -> dict[str, float]:

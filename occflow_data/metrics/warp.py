@@ -7,25 +7,112 @@ the sample point of cell (row, col) is x = ((col + dx) + 1) + 1, y = ((row + dy)
 twice by one zero cell a side; floor(x) is clamped to [0, W + 2] (W + 4 padded cells), alpha = x - floor clamped to
 [0, 1], and the value is alpha_y * (bottom - top) + top with top = alpha_x * (tr - tl) + tl (bottom likewise).
 Net effect: bilinear sampling with pixel centres at integer coordinates and zeros everywhere outside the grid.
+
+Work is done one [H, W] plane at a time in reused scratch planes (they stay in cache). The 4 corners are gathered by
+`cv2.remap(INTER_NEAREST)` at the clamped integer floors (an exact copy). Where the whole flow plane is integral
+(always so for dequantized submissions), both alphas are 0 inside the grid and the value is the origin cell itself:
+one nearest-neighbour gather with zeros outside, the same bits as the full formula (a zero comes out as +0, as the
+formula gives for origins without negative values).
 """
 
 from __future__ import annotations
 
+import threading
+
+import cv2
 import numpy as np
 
 _PAD = 2  # one zero border from the metric code, one from tensorflow_graphics' BorderType.ZERO
+_F0, _F1 = np.float32(0.0), np.float32(1.0)
 
 
-def _axis_query(index: np.ndarray, offset: np.ndarray, size_padded: int) -> tuple[np.ndarray, np.ndarray]:
-    """Clamped integer floor and clamped float32 alpha of the padded sample coordinate along one axis."""
-    q = index + offset
-    q += np.float32(1.0)  # two separate float32 additions, as the reference does
-    q += np.float32(1.0)
-    floor = np.floor(q)
-    np.clip(floor, np.float32(0.0), np.float32(size_padded - 2), out=floor)
-    q -= floor
-    np.clip(q, np.float32(0.0), np.float32(1.0), out=q)
-    return floor.astype(np.intp), q
+class _WarpScratch:
+    """Scratch planes of one grid size."""
+
+    def __init__(self, h: int, w: int):
+        self.padded = np.zeros((h + 2 * _PAD, w + 2 * _PAD), np.float32)  # the border is never written
+        # full planes, not broadcast rows/columns: a contiguous add is several times faster
+        self.cols = np.ascontiguousarray(np.broadcast_to(np.arange(w, dtype=np.float32)[None, :], (h, w)))
+        self.rows = np.ascontiguousarray(np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)))
+        self.ax, self.ay, self.fx, self.fy = (np.empty((h, w), np.float32) for _ in range(4))
+        self.corners = tuple(np.empty((h, w), np.float32) for _ in range(4))
+        self.dx, self.dy = np.empty((h, w), np.float32), np.empty((h, w), np.float32)
+        self.same = np.empty((h, w), bool)
+
+
+_local = threading.local()
+
+
+def warp_scratch(h: int, w: int) -> _WarpScratch:
+    """This thread's scratch planes for an [h, w] grid (made once)."""
+    cache = getattr(_local, "scratch", None)
+    if cache is None:
+        cache = _local.scratch = {}
+    s = cache.get((h, w))
+    if s is None:
+        s = cache[(h, w)] = _WarpScratch(h, w)
+    return s
+
+
+def _axis_query(index: np.ndarray, offset: np.ndarray, size_padded: int, alpha: np.ndarray, floor: np.ndarray) -> None:
+    """Clamped float32 floor and alpha of the padded sample coordinate along one axis, into `floor` and `alpha`."""
+    np.add(index, offset, out=alpha)
+    alpha += _F1  # two separate float32 additions, as the reference does
+    alpha += _F1
+    np.floor(alpha, out=floor)
+    np.clip(floor, _F0, np.float32(size_padded - 2), out=floor)
+    alpha -= floor
+    np.clip(alpha, _F0, _F1, out=alpha)
+
+
+def _is_integral(a: np.ndarray, tmp: np.ndarray, same: np.ndarray) -> bool:
+    sample = a.reshape(-1)[::97]  # a real-valued prediction fails here, at a fraction of the cost
+    if not np.array_equal(np.floor(sample), sample):
+        return False
+    np.floor(a, out=tmp)
+    np.equal(tmp, a, out=same)
+    return bool(same.all())
+
+
+def warp_plane(origin: np.ndarray, dx: np.ndarray, dy: np.ndarray, out: np.ndarray,
+               integral: bool | None = None) -> np.ndarray:
+    """Warp one plane: `out[r, c]` = `origin` sampled bilinearly at (c + dx, r + dy), zeros outside.
+
+    Args:
+      origin, dx, dy, out: float32 [H, W], C-contiguous; `out` may not alias the others.
+      integral: whether dx and dy are all integers (checked when None); True selects the gather-only path.
+
+    Returns:
+      `out`.
+    """
+    h, w = origin.shape
+    s = warp_scratch(h, w)
+    if integral is None:
+        integral = _is_integral(dx, s.ax, s.same) and _is_integral(dy, s.ax, s.same)
+    if integral:
+        np.add(s.cols, dx, out=s.fx)
+        np.add(s.rows, dy, out=s.fy)
+        cv2.remap(origin, s.fx, s.fy, cv2.INTER_NEAREST, dst=out, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        out += _F0  # -0 -> +0, as alpha * (b - a) + a gives
+        return out
+    hp, wp = s.padded.shape
+    s.padded[_PAD : _PAD + h, _PAD : _PAD + w] = origin
+    _axis_query(s.cols, dx, wp, s.ax, s.fx)
+    _axis_query(s.rows, dy, hp, s.ay, s.fy)
+    p = s.padded
+    tl, tr, bl, br = s.corners
+    for src, dst in ((p[:-1, :-1], tl), (p[:-1, 1:], tr), (p[1:, :-1], bl), (p[1:, 1:], br)):
+        cv2.remap(src, s.fx, s.fy, cv2.INTER_NEAREST, dst=dst)  # floors are in range: a plain copy
+    np.subtract(tr, tl, out=tr)  # top = ax * (tr - tl) + tl
+    tr *= s.ax
+    tr += tl
+    np.subtract(br, bl, out=br)  # bottom = ax * (br - bl) + bl
+    br *= s.ax
+    br += bl
+    np.subtract(br, tr, out=out)  # ay * (bottom - top) + top
+    out *= s.ay
+    out += tr
+    return out
 
 
 def warp_flow_origin(origin: np.ndarray, flow: np.ndarray) -> np.ndarray:
@@ -38,34 +125,17 @@ def warp_flow_origin(origin: np.ndarray, flow: np.ndarray) -> np.ndarray:
     Returns:
       float32 [..., H, W], zeros where the sample falls outside the grid.
     """
-    origin = np.asarray(origin, dtype=np.float32)
-    flow = np.asarray(flow, dtype=np.float32)
+    origin = np.ascontiguousarray(origin, dtype=np.float32)
+    flow = np.ascontiguousarray(flow, dtype=np.float32)
     if flow.shape != origin.shape + (2,):
         raise ValueError(f"flow must have shape {origin.shape + (2,)} for origin {origin.shape}, got {flow.shape}")
-    *lead, h, w = origin.shape
-    n = int(np.prod(lead, dtype=np.int64))
-    hp, wp = h + 2 * _PAD, w + 2 * _PAD
-    padded = np.zeros((n, hp, wp), np.float32)
-    padded[:, _PAD : _PAD + h, _PAD : _PAD + w] = origin.reshape(n, h, w)
-    # The 4 corners of every possible top-left cell, as one 16-byte item, so that one gather fetches all 4.
-    corners = np.empty((n, hp - 1, wp - 1, 4), np.float32)
-    corners[..., 0], corners[..., 1] = padded[:, :-1, :-1], padded[:, :-1, 1:]
-    corners[..., 2], corners[..., 3] = padded[:, 1:, :-1], padded[:, 1:, 1:]
-    corners = corners.view(np.complex128).reshape(-1)
-
-    flow = flow.reshape(n, h, w, 2)
-    cols = np.arange(w, dtype=np.float32)[None, None, :]
-    rows = np.arange(h, dtype=np.float32)[None, :, None]
-    x0, ax = _axis_query(cols, flow[..., 0], wp)
-    y0, ay = _axis_query(rows, flow[..., 1], hp)
-    y0 *= wp - 1
-    y0 += x0
-    y0 += (np.arange(n, dtype=np.intp) * ((hp - 1) * (wp - 1)))[:, None, None]
-    quad = corners.take(y0).view(np.float32).reshape(n, h, w, 4)
-    tl, tr, bl, br = quad[..., 0], quad[..., 1], quad[..., 2], quad[..., 3]
-    top = ax * (tr - tl) + tl
-    bottom = ax * (br - bl) + bl
-    bottom -= top
-    bottom *= ay
-    bottom += top
-    return bottom.reshape(origin.shape)
+    *_, h, w = origin.shape
+    out = np.empty(origin.shape, np.float32)
+    if out.size == 0:
+        return out
+    s = warp_scratch(h, w)
+    planes, flows, outs = origin.reshape(-1, h, w), flow.reshape(-1, h, w, 2), out.reshape(-1, h, w)
+    for i in range(len(planes)):
+        cv2.split(flows[i], [s.dx, s.dy])
+        warp_plane(planes[i], s.dx, s.dy, outs[i])
+    return out

@@ -15,6 +15,8 @@ import sys
 import time
 from pathlib import Path
 
+from occflow_data.metrics import METRIC_NAMES
+
 BIN = Path(sys.executable).parent
 
 
@@ -114,9 +116,9 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"demo step 'evaluate' failed: {proc.stderr.strip()[-2000:]}")
     metrics_json.write_text(proc.stdout)
     scores = json.loads(proc.stdout)
-    for k, v in scores.items():
-        if k != "per_scenario":
-            print(f"   {k:40s} {v:.4f}")
+    print(f"   scored {scores.get('num_scenarios', len(scores.get('per_scenario', {})))} scenarios; means:")
+    for k in METRIC_NAMES:
+        print(f"   {k:40s} {scores[k]:.4f}")
 
     print(f"\nDemo finished in {time.perf_counter() - t_start:.0f} s. Outputs under {out.resolve()}:")
     for label, p in [

@@ -24,8 +24,11 @@ log = logging.getLogger(__name__)
 @click.option("--scenario-ids", "scenario_ids", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="Only these scenarios (one id a line, like testing_scenario_ids.txt); predictions outside fail.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object (means and per_scenario) instead.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Processes that decode and score (default: the CPU cores available); "
+                   "the numbers do not depend on it.")
 def evaluate(shards: Path, predictions: tuple[Path, ...], more_predictions: tuple[Path, ...],
-             scenario_ids: Path | None, as_json: bool) -> None:
+             scenario_ids: Path | None, as_json: bool, workers: int | None) -> None:
     """Score challenge submission files (SPEC §4) against the ground truth in SHARDS.
 
     Scores each scenario that is both in the submission and in the dataset, reports the others, and prints
@@ -35,13 +38,15 @@ def evaluate(shards: Path, predictions: tuple[Path, ...], more_predictions: tupl
     Examples:
       occflow-data evaluate --shards ds --predictions sub/occupancy_flow_submission.binproto-00000-of-00001
       occflow-data evaluate --shards ds --predictions sub/ --json > metrics.json
+      occflow-data evaluate --shards ds --predictions sub/ --workers 1
     """
-    from ..metrics.evaluate import evaluate_dataset
+    from ..metrics.evaluate import available_workers, evaluate_dataset
     from ..metrics.submission import read_scenario_ids
 
     ids = None if scenario_ids is None else read_scenario_ids(scenario_ids)
     try:
-        result = evaluate_dataset(shards, list(predictions) + list(more_predictions), scenario_ids=ids)
+        result = evaluate_dataset(shards, list(predictions) + list(more_predictions), scenario_ids=ids,
+                                  workers=workers or available_workers())
     except (OccflowError, ValueError) as e:
         raise click.ClickException(str(e)) from None
     if result.missing_predictions:

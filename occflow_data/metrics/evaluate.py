@@ -1,18 +1,38 @@
-"""Score challenge submissions against rasterized ground truth (the core of `occflow-data evaluate`, SPEC §6)."""
+"""Score challenge submissions against rasterized ground truth (the core of `occflow-data evaluate`, SPEC §6).
+
+Scenarios are scored one at a time (a scenario's numbers never depend on the others), in this process or in
+`workers` processes. With workers, this process only matches ids and hands out chunks of scenarios: ground truth of
+a dataset directory is read by the workers themselves (by manifest index), predictions of submission files travel
+still compressed, in-memory arrays through shared memory (one copy), and the results are put back in ground-truth
+order, so every number is the same for any number of workers. Workers are started by forkserver (spawn where there
+is none), so a script that asks for workers needs the usual `if __name__ == "__main__":` guard.
+"""
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 from collections.abc import Iterable, Iterator, Mapping
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..errors import OccflowError
 from ..schema.sample import gt_key
-from .occupancy_flow import METRIC_NAMES, TRUE_KEYS, compute_per_scenario_metrics, mean_metrics
+from .occupancy_flow import METRIC_NAMES, PRED_KEYS, TRUE_KEYS, compute_per_scenario_metrics, mean_metrics
+from .shared_arrays import SharedArrays, SharedArrayRing
+from .submission import EncodedPrediction, SubmissionPredictions
+
+if TYPE_CHECKING:
+    from ..storage.dataset import Dataset
 
 GT_COLUMNS = ("scenario_id",) + tuple(gt_key("vehicles", f) for f in TRUE_KEYS)
-_CHUNK = 4
+_GT_KEYS = tuple(gt_key("vehicles", f) for f in TRUE_KEYS)
+_CHUNK_LIGHT = 8  # scenarios a task when each travels as a dataset index and compressed bytes
+_CHUNK_HEAVY = 1  # ... when arrays travel (about 18 MB a scenario)
 
 
 @dataclass(frozen=True)
@@ -64,6 +84,102 @@ def _preview(ids: list[str], n: int = 5) -> str:
     return ", ".join(ids[:n]) + (f", ... (+{len(ids) - n})" if len(ids) > n else "")
 
 
+def available_workers() -> int:
+    """CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def score_scenario(truth: Mapping, prediction: Mapping) -> dict[str, float]:
+    """SPEC §4 metrics of one scenario: `truth` holds the gt_vehicles_* arrays [8, H, W(, 2)] of SPEC §5,
+    `prediction` observed_occupancy, occluded_occupancy [8, H, W] and flow [8, H, W, 2]."""
+    true = {f: np.asarray(truth[gt_key("vehicles", f)])[None] for f in TRUE_KEYS}
+    pred = {k: np.asarray(prediction[k])[None] for k in PRED_KEYS}
+    return compute_per_scenario_metrics(true, pred)[0]
+
+
+@dataclass(frozen=True)
+class _Job:
+    """One scenario to score: truth as arrays (maybe in shared memory) or as an index into the worker's dataset
+    (None: only check the prediction); the prediction as arrays (maybe in shared memory) or still compressed."""
+
+    scenario_id: str
+    truth: Mapping | SharedArrays | int | None
+    prediction: Mapping | SharedArrays | EncodedPrediction
+
+
+def _ship(job: _Job, ring: SharedArrayRing) -> tuple[_Job, SharedArrays | None]:
+    """`job` with its arrays moved into a block of `ring` (unchanged, to be pickled, when they do not fit)."""
+    arrays = {}
+    for part in ("truth", "prediction"):
+        value = getattr(job, part)
+        if isinstance(value, Mapping):
+            arrays.update({f"{part}/{k}": v for k, v in value.items()})
+    ref = ring.put(arrays) if arrays else None
+    if ref is None:
+        return job, None
+    parts = {p: ref if isinstance(getattr(job, p), Mapping) else getattr(job, p) for p in ("truth", "prediction")}
+    return _Job(job.scenario_id, **parts), ref
+
+
+def _unship(value, part: str):
+    if not isinstance(value, SharedArrays):
+        return value
+    prefix = f"{part}/"
+    return {k[len(prefix):]: v for k, v in value.open().items() if k.startswith(prefix)}
+
+
+@dataclass(frozen=True)
+class _Failure:
+    """An error raised in a worker, carried back with its fields so that it is raised again unchanged."""
+
+    kind: type
+    reason: str
+    path: str | None = None
+    record: int | None = None
+    offset: int | None = None
+
+    def exception(self) -> Exception:
+        if issubclass(self.kind, OccflowError):
+            return self.kind(self.reason, path=self.path, record=self.record, offset=self.offset)
+        return self.kind(self.reason)
+
+
+_worker_dataset: Dataset | None = None
+
+
+def _init_worker(dataset_root: str | None, columns: list[str] | None) -> None:
+    global _worker_dataset
+    import cv2
+
+    cv2.setNumThreads(1)  # the processes are the parallelism
+    if dataset_root is not None:  # opened here: a small start message does not wait on the worker's imports
+        from ..storage.dataset import open_dataset
+
+        _worker_dataset = open_dataset(Path(dataset_root), columns=columns)
+
+
+def _run(job: _Job, dataset: Dataset | None) -> dict[str, float] | None:
+    pred = _unship(job.prediction, "prediction")
+    pred = pred.decode() if isinstance(pred, EncodedPrediction) else pred
+    if job.truth is None:
+        return None
+    truth = dataset[job.truth] if isinstance(job.truth, int) else _unship(job.truth, "truth")
+    return score_scenario(truth, pred)
+
+
+def _run_chunk(jobs: list[_Job]) -> list[dict[str, float] | None] | _Failure:
+    """Worker side: the rows of a chunk, or the first error."""
+    try:
+        return [_run(job, _worker_dataset) for job in jobs]
+    except OccflowError as e:
+        return _Failure(type(e), e.reason, e.path, e.record, e.offset)
+    except (ValueError, KeyError, IndexError) as e:
+        return _Failure(type(e), str(e))
+
+
 def _chunks(items: Iterable, size: int) -> Iterator[list]:
     chunk: list = []
     for it in items:
@@ -75,34 +191,101 @@ def _chunks(items: Iterable, size: int) -> Iterator[list]:
         yield chunk
 
 
+def _run_parallel(jobs: Iterable[_Job], workers: int, chunk: int,
+                  dataset: Dataset | None) -> Iterator[tuple[str, dict | None]]:
+    """(scenario_id, row) of every job, in job order, computed by `workers` processes (at most 2 tasks each queued)."""
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    initargs = (None, None) if dataset is None else (str(dataset.root), dataset.columns)
+    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=initargs)
+    in_flight = 2 * workers
+    ring: SharedArrayRing | None = None
+    pending: dict[Future, int] = {}
+    done: dict[int, tuple[list[_Job], list]] = {}
+    chunks: dict[int, tuple[list[_Job], list[SharedArrays]]] = {}
+    next_out = 0
+
+    def collect() -> Iterator[tuple[str, dict | None]]:
+        nonlocal next_out
+        finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+        for fut in finished:
+            i = pending.pop(fut)
+            rows = fut.result()
+            if isinstance(rows, _Failure):
+                raise rows.exception()
+            part, refs = chunks.pop(i)
+            for ref in refs:
+                ring.release(ref)
+            done[i] = (part, rows)
+        while next_out in done:
+            part, rows = done.pop(next_out)
+            next_out += 1
+            yield from ((job.scenario_id, row) for job, row in zip(part, rows))
+
+    try:
+        for i, part in enumerate(_chunks(jobs, chunk)):
+            while len(pending) >= in_flight:
+                yield from collect()
+            refs = []
+            for j, job in enumerate(part):
+                heavy = {f"{p}/{k}": v for p in ("truth", "prediction") if isinstance(getattr(job, p), Mapping)
+                         for k, v in getattr(job, p).items()}
+                if heavy and ring is None:
+                    ring = SharedArrayRing(in_flight * chunk, SharedArrayRing.size_of(heavy))
+                if heavy:
+                    part[j], ref = _ship(job, ring)
+                    refs += [ref] if ref is not None else []
+            chunks[i] = (part, refs)
+            pending[pool.submit(_run_chunk, part)] = i
+        while pending:
+            yield from collect()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        if ring is not None:
+            ring.close()
+
+
 def evaluate_submissions(
     gt_iter: Iterable[Mapping],
     predictions: Mapping[str, Mapping[str, np.ndarray]],
     scenario_ids: Iterable[str] | None = None,
+    workers: int = 1,
 ) -> EvaluationResult:
     """Score every ground-truth scenario that has a prediction.
 
     Args:
       gt_iter: samples with `scenario_id` and the gt_vehicles_{observed,occluded,flow_origin}_occupancy [8, H, W] and
-        gt_vehicles_flow [8, H, W, 2] keys (SPEC §5), e.g. `open_dataset(DIR, columns=GT_COLUMNS)`.
+        gt_vehicles_flow [8, H, W, 2] keys (SPEC §5), e.g. `open_dataset(DIR, columns=GT_COLUMNS)` (which workers
+        read by themselves).
       predictions: scenario_id -> observed_occupancy, occluded_occupancy [8, H, W], flow [8, H, W, 2]
-        (e.g. `read_submission(...)`).
+        (e.g. `read_submission(...)`, whose scenarios travel to workers still compressed).
       scenario_ids: if given, only these ground-truth scenarios count (others are neither scored nor missing).
+      workers: processes that score (1: this one); the numbers do not depend on it.
 
     Returns:
       The EvaluationResult.
 
     Raises:
       ValueError: a ground-truth scenario appears twice, or arrays have the wrong shape.
+      OccflowError: as reading the ground truth or decoding a prediction raises it.
     """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    from ..storage.dataset import Dataset  # not at import time: `occflow_data.metrics` stays light
+
     allowed = None if scenario_ids is None else set(scenario_ids)
+    parallel = workers > 1
+    dataset = gt_iter if parallel and isinstance(gt_iter, Dataset) else None
+    encoded = parallel and isinstance(predictions, SubmissionPredictions)
     seen: set[str] = set()
     missing: list[str] = []
-    per_scenario: dict[str, dict[str, float]] = {}
 
-    def matched() -> Iterator[tuple[str, Mapping]]:
-        for sample in gt_iter:
-            sid = str(sample["scenario_id"])
+    def jobs() -> Iterator[_Job]:
+        if dataset is not None:
+            samples = enumerate(dataset.manifest.column("scenario_id").to_pylist())
+        else:
+            samples = ((s, str(s["scenario_id"])) for s in gt_iter)
+        for truth, sid in samples:
             if sid in seen:
                 raise ValueError(f"scenario {sid} appears twice in the ground truth")
             seen.add(sid)
@@ -111,15 +294,16 @@ def evaluate_submissions(
             if sid not in predictions:
                 missing.append(sid)
                 continue
-            yield sid, sample
+            if not isinstance(truth, int):
+                truth = {k: truth[k] for k in _GT_KEYS}
+            yield _Job(sid, truth, predictions.encoded(sid) if encoded else predictions[sid])
 
-    for chunk in _chunks(matched(), _CHUNK):
-        true = {f: np.stack([np.asarray(s[gt_key("vehicles", f)]) for _, s in chunk]) for f in TRUE_KEYS}
-        preds = [predictions[sid] for sid, _ in chunk]
-        pred = {k: np.stack([np.asarray(p[k]) for p in preds]) for k in ("observed_occupancy", "occluded_occupancy",
-                                                                        "flow")}
-        for (sid, _), row in zip(chunk, compute_per_scenario_metrics(true, pred)):
-            per_scenario[sid] = row
+    if parallel:
+        chunk = _CHUNK_LIGHT if dataset is not None and encoded else _CHUNK_HEAVY
+        rows = _run_parallel(jobs(), workers, chunk, dataset)
+    else:
+        rows = ((job.scenario_id, _run(job, None)) for job in jobs())
+    per_scenario = dict(rows)
     unmatched = [sid for sid in predictions if sid not in seen]
     return EvaluationResult(
         metrics=mean_metrics(per_scenario.values()),
@@ -130,13 +314,18 @@ def evaluate_submissions(
 
 
 def evaluate_dataset(
-    shards_dir: Path, submission_paths: Iterable[Path], scenario_ids: Iterable[str] | None = None
+    shards_dir: Path, submission_paths: Iterable[Path], scenario_ids: Iterable[str] | None = None,
+    workers: int = 1,
 ) -> EvaluationResult:
-    """Read the ground truth of a rasterized dataset and the submission files, and score them."""
+    """Read the ground truth of a rasterized dataset and the submission files, and score them with `workers`
+    processes; every prediction is decoded (and so checked) once, unmatched ones included."""
     from .. import open_dataset
     from .submission import read_submission
 
     ids = None if scenario_ids is None else list(scenario_ids)
-    predictions = read_submission(list(submission_paths), scenario_ids=ids)
+    predictions = read_submission(list(submission_paths), scenario_ids=ids, check_payloads=False)
     dataset = open_dataset(shards_dir, columns=list(GT_COLUMNS))
-    return evaluate_submissions(iter(dataset), predictions, scenario_ids=ids)
+    result = evaluate_submissions(dataset, predictions, scenario_ids=ids, workers=workers)
+    for sid in result.unmatched_predictions:
+        predictions.encoded(sid).check()
+    return result

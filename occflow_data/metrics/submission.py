@@ -4,7 +4,8 @@
 Each waypoint stores zlib.compress of C-order bytes: occupancy uint8 round(p * 255) [256, 256] (p clipped to [0, 1]
 first), flow int8 clip(round(f), -128, 127) [256, 256, 2] (dx, dy); rounding is numpy's half-to-even, as in the
 challenge tutorial. Reading validates every scenario (ids, 8 waypoints, sizes, duplicates across files) up front and
-decodes lazily: a full test set dequantized would not fit in memory.
+decodes lazily: a full test set dequantized would not fit in memory. Each scenario is kept as its compressed bytes
+(`EncodedPrediction`, a few kB), which other processes can decode.
 """
 
 from __future__ import annotations
@@ -211,26 +212,55 @@ def write_submission_files(
 
 
 @dataclass(frozen=True)
-class _Entry:
+class EncodedPrediction:
+    """One scenario's waypoints as its file stores them (zlib bytes): small and picklable, decoded where needed.
+
+    Attributes:
+      scenario_id: the scenario.
+      path, index: the file and the index in its scenario_predictions (for error messages).
+      payloads: per waypoint, the (observed, occluded, flow) zlib bytes.
+    """
+
+    scenario_id: str
     path: Path
     index: int
-    waypoints: tuple  # the Waypoint messages of one scenario
+    payloads: tuple[tuple[bytes, bytes, bytes], ...]
 
-
-def _decode(entry: _Entry, scenario_id: str, fname: str, dtype: type, shape: tuple) -> np.ndarray:
-    out = np.empty((NUM_WAYPOINTS,) + shape, dtype)
-    for k, wp in enumerate(entry.waypoints):
+    def _inflate(self, k: int, field: int, dtype: type, shape: tuple) -> np.ndarray:
+        fname = _FIELD_NAMES[field]
         try:
-            raw = zlib.decompress(getattr(wp, fname))
+            raw = zlib.decompress(self.payloads[k][field])
         except zlib.error as e:
-            raise SubmissionError(f"scenario {scenario_id}: waypoint {k} {fname} is not zlib data ({e})",
-                                  path=entry.path, record=entry.index) from None
-        if len(raw) != out[k].nbytes:
+            raise SubmissionError(f"scenario {self.scenario_id}: waypoint {k} {fname} is not zlib data ({e})",
+                                  path=self.path, record=self.index) from None
+        nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+        if len(raw) != nbytes:
             raise SubmissionError(
-                f"scenario {scenario_id}: waypoint {k} {fname} holds {len(raw)} bytes, expected {out[k].nbytes} "
-                f"({np.dtype(dtype).name} {list(shape)})", path=entry.path, record=entry.index)
-        out[k] = np.frombuffer(raw, dtype).reshape(shape)
-    return out
+                f"scenario {self.scenario_id}: waypoint {k} {fname} holds {len(raw)} bytes, expected {nbytes} "
+                f"({np.dtype(dtype).name} {list(shape)})", path=self.path, record=self.index)
+        return np.frombuffer(raw, dtype).reshape(shape)
+
+    def check(self) -> None:
+        """Inflate every payload once and check its size (SubmissionError naming the file, scenario and field)."""
+        for k in range(len(self.payloads)):
+            for field, (dtype, shape) in enumerate(_WAYPOINT_FIELDS.values()):
+                self._inflate(k, field, dtype, shape)
+
+    def decode(self) -> dict[str, np.ndarray]:
+        """{"observed_occupancy", "occluded_occupancy": float32 [8, 256, 256] q / 255,
+        "flow": float32 [8, 256, 256, 2]}."""
+        obs = np.empty((NUM_WAYPOINTS,) + OCCUPANCY_SHAPE, np.float32)
+        occ = np.empty((NUM_WAYPOINTS,) + OCCUPANCY_SHAPE, np.float32)
+        flow = np.empty((NUM_WAYPOINTS,) + FLOW_SHAPE, np.float32)
+        scale = np.float32(255)
+        for k in range(NUM_WAYPOINTS):
+            np.divide(self._inflate(k, 0, np.uint8, OCCUPANCY_SHAPE), scale, out=obs[k])  # float32(q) / 255
+            np.divide(self._inflate(k, 1, np.uint8, OCCUPANCY_SHAPE), scale, out=occ[k])
+            np.copyto(flow[k], self._inflate(k, 2, np.int8, FLOW_SHAPE))
+        return {"observed_occupancy": obs, "occluded_occupancy": occ, "flow": flow}
+
+
+_FIELD_NAMES = tuple(_WAYPOINT_FIELDS)
 
 
 def _info_from_message(msg: pb.ChallengeSubmission, path: Path) -> SubmissionInfo:
@@ -274,27 +304,26 @@ class SubmissionPredictions(Mapping):
       paths: the files read.
     """
 
-    def __init__(self, entries: dict[str, _Entry], info: SubmissionInfo, paths: list[Path]):
+    def __init__(self, entries: dict[str, EncodedPrediction], info: SubmissionInfo, paths: list[Path]):
         self._entries = entries
         self.info = info
         self.paths = paths
 
     def __getitem__(self, scenario_id: str) -> dict[str, np.ndarray]:
-        e = self._entries[scenario_id]
-        obs = _decode(e, scenario_id, "observed_vehicles_occupancy", np.uint8, OCCUPANCY_SHAPE)
-        occ = _decode(e, scenario_id, "occluded_vehicles_occupancy", np.uint8, OCCUPANCY_SHAPE)
-        flow = _decode(e, scenario_id, "all_vehicles_flow", np.int8, FLOW_SHAPE)
-        return {
-            "observed_occupancy": obs.astype(np.float32) / np.float32(255),
-            "occluded_occupancy": occ.astype(np.float32) / np.float32(255),
-            "flow": flow.astype(np.float32),
-        }
+        return self._entries[scenario_id].decode()
+
+    def __contains__(self, scenario_id: object) -> bool:
+        return scenario_id in self._entries  # Mapping's default would decode the scenario
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._entries)
 
     def __len__(self) -> int:
         return len(self._entries)
+
+    def encoded(self, scenario_id: str) -> EncodedPrediction:
+        """The still-compressed prediction of a scenario (to decode in another process)."""
+        return self._entries[scenario_id]
 
     def source(self, scenario_id: str) -> tuple[Path, int]:
         """(file, index in its scenario_predictions) of a scenario."""
@@ -319,13 +348,16 @@ def _expand(paths: Path | str | Iterable[Path | str]) -> list[Path]:
 
 
 def read_submission(
-    path: Path | str | Iterable[Path | str], scenario_ids: Iterable[str] | None = None
+    path: Path | str | Iterable[Path | str], scenario_ids: Iterable[str] | None = None, check_payloads: bool = True
 ) -> SubmissionPredictions:
     """Read and validate one or more submission files (or directories of them).
 
     Args:
       path: a file, a directory holding `occupancy_flow_submission.binproto-*` files, or several of either.
       scenario_ids: if given, a scenario outside this list is an error.
+      check_payloads: inflate every waypoint now to check its size, so that later access cannot fail; False leaves
+        that to the first access (`decode` / `check` raise the same SubmissionError), for a caller that decodes
+        every scenario anyway.
 
     Returns:
       A read-only mapping scenario_id -> dequantized arrays (see SubmissionPredictions).
@@ -336,7 +368,7 @@ def read_submission(
         `scenario_ids`.
     """
     allowed = None if scenario_ids is None else set(scenario_ids)
-    entries: dict[str, _Entry] = {}
+    entries: dict[str, EncodedPrediction] = {}
     info = None
     files = _expand(path)
     for f in files:
@@ -356,13 +388,14 @@ def read_submission(
             if len(sp.waypoints) != NUM_WAYPOINTS:
                 raise SubmissionError(f"scenario {sid} has {len(sp.waypoints)} waypoints, expected {NUM_WAYPOINTS}",
                                       path=f, record=i)
-            entry = _Entry(f, i, tuple(sp.waypoints))
             for k, wp in enumerate(sp.waypoints):
                 for fname in _WAYPOINT_FIELDS:
                     if not wp.HasField(fname):
                         raise SubmissionError(f"scenario {sid}: waypoint {k} lacks {fname}", path=f, record=i)
-            for fname, (dtype, shape) in _WAYPOINT_FIELDS.items():
-                _decode(entry, sid, fname, dtype, shape)  # validates sizes now, so later access cannot fail
+            entry = EncodedPrediction(sid, f, i, tuple((wp.observed_vehicles_occupancy, wp.occluded_vehicles_occupancy,
+                                                        wp.all_vehicles_flow) for wp in sp.waypoints))
+            if check_payloads:
+                entry.check()
             entries[sid] = entry
     assert info is not None
     return SubmissionPredictions(entries, info, files)

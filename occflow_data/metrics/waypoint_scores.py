@@ -99,18 +99,20 @@ def _curve(true: np.ndarray, pred: np.ndarray, s: _Scratch, hist: np.ndarray, su
 
 
 def plane_epe(true_flow: np.ndarray, s: _Scratch, out: np.ndarray) -> None:
-    """Sum of sqrt(dx^2 + dy^2) over cells with true flow != (0, 0) and their count; s.px, s.py hold the prediction."""
+    """Sum of the end-point errors and the number of cells with true flow != (0, 0), into `out` [2]; s.px, s.py hold
+    the predicted flow. In the reference's order: (T - P) * mask, then sqrt(dx * dx + dy * dy), all float32."""
     cv2.split(true_flow, [s.tx, s.ty])
     np.not_equal(s.tx, _F0, out=s.mask)
     np.not_equal(s.ty, _F0, out=s.mask2)
     s.mask |= s.mask2
     s.tx -= s.px
     s.ty -= s.py
+    np.multiply(s.tx, s.mask, out=s.tx)
+    np.multiply(s.ty, s.mask, out=s.ty)
     s.tx *= s.tx
     s.ty *= s.ty
     s.tx += s.ty
     np.sqrt(s.tx, out=s.tx)
-    np.multiply(s.tx, s.mask, out=s.tx)
     out[0], out[1] = cv2.sumElems(s.tx)[0], np.count_nonzero(s.mask)
 
 

@@ -103,3 +103,41 @@ def test_from_buckets_is_vectorized_over_leading_axes():
     np.testing.assert_array_equal(all_at_once, one_by_one)
     with pytest.raises(ValueError, match="one shape"):
         pr_auc(true, pred[..., :4])
+
+
+def _reference_buckets(true: np.ndarray, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Keras' bucket formula, one np.bincount per curve."""
+    b = np.ceil(np.clip(pred.astype(np.float32), 0, 1) * np.float32(99)) - 1
+    b = np.maximum(b, 0).astype(np.int64).reshape(-1)
+    label = (true != 0).reshape(-1)
+    return (np.bincount(b[label], minlength=NUM_THRESHOLDS), np.bincount(b[~label], minlength=NUM_THRESHOLDS))
+
+
+@pytest.mark.parametrize("exact_cells", [None, 1])
+def test_histograms_with_long_runs_and_edges(monkeypatch, exact_cells):
+    # large constant areas (a one-counter loop would stall on them), random areas, edges and out-of-range values;
+    # exact_cells=1 takes the np.bincount path meant for planes of 2**24 cells or more
+    import occflow_data.metrics.auc as auc
+
+    if exact_cells is not None:
+        monkeypatch.setattr(auc, "_EXACT_CELLS", exact_cells)
+    rng = np.random.default_rng(7)
+    pred = np.zeros((3, 64, 96), np.float32)
+    pred[0, 10:40] = 1.0
+    pred[1] = rng.random((64, 96), dtype=np.float32) * 1.4 - 0.2
+    pred[2] = (np.arange(100, dtype=np.float64) / 99).astype(np.float32)[rng.integers(0, 100, (64, 96))]
+    true = (rng.random(pred.shape) < 0.3).astype(np.float32)
+    true[0, :20] = 1.0
+    pos, neg = pr_auc_buckets(true, pred)
+    for i in range(3):
+        want_pos, want_neg = _reference_buckets(true[i], pred[i])
+        assert pos[i].tolist() == want_pos.tolist() and neg[i].tolist() == want_neg.tolist()
+    assert pos[..., -1].sum() == neg[..., -1].sum() == 0  # nothing is above the last threshold
+
+
+def test_labels_come_from_the_values_as_given():
+    # a float64 label too small for float32 is still a positive
+    true = np.array([[1e-50, 0.0, 0.0]])
+    pred = np.array([[0.9, 0.1, 0.2]], np.float32)
+    pos, neg = pr_auc_buckets(true, pred)
+    assert pos.sum() == 1 and neg.sum() == 2

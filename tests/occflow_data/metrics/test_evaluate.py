@@ -13,8 +13,8 @@ from occflow_data import open_dataset
 from occflow_data.cli.main import cli
 from occflow_data.metrics import METRIC_NAMES, compute_per_scenario_metrics
 from occflow_data.metrics.evaluate import GT_COLUMNS, evaluate_submissions
-from occflow_data.metrics.submission import ScenarioPredictionArrays, SubmissionInfo, read_submission, \
-    write_submission_files
+from occflow_data.metrics.submission import (ScenarioPredictionArrays, SubmissionError, SubmissionInfo, read_submission,
+                                             write_submission_files)
 
 INFO = SubmissionInfo("me@example.com", "occflow-test", ("A. Author",), "occflow", "test", "https://example.com",
                       False, False, False, "1M")
@@ -132,3 +132,55 @@ def test_cli_end_to_end(rasterized: Path, tmp_path: Path):
     none = write_submission_files(tmp_path / "none", [extra], INFO, num_shards=1)
     bad = CliRunner().invoke(cli, ["evaluate", "--shards", str(rasterized), "--predictions", str(none[0])])
     assert bad.exit_code != 0 and "no scenario of the submission is in the dataset" in bad.output
+
+
+def test_workers_give_bit_identical_numbers(built_scenes, tmp_path: Path):
+    names = ["blobs_0", "flow_outside", "empty_waypoints", "bucket_edges", "all_empty_truth", "random_sparse_0"]
+    gt = [_gt_sample(n, built_scenes[n][0]) for n in names]
+    preds = {n: built_scenes[n][1] for n in names if n != "bucket_edges"}
+    serial = evaluate_submissions(iter(gt), preds, workers=1)
+    shared = evaluate_submissions(iter(gt), preds, workers=2)  # arrays through shared memory
+    assert shared.per_scenario == serial.per_scenario and list(shared.per_scenario) == list(serial.per_scenario)
+    assert shared.metrics == serial.metrics
+    assert shared.missing_predictions == serial.missing_predictions == ["bucket_edges"]
+
+    paths = write_submission_files(tmp_path / "sub", [ScenarioPredictionArrays(n, *(p[k] for k in (
+        "observed_occupancy", "occluded_occupancy", "flow"))) for n, p in preds.items()], INFO, num_shards=2)
+    sub = read_submission(paths)
+    serial = evaluate_submissions(iter(gt), sub, workers=1)
+    encoded = evaluate_submissions(iter(gt), sub, workers=3)  # predictions travel compressed
+    assert encoded.per_scenario == serial.per_scenario and encoded.metrics == serial.metrics
+    with pytest.raises(ValueError, match="workers must be >= 1"):
+        evaluate_submissions(iter(gt), sub, workers=0)
+
+
+def test_dataset_evaluation_with_workers(rasterized: Path, tmp_path: Path):
+    from occflow_data.metrics.evaluate import evaluate_dataset
+    from occflow_data.readers.protos import occupancy_flow_submission_pb2 as pb
+
+    gt = list(open_dataset(rasterized, columns=list(GT_COLUMNS)))
+    preds = _predictions_from(gt, 1)
+    extra = ScenarioPredictionArrays("not-in-dataset", *(getattr(preds[0], k) for k in (
+        "observed_occupancy", "occluded_occupancy", "flow")))
+    paths = write_submission_files(tmp_path / "sub", preds[:3] + [extra], INFO, num_shards=2)
+    one = evaluate_dataset(rasterized, paths, workers=1)
+    two = evaluate_dataset(rasterized, paths, workers=2)  # workers read the shards themselves
+    assert one.to_json() == two.to_json()
+    assert one.num_scored == 3 and one.unmatched_predictions == ["not-in-dataset"]
+
+    # a payload error surfaces from a worker unchanged (file, record, reason), for a scored scenario and for an
+    # unmatched one alike
+    for sid in (gt[1]["scenario_id"], "not-in-dataset"):
+        msgs = [pb.ChallengeSubmission.FromString(p.read_bytes()) for p in paths]
+        f, i = next((f, i) for f, m in enumerate(msgs) for i, sp in enumerate(m.scenario_predictions)
+                    if sp.scenario_id == sid)
+        msgs[f].scenario_predictions[i].waypoints[6].all_vehicles_flow = b"junk"
+        bad = tmp_path / f"bad-{f}-{i}"
+        bad.mkdir()
+        bad_paths = []
+        for j, m in enumerate(msgs):
+            bad_paths.append(bad / paths[j].name)
+            bad_paths[-1].write_bytes(m.SerializeToString())
+        with pytest.raises(SubmissionError, match=rf"{bad_paths[f].name}, record {i}: scenario {sid}: waypoint 6 "
+                                                  r"all_vehicles_flow is not zlib data"):
+            evaluate_dataset(rasterized, bad_paths, workers=2)

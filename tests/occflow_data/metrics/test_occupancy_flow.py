@@ -165,3 +165,52 @@ def test_importing_the_metrics_pulls_in_neither_torch_nor_tensorflow():
             "print(sorted(m for m in ('torch', 'tensorflow') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_a_scenario_scores_the_same_alone_and_in_any_batch(built_scenes):
+    names = ["blobs_0", "empty_waypoints", "flow_outside", "bucket_edges", "all_empty_truth"]
+    together = compute_per_scenario_metrics(*_batch(*(built_scenes[n] for n in names)))
+    reversed_ = compute_per_scenario_metrics(*_batch(*(built_scenes[n] for n in reversed(names))))
+    for i, n in enumerate(names):
+        alone = compute_per_scenario_metrics(*_batch(built_scenes[n]))[0]
+        assert together[i] == alone == reversed_[len(names) - 1 - i], n  # bit for bit
+
+
+def test_only_valid_skips_exactly_the_dropped_waypoints(built_scenes):
+    true, pred = _batch(built_scenes["empty_waypoints"], built_scenes["blobs_1"])
+    everywhere = compute_waypoint_metrics(true, pred)
+    kept = compute_waypoint_metrics(true, pred, only_valid=True)
+    for n in METRIC_NAMES:
+        valid = everywhere[n].valid
+        assert (kept[n].valid == valid).all()
+        np.testing.assert_array_equal(kept[n].value[valid], everywhere[n].value[valid])
+        assert (kept[n].value[~valid] == 0).all(), n
+        np.testing.assert_array_equal(kept[n].per_scenario(), everywhere[n].per_scenario())
+    # flow metrics dropped at waypoints 0, 1, 3, 4, 5 of empty_waypoints are real numbers when computed anyway
+    assert everywhere["vehicles_flow_epe"].value[0, 1] > 0 and not everywhere["vehicles_flow_epe"].valid[0, 1]
+
+
+def test_non_finite_values_raise_even_in_a_skipped_waypoint(built_scenes):
+    true, pred = _batch(built_scenes["empty_waypoints"])
+    flow = pred["flow"].copy()
+    flow[0, 0, 5, 5, 1] = np.inf  # waypoint 0 has no truth at all: nothing is scored there
+    with pytest.raises(ValueError, match=r"pred\['flow'\] holds non-finite values"):
+        compute_per_scenario_metrics(true, {**pred, "flow": flow})
+    origin = true["flow_origin_occupancy"].copy()
+    origin[0, 4, 0, 0] = np.nan
+    with pytest.raises(ValueError, match=r"true\['flow_origin_occupancy'\] holds non-finite values"):
+        compute_per_scenario_metrics({**true, "flow_origin_occupancy": origin}, pred)
+    # finite but huge flows are no error: their EPE is infinite, as the official code's
+    huge = pred["flow"].copy()
+    huge[0, 6] = 3e38
+    with np.errstate(over="ignore"):
+        got = compute_waypoint_metrics(true, {**pred, "flow": huge})["vehicles_flow_epe"]
+    assert np.isinf(got.value[0, 6]) and got.valid[0, 6]
+
+
+def test_inputs_of_other_dtypes_and_layouts_give_the_same_numbers(built_scenes):
+    true, pred = _batch(built_scenes["small_grid_64"])
+    want = compute_per_scenario_metrics(true, pred)
+    t64 = {k: v.astype(np.float64) for k, v in true.items()}
+    p_strided = {k: np.asfortranarray(v) for k, v in pred.items()}
+    assert compute_per_scenario_metrics(t64, p_strided) == want

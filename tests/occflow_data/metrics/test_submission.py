@@ -195,3 +195,32 @@ def test_read_scenario_ids(tmp_path: Path):
     f = tmp_path / "testing_scenario_ids.txt"
     f.write_text("a1b2\n\nc3d4\r\ne5f6,g7\n")
     assert read_scenario_ids(f) == ["a1b2", "c3d4", "e5f6", "g7"]
+
+
+def test_deferred_payload_checks_and_compressed_transport(tmp_path: Path):
+    import pickle
+
+    m = _valid_message(["s1", "s2"])
+    m.scenario_predictions[1].waypoints[5].occluded_vehicles_occupancy = zlib.compress(bytes(7))
+    path = _write(tmp_path / "late", m)
+    with pytest.raises(SubmissionError, match=r"late, record 1: scenario s2: waypoint 5 occluded_vehicles_occupancy "
+                                              r"holds 7 bytes, expected 65536"):
+        read_submission(path)
+    sub = read_submission(path, check_payloads=False)
+    assert "s2" in sub and "s3" not in sub  # membership does not decode
+    assert sub["s1"]["flow"].shape == (8, 256, 256, 2)
+    with pytest.raises(SubmissionError, match=r"late, record 1: scenario s2: waypoint 5 occluded"):
+        sub["s2"]
+    enc = pickle.loads(pickle.dumps(sub.encoded("s2")))
+    with pytest.raises(SubmissionError, match=r"late, record 1: scenario s2: waypoint 5 occluded"):
+        enc.check()
+
+    preds = [_prediction("a", 3)]
+    sub = read_submission(write_submission_files(tmp_path / "ok", preds, INFO, num_shards=1))
+    enc = sub.encoded("a")
+    assert sum(len(b) for wp in enc.payloads for b in wp) < 8 * (2 * 65536 + 131072)
+    got = pickle.loads(pickle.dumps(enc)).decode()
+    for k, v in sub["a"].items():
+        assert got[k].tobytes() == v.tobytes()
+    np.testing.assert_array_equal(got["occluded_occupancy"],
+                                  quantize_occupancy(preds[0].occluded_occupancy).astype(np.float32) / np.float32(255))

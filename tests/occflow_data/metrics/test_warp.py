@@ -66,3 +66,50 @@ def test_bit_identical_to_the_official_warp(official, built_scenes):
         got = warp_flow_origin(true["flow_origin_occupancy"], pred["flow"])
         assert got.dtype == np.float32
         assert hashlib.sha256(np.ascontiguousarray(got).tobytes()).hexdigest() == official["cases"][name]["warp_sha256"], name
+
+
+def _integral_flow(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
+    """Integer flows: most near the cell, some at and beyond every border, far away, huge and -0.0."""
+    f = rng.integers(-4, 5, (h, w, 2)).astype(np.float32)
+    f[0, :, 0] = -np.arange(w, dtype=np.float32) - 1  # samples column -1
+    f[1, :, 0] = w - np.arange(w, dtype=np.float32)  # samples column w
+    f[2, :, 1] = -3.0
+    f[3, :5] = (1e30, -1e30)
+    f[4, :5] = (2.0**40, 300.0)
+    f[5, :] = -0.0
+    return f
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_integral_flow_gather_is_bit_identical_to_the_formula(seed):
+    from occflow_data.metrics.warp import warp_plane
+
+    rng = np.random.default_rng(seed)
+    h, w = 12, 17
+    origin = (rng.random((h, w)) < 0.4).astype(np.float32) * rng.random((h, w), dtype=np.float32)
+    origin[origin == 0] = rng.choice(np.array([0.0, -0.0], np.float32), int((origin == 0).sum()))
+    flow = _integral_flow(rng, h, w)
+    dx, dy = np.ascontiguousarray(flow[..., 0]), np.ascontiguousarray(flow[..., 1])
+    gather = warp_plane(origin, dx, dy, np.empty((h, w), np.float32), integral=True)
+    formula = warp_plane(origin, dx, dy, np.empty((h, w), np.float32), integral=False)
+    assert gather.tobytes() == formula.tobytes()
+    assert warp_flow_origin(origin, flow).tobytes() == formula.tobytes()  # detected as integral
+    # where the sample lands inside the grid it is the origin cell itself
+    r, c = 7, 9
+    tr, tc = r + int(flow[r, c, 1]), c + int(flow[r, c, 0])
+    assert gather[r, c] == (origin[tr, tc] if 0 <= tr < h and 0 <= tc < w else 0.0)
+    assert (gather[3, :5] == 0).all() and (gather[4, :5] == 0).all()
+
+
+def test_one_fractional_cell_takes_the_formula():
+    from occflow_data.metrics.warp import warp_plane
+
+    rng = np.random.default_rng(3)
+    origin = rng.random((9, 11), dtype=np.float32)
+    flow = _integral_flow(rng, 9, 11)
+    flow[8, 10] = (0.5, 0.0)  # not on the sampled subset of the integrality check
+    got = warp_flow_origin(origin, flow)
+    dx, dy = np.ascontiguousarray(flow[..., 0]), np.ascontiguousarray(flow[..., 1])
+    want = warp_plane(origin, dx, dy, np.empty((9, 11), np.float32), integral=False)
+    assert got.tobytes() == want.tobytes()
+    assert got[8, 10] == pytest.approx(0.5 * origin[8, 10])  # half of the cell, half of the zero outside

@@ -87,11 +87,12 @@ def pr_auc_buckets(true: np.ndarray, pred: np.ndarray) -> tuple[np.ndarray, np.n
     """
     pred = np.ascontiguousarray(pred, dtype=np.float32)
     *lead, h, w = pred.shape
-    t, p = np.asarray(true).reshape(-1, h, w), pred.reshape(-1, h, w)  # labels from the values as given
+    n = int(np.prod(lead, dtype=np.int64))
+    t, p = np.asarray(true).reshape(n, h, w), pred.reshape(n, h, w)  # labels from the values as given
     labels, index, mask = np.empty((h, w), np.uint8), np.empty((h, w), np.uint8), np.empty((h, w), bool)
     scratch = np.empty((h, w), np.float32)
-    hist = np.zeros((len(p), HISTOGRAM_BINS))
-    for i in range(len(p)):
+    hist = np.zeros((n, HISTOGRAM_BINS))
+    for i in range(n if h * w else 0):
         hist[i] = plane_histogram(label_offsets(t[i], labels, mask), p[i], scratch, index)
     pos, neg = buckets_from_histograms(hist)
     return pos.reshape(tuple(lead) + (NUM_THRESHOLDS,)), neg.reshape(tuple(lead) + (NUM_THRESHOLDS,))

@@ -43,10 +43,11 @@ def soft_iou(true: np.ndarray, pred: np.ndarray) -> np.ndarray:
     true = np.ascontiguousarray(true, dtype=np.float32)
     pred = np.ascontiguousarray(pred, dtype=np.float32)
     *lead, h, w = pred.shape
-    t, p = true.reshape(-1, h, w), pred.reshape(-1, h, w)
+    n = int(np.prod(lead, dtype=np.int64))
+    t, p = true.reshape(n, h, w), pred.reshape(n, h, w)
     prod = np.empty((h, w), np.float32)
-    sums = np.zeros((len(p), 3))
-    for i in range(len(p)):
+    sums = np.zeros((n, 3))
+    for i in range(n if h * w else 0):
         np.multiply(p[i], t[i], out=prod)
         sums[i] = cv2.sumElems(prod)[0], cv2.sumElems(t[i])[0], cv2.sumElems(p[i])[0]
     return iou_from_sums(sums, h * w).reshape(lead)
@@ -61,10 +62,11 @@ def flow_epe(true_flow: np.ndarray, pred_flow: np.ndarray) -> np.ndarray:
     tflow = np.ascontiguousarray(true_flow, dtype=np.float32)
     pflow = np.ascontiguousarray(pred_flow, dtype=np.float32)
     *lead, h, w, _ = tflow.shape
-    t, p = tflow.reshape(-1, h, w, 2), pflow.reshape(-1, h, w, 2)
+    n = int(np.prod(lead, dtype=np.int64))
+    t, p = tflow.reshape(n, h, w, 2), pflow.reshape(n, h, w, 2)
     s = waypoint_scratch(h, w)
-    sums = np.zeros((len(t), 2))
-    for i in range(len(t)):
+    sums = np.zeros((n, 2))
+    for i in range(n if h * w else 0):
         cv2.split(p[i], [s.px, s.py])
         plane_epe(t[i], s, sums[i])
     return epe_from_sums(sums).reshape(lead)
@@ -141,8 +143,9 @@ def _as_grids(arrays: Mapping[str, np.ndarray], keys: tuple[str, ...], which: st
         raise ValueError(f"{which} lacks {missing}; it needs {list(keys)}")
     out = {k: np.ascontiguousarray(arrays[k], dtype=np.float32) for k in keys}
     ref = out["observed_occupancy"].shape
-    if len(ref) != 4 or ref[1] != NUM_WAYPOINTS:
-        raise ValueError(f"{which}['observed_occupancy'] must have shape [B, {NUM_WAYPOINTS}, H, W], got {ref}")
+    if len(ref) != 4 or ref[1] != NUM_WAYPOINTS or 0 in ref[2:]:
+        raise ValueError(f"{which}['observed_occupancy'] must have shape [B, {NUM_WAYPOINTS}, H, W] (H, W > 0), "
+                         f"got {ref}")
     for k, a in out.items():
         want = ref + (2,) if k == "flow" else ref
         if a.shape != want:

@@ -214,3 +214,13 @@ def test_inputs_of_other_dtypes_and_layouts_give_the_same_numbers(built_scenes):
     t64 = {k: v.astype(np.float64) for k, v in true.items()}
     p_strided = {k: np.asfortranarray(v) for k, v in pred.items()}
     assert compute_per_scenario_metrics(t64, p_strided) == want
+
+
+def test_empty_grids_are_rejected():
+    z = {k: np.zeros((1, 8, 0, 4) + ((2,) if k == "flow" else ()), np.float32)
+         for k in ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")}
+    with pytest.raises(ValueError, match=r"\(H, W > 0\), got \(1, 8, 0, 4\)"):
+        compute_per_scenario_metrics(z, {k: z[k] for k in ("observed_occupancy", "occluded_occupancy", "flow")})
+    from occflow_data.metrics import pr_auc
+
+    assert pr_auc(np.zeros((2, 0, 3), np.float32), np.zeros((2, 0, 3), np.float32)).tolist() == [0.0, 0.0]

@@ -74,6 +74,25 @@ def fill_box(images: Sequence[np.ndarray], corners_fixed: np.ndarray, values: Se
         cv2.fillConvexPoly(img, corners_fixed, float(v), cv2.LINE_8, SHIFT)
 
 
+def fill_boxes(images: Sequence[np.ndarray], boxes_fixed: np.ndarray, values: np.ndarray | float) -> None:
+    """Fill convex quads (int32 [K, 4, 2] fixed-point) into each image in order, so a later box wins a shared pixel.
+
+    Args:
+        images: the rasters, drawn in place.
+        boxes_fixed: the quads, in drawing order.
+        values: [K, len(images)] (box k gets values[k, j] in image j), or one value for every box and image.
+    """
+    fill, line_type = cv2.fillConvexPoly, cv2.LINE_8
+    boxes = list(boxes_fixed)
+    if np.ndim(values) == 0:
+        columns = [[float(values)] * len(boxes)] * len(images)
+    else:
+        columns = np.asarray(values, np.float64).T.tolist()
+    for img, column in zip(images, columns):
+        for box, v in zip(boxes, column):
+            fill(img, box, v, line_type, SHIFT)
+
+
 def line_thickness_px(width_m: float, pixels_per_meter: float) -> int:
     """OpenCV thickness that paints a line closest to `width_m` wide.
 

@@ -110,30 +110,34 @@ def _draw_agents(scenario: Scenario, grid: GridPreset, frame: SdcFrame, out: np.
     dist = np.hypot(x, y)
     type_rank = {int(c): k for k, c in enumerate(classes)}
     cls = np.array([type_rank[int(v)] for v in tr.object_types[rows]], dtype=np.int64)
-    occ_2d = np.where(cls == 0, ch.VEHICLE_OCCUPANCY.start, ch.PED_CYCLIST_OCCUPANCY.start)
+    occ_channels = (ch.VEHICLE_OCCUPANCY.start, ch.PED_CYCLIST_OCCUPANCY.start, ch.PED_CYCLIST_OCCUPANCY.start)
 
     for t in range(NUM_HISTORY_STEPS):
+        order = _draw_order(in_view[:, t], dist[:, t])
+        boxes = fixed[order, t]
+        # Occupancy is a union per class, so the order of its boxes does not matter.
+        for c in range(len(classes)):
+            of_class = cls[order] == c
+            if of_class.any():
+                drawing.fill_boxes([out[occ_channels[c] + t], occ[c, t]], boxes[of_class], 1.0)
         attr_imgs = [out[ch.Z.start + t], out[ch.VELOCITY_X.start + t], out[ch.VELOCITY_Y.start + t], out[ch.SPEED.start + t]]
-        for a in _draw_order(in_view[:, t], dist[:, t]):
-            fx = fixed[a, t]
-            drawing.fill_box([out[occ_2d[a] + t], occ[cls[a], t]], fx, (1.0, 1.0))
-            drawing.fill_box(attr_imgs, fx, values[a, t, :4])
+        drawing.fill_boxes(attr_imgs, boxes, values[order, t, :4])
 
     # Box size from the latest valid history state, drawn in that state's footprint.
     any_valid = valid.any(axis=1)
     last = NUM_HISTORY_STEPS - 1 - np.argmax(valid[:, ::-1], axis=1)
     a_idx = np.arange(len(rows))
     last_in_view = in_view[a_idx, last] & any_valid
-    size_imgs = [out[ch.WIDTH], out[ch.HEIGHT], out[ch.LENGTH]]
-    for a in _draw_order(last_in_view, dist[a_idx, last]):
-        t = last[a]
-        drawing.fill_box(size_imgs, fixed[a, t], (width[a, t], height[a, t], length[a, t]))
+    order = _draw_order(last_in_view, dist[a_idx, last])
+    at = last[order]
+    sizes = np.stack([width[order, at], height[order, at], length[order, at]], axis=-1)
+    drawing.fill_boxes([out[ch.WIDTH], out[ch.HEIGHT], out[ch.LENGTH]], fixed[order, at], sizes)
 
 
-def _draw_order(mask: np.ndarray, dist: np.ndarray) -> list[int]:
+def _draw_order(mask: np.ndarray, dist: np.ndarray) -> np.ndarray:
     """Indices where `mask`, farthest first; on equal distance the lower index first (so the higher one wins)."""
     idx = np.flatnonzero(mask)
-    return idx[np.lexsort((idx, -dist[idx]))].tolist()
+    return idx[np.lexsort((idx, -dist[idx]))]
 
 
 @dataclass(frozen=True)
@@ -239,7 +243,7 @@ def _draw_lane_direction(scenario: Scenario, geom: _MapGeometry, lanes: np.ndarr
     cos = np.concatenate([[0.0], d[keep, 0] / norm[keep]]).astype(np.float32)
     sin = np.concatenate([[0.0], d[keep, 1] / norm[keep]]).astype(np.float32)
     flat = seg_ids.reshape(-1)
-    where = np.flatnonzero(flat)
+    where = np.flatnonzero(flat != 0)  # (a bool scan is several times faster than one over int32)
     seg = flat[where]
     out[ch.LANE_DIR_COS].reshape(-1)[where] = cos[seg]
     out[ch.LANE_DIR_SIN].reshape(-1)[where] = sin[seg]

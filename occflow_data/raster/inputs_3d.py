@@ -9,15 +9,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..schema.channels import INPUT_3D_FEATURES, INPUT_3D_TIME_STEPS
+from ..schema.channels import INPUT_3D_FEATURES
 from ..schema.grids import GridPreset
 from ..scenario import Scenario
 from .config import RasterConfig
 from .inputs_2d import InputLayers, render_input_layers
+from .scratch import scratch
 
 # Bit k of a voxel code is feature k; row c of the table holds the 6 features of code c.
 _NUM_FEATURES = len(INPUT_3D_FEATURES)
 _CODE_FEATURES = ((np.arange(1 << _NUM_FEATURES)[:, None] >> np.arange(_NUM_FEATURES)) & 1).astype(np.float32)
+# The same table as one 24-byte item per code, so a voxel's features are gathered as one item.
+_CODE_ROWS = _CODE_FEATURES.view(np.dtype((np.void, _CODE_FEATURES.strides[0]))).reshape(-1)
+# One coords row (t, row, col) with (row, col) as a single 8-byte field, to copy pixel positions as one item.
+_VOXEL = np.dtype({"names": ["t", "row_col"], "formats": [np.int32, np.uint64], "offsets": [0, 4], "itemsize": 12})
 
 
 def input_3d_from_layers(layers: InputLayers) -> tuple[np.ndarray, np.ndarray]:
@@ -28,30 +33,50 @@ def input_3d_from_layers(layers: InputLayers) -> tuple[np.ndarray, np.ndarray]:
         feats: float32 [N, 6] 0/1 features in INPUT_3D_FEATURES order.
     """
     occ, road = layers.agent_occupancy, layers.road_groups
+    num_steps = occ.shape[1]
     height, width = road.shape[-2:]
     if (height * width) % 8:
         raise ValueError(f"input grid of {height}x{width} pixels is not a whole number of 8-pixel words")
     # Feature bits of every pixel, worked on as 8-pixel uint64 words (each byte is 0/1, so shifts stay in-byte).
-    words = lambda a: a.reshape(-1).view(np.uint64)  # noqa: E731
-    road_code = words(road[0]) << np.uint64(3) | words(road[1]) << np.uint64(4) | words(road[2]) << np.uint64(5)
-    blocks_flat, blocks_code = [], []
-    for t in range(INPUT_3D_TIME_STEPS):
-        code = words(occ[1, t]) << np.uint64(1)
-        code |= words(occ[0, t])
-        code |= words(occ[2, t]) << np.uint64(2)
-        code |= road_code
-        set_words = np.flatnonzero(code)
-        code_bytes = code[set_words].view(np.uint8).reshape(-1)
-        sub = np.flatnonzero(code_bytes)
-        blocks_flat.append((set_words[sub >> 3] * 8 + (sub & 7)).astype(np.int32))
-        blocks_code.append(code_bytes[sub])
-    counts = [len(b) for b in blocks_flat]
-    flat = np.concatenate(blocks_flat)
-    coords = np.empty((flat.size, 3), np.int32)
-    coords[:, 0] = np.repeat(np.arange(INPUT_3D_TIME_STEPS, dtype=np.int32), counts)
-    np.floor_divide(flat, width, out=coords[:, 1])
-    np.remainder(flat, width, out=coords[:, 2])
-    return coords, np.take(_CODE_FEATURES, np.concatenate(blocks_code), axis=0)
+    road_w = road.reshape(road.shape[0], -1).view(np.uint64)
+    occ_w = occ.reshape(occ.shape[0], num_steps, -1).view(np.uint64)
+    road_code = road_w[0] << np.uint64(3)
+    road_code |= road_w[1] << np.uint64(4)
+    road_code |= road_w[2] << np.uint64(5)
+    agent_code = np.left_shift(occ_w[1], np.uint64(1), out=scratch("input_3d.agent_code", occ_w.shape[1:], np.uint64))
+    agent_code |= occ_w[0]
+    shifted = np.empty_like(road_code)
+    for t in range(num_steps):
+        agent_code[t] |= np.left_shift(occ_w[2, t], np.uint64(2), out=shifted)
+
+    # Pixels that hold a voxel at some step, in raster order, and their codes at every step.
+    union = np.bitwise_or.reduce(agent_code, axis=0)
+    union |= road_code
+    set_words = np.flatnonzero(union != 0)  # nonzero() over bools is several times faster than over integers
+    in_word = np.flatnonzero(union[set_words].view(np.uint8) != 0)
+    pixels = (set_words[in_word >> 3] << 3) | (in_word & 7)
+    codes = np.take(agent_code.view(np.uint8).reshape(num_steps, -1), pixels, axis=1)
+    codes |= road_code.view(np.uint8)[pixels]
+    present = codes != 0  # [T, U]
+    counts = np.count_nonzero(present, axis=1)
+
+    row_col = np.empty((len(pixels), 2), np.int32)
+    np.divmod(pixels, width, out=(row_col[:, 0], row_col[:, 1]), casting="unsafe")
+    row_col = row_col.view(np.uint64).reshape(-1)
+    n = int(counts.sum())
+    coords = np.empty((n, 3), np.int32)
+    feats = np.empty((n, _NUM_FEATURES), np.float32)
+    coord_rows = coords.reshape(-1).view(_VOXEL)
+    feat_rows = feats.view(_CODE_ROWS.dtype).reshape(-1)
+    start = 0
+    for t in range(num_steps):
+        stop = start + int(counts[t])
+        coord_rows["t"][start:stop] = t
+        coord_rows["row_col"][start:stop] = row_col[present[t]]
+        # mode="clip" (codes are < 64 anyway) lets take write straight into `out` instead of a buffer.
+        np.take(_CODE_ROWS, codes[t][present[t]], out=feat_rows[start:stop], mode="clip")
+        start = stop
+    return coords, feats
 
 
 def rasterize_input_3d(scenario: Scenario, grid: GridPreset, config: RasterConfig) -> tuple[np.ndarray, np.ndarray]:

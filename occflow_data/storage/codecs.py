@@ -67,7 +67,8 @@ def _encode_bits(x: np.ndarray) -> tuple[dict, list[bytes]] | None:
 
 
 def _nonzero_pixels(x: np.ndarray) -> np.ndarray:
-    return np.flatnonzero(x.any(axis=0)) if x.shape[0] > 1 else np.flatnonzero(x[0])
+    # nonzero() over bools is several times faster than over integers
+    return np.flatnonzero(x.any(axis=0)) if x.shape[0] > 1 else np.flatnonzero(x[0] != 0)
 
 
 def _encode_palette(x: np.ndarray, pix: np.ndarray) -> tuple[dict, list[bytes]] | None:
@@ -135,18 +136,24 @@ def decode_group(desc: dict, parts: list[bytes], out: np.ndarray, rows: list[int
         k, nbytes = desc["k"], desc["id_bytes"]
         ids = np.frombuffer(decompress(parts[0]), "u1" if nbytes == 1 else "<u2")
         palette = unshuffle_bytes(decompress(parts[1]), c * k).reshape(c, k)
-        pix = np.flatnonzero(ids)
-        sel = ids[pix].astype(np.intp) - 1
+        pix = np.flatnonzero(ids != 0)
+        sel = ids[pix].astype(np.intp)  # (fancy indexing is fastest with intp indices)
+        if sel.size and int(sel.max()) > k:
+            raise ValueError(f"palette id {int(sel.max())} beyond the palette's {k} entries")
+        table = np.zeros((c, k + 1), np.uint32)  # entry 0 is the all-zero tuple, entry j palette entry j - 1
+        table[:, 1:] = palette
         for i, r in enumerate(rows):
-            nonzero = palette[i] != 0
-            if not nonzero.any():
+            lut = table[i]
+            nonzero = lut != 0
+            count = np.count_nonzero(nonzero)
+            if count == 0:
                 continue
             row = out[r]
-            if nonzero.all():
-                row[pix] = palette[i, sel]
+            if count == k:
+                row[pix] = lut[sel]
             else:  # write only the non-zero values: fewer scattered stores and untouched zero pages
-                keep = nonzero[sel]
-                row[pix[keep]] = palette[i, sel[keep]]
+                keep = np.flatnonzero(nonzero[sel])
+                row[pix[keep]] = lut[sel[keep]]
         return
     if codec == "sparse":
         n = desc["n"]

@@ -106,8 +106,12 @@ def encode_raster(a: np.ndarray, channel_axis: int | None = None, groups: list[l
     return pack_blob(header, parts)
 
 
-def _decode_raster(header: dict, parts: list[memoryview]) -> np.ndarray:
-    out = np.zeros(header["shape"], np.dtype(header["dtype"]))
+def _decode_raster(header: dict, parts: list[memoryview], out: np.ndarray | None = None) -> np.ndarray:
+    shape, dtype = tuple(header["shape"]), np.dtype(header["dtype"])
+    if out is None:
+        out = np.zeros(shape, dtype)
+    elif out.shape != shape or out.dtype != dtype or not out.flags.c_contiguous or not out.flags.writeable:
+        raise ValueError(f"output buffer {out.dtype}{list(out.shape)} does not fit the stored {dtype}{list(shape)} (C-contiguous, writable)")
     axis = header["channel_axis"]
     u = out.view(np.uint32)
     x = u.reshape(1, -1) if axis is None else (u.reshape(u.shape[0], -1) if axis == 0 else u.reshape(-1, u.shape[-1]).T)
@@ -129,21 +133,44 @@ def _decode_raw(header: dict, parts: list[memoryview]) -> np.ndarray:
 # -- the sparse 3D input -----------------------------------------------------------------------------------------
 
 
-# Feature vector of each 6-bit voxel code: bit j set <=> feature j is 1.0.
+# Feature vector of each 6-bit voxel code: bit j set <=> feature j is 1.0; as one 24-byte item per code for gathers.
 _CODE_FEATS = ((np.arange(64)[:, None] >> np.arange(6)[None]) & 1).astype(np.float32)
+_CODE_ROWS = _CODE_FEATS.view(np.dtype((np.void, _CODE_FEATS.strides[0]))).reshape(-1)
+# One coords row (t, row, col) with (row, col) as a single 8-byte field, to copy pixel positions as one item.
+_VOXEL = np.dtype({"names": ["t", "row_col"], "formats": [np.int32, np.uint64], "offsets": [0, 4], "itemsize": 12})
 
 
 def _decode_voxel_codes(header: dict, parts: list[memoryview]) -> tuple[np.ndarray, np.ndarray]:
     t_n, h, w = header["t"], header["h"], header["w"]
     p = h * w
-    road = np.frombuffer(decompress(parts[0]), np.uint8)
-    code = np.frombuffer(decompress(parts[1]), np.uint8).reshape(t_n, p) | road[None]
-    flat = np.flatnonzero(code)  # sorted by (t, row, col)
-    t_idx, lin = np.divmod(flat, p)
-    coords = np.empty((len(flat), 3), np.int32)
-    coords[:, 0] = t_idx
-    np.divmod(lin, w, out=(coords[:, 1], coords[:, 2]), casting="unsafe")
-    feats = _CODE_FEATS[code.reshape(-1)[flat]]
+    road = np.frombuffer(decompress(parts[0]), np.uint8).reshape(p)
+    agents = np.frombuffer(decompress(parts[1]), np.uint8).reshape(t_n, p)
+    # Pixels with a voxel at some step (raster order), then each step's codes there: voxels are sorted by (t, row, col).
+    union = np.bitwise_or.reduce(agents, axis=0)
+    union |= road
+    pixels = np.flatnonzero(union != 0)  # nonzero() over bools is several times faster than over integers
+    codes = np.take(agents, pixels, axis=1)
+    codes |= road[pixels]
+    if codes.size and int(codes.max()) >= len(_CODE_FEATS):
+        raise ValueError(f"voxel code {int(codes.max())} has bits beyond the {_CODE_FEATS.shape[1]} features")
+    present = codes != 0
+    counts = np.count_nonzero(present, axis=1)
+    row_col = np.empty((len(pixels), 2), np.int32)
+    np.divmod(pixels, w, out=(row_col[:, 0], row_col[:, 1]), casting="unsafe")
+    row_col = row_col.view(np.uint64).reshape(-1)
+    n = int(counts.sum())
+    coords = np.empty((n, 3), np.int32)
+    feats = np.empty((n, _CODE_FEATS.shape[1]), np.float32)
+    coord_rows = coords.reshape(-1).view(_VOXEL)
+    feat_rows = feats.view(_CODE_ROWS.dtype).reshape(-1)
+    start = 0
+    for t in range(t_n):
+        stop = start + int(counts[t])
+        coord_rows["t"][start:stop] = t
+        coord_rows["row_col"][start:stop] = row_col[present[t]]
+        # mode="clip" (codes were checked above) lets take write straight into `out` instead of a buffer.
+        np.take(_CODE_ROWS, codes[t][present[t]], out=feat_rows[start:stop], mode="clip")
+        start = stop
     return coords, feats
 
 
@@ -266,8 +293,13 @@ def members_for(member_names: Iterable[str], columns: Iterable[str] | None) -> l
     return chosen
 
 
-def decode_member(name: str, data: bytes | memoryview) -> dict:
-    """Decode one member to its sample keys."""
+def decode_member(name: str, data: bytes | memoryview, out: Mapping[str, np.ndarray] | None = None) -> dict:
+    """Decode one member to its sample keys.
+
+    Args:
+        out: for raster members, an all-zero C-contiguous array per key (of the stored dtype and shape) to decode into
+            instead of a new one; other keys ignore it.
+    """
     ext = name.rsplit(".", 1)[-1]
     if ext == "json":
         return {member_keys(name)[0]: json.loads(bytes(data))}
@@ -278,7 +310,8 @@ def decode_member(name: str, data: bytes | memoryview) -> dict:
     header, parts = unpack_blob(data)
     kind = header["kind"]
     if kind == "raster":
-        return {member_keys(name)[0]: _decode_raster(header, parts)}
+        key = member_keys(name)[0]
+        return {key: _decode_raster(header, parts, None if out is None else out.get(key))}
     if kind == "raw":
         return {member_keys(name)[0]: _decode_raw(header, parts)}
     if kind in ("voxel_codes", "voxel_table"):
@@ -287,17 +320,26 @@ def decode_member(name: str, data: bytes | memoryview) -> dict:
     raise ValueError(f"unknown blob kind {kind!r} in member {name!r}")
 
 
-def decode_sample(members: Mapping[str, bytes | memoryview], columns: Iterable[str] | None = None, where: str = "") -> dict:
-    """Decode members to a sample dict (only `columns` when given); ShardError naming `where` on bad bytes."""
+def decode_sample(
+    members: Mapping[str, bytes | memoryview],
+    columns: Iterable[str] | None = None,
+    where: str = "",
+    out: Mapping[str, np.ndarray] | None = None,
+) -> dict:
+    """Decode members to a sample dict (only `columns` when given); ShardError naming `where` on bad bytes.
+
+    `out` maps keys to all-zero arrays to decode into (e.g. rows of a batch buffer, so a collate need not copy);
+    it applies to raster keys (input_2d, gt_*), and a buffer that does not fit the stored array is a ShardError.
+    """
     cols = None if columns is None else set(columns)
-    out: dict = {}
+    sample: dict = {}
     for name in members_for(members, cols):
         try:
-            out.update(decode_member(name, members[name]))
+            sample.update(decode_member(name, members[name], out))
         except ShardError:
             raise
         except Exception as e:  # any malformed byte surfaces as one named error
             raise ShardError(f"cannot decode member {name!r}: {type(e).__name__}: {e}", where or None) from e
     if cols is not None:
-        out = {k: v for k, v in out.items() if k in cols}
-    return out
+        sample = {k: v for k, v in sample.items() if k in cols}
+    return sample

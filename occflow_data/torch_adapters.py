@@ -246,9 +246,42 @@ class ShardBatchStream(IterableDataset):
         worker, workers = (0, 1) if info is None else (info.id, info.num_workers)
         ds = self._store.get()
         for b in range(self.start_batch + worker, self.plan.num_batches, workers):
-            batch = collate_samples([ds[i] for i in self.plan.batch(b)])
+            batch = read_batch(ds, self.plan.batch(b))
             batch["_batch_index"] = b
             yield batch
+
+
+def read_batch(dataset, indices: Sequence[int]) -> dict:
+    """collate_samples of dataset samples `indices`, the raster keys (input_2d, gt_*) decoded straight into the batch.
+
+    Each raster key gets one zero-filled [B, ...] tensor (in shared memory inside a DataLoader worker, so handing
+    the batch to the main process copies nothing) and every sample decodes into its row: no stacking copy.
+    """
+    from .schema.sample import sample_keys
+    from .storage.metadata import grid_from_metadata, gt_classes_from_metadata
+
+    meta = dataset.metadata
+    wanted = None if dataset.columns is None else set(dataset.columns)
+    in_worker = get_worker_info() is not None
+    tensors: dict[str, torch.Tensor] = {}
+    for key, spec in sample_keys(grid_from_metadata(meta), gt_classes_from_metadata(meta)).items():
+        raster = key == "input_2d" or key.startswith("gt_")
+        if raster and f"{key}.ofb" in dataset.member_names and (wanted is None or key in wanted):
+            tensors[key] = _zeros((len(indices), *spec.shape), np.dtype(spec.dtype), shared=in_worker)
+    rows = {k: t.numpy() for k, t in tensors.items()}
+    samples = [dataset.get(i, out={k: r[j] for k, r in rows.items()}) for j, i in enumerate(indices)]
+    batch = collate_samples([{k: v for k, v in s.items() if k not in tensors} for s in samples])
+    batch.update(tensors)
+    return batch
+
+
+def _zeros(shape: tuple[int, ...], dtype: np.dtype, shared: bool) -> torch.Tensor:
+    """A zero tensor whose pages are only touched where written: fresh shared memory, or numpy's lazily zeroed pages."""
+    if not shared:
+        return torch.from_numpy(np.zeros(shape, dtype))
+    numel = math.prod(shape)
+    storage = torch.UntypedStorage._new_shared(numel * dtype.itemsize)  # fresh, hence zero, shared memory
+    return torch.empty(0, dtype=torch.from_numpy(np.zeros(0, dtype)).dtype).set_(storage, 0, shape)
 
 
 def shard_sizes(dataset) -> list[int]:

@@ -8,11 +8,14 @@ twice by one zero cell a side; floor(x) is clamped to [0, W + 2] (W + 4 padded c
 [0, 1], and the value is alpha_y * (bottom - top) + top with top = alpha_x * (tr - tl) + tl (bottom likewise).
 Net effect: bilinear sampling with pixel centres at integer coordinates and zeros everywhere outside the grid.
 
-Work is done one [H, W] plane at a time in reused scratch planes (they stay in cache). The 4 corners are gathered by
-`cv2.remap(INTER_NEAREST)` at the clamped integer floors (an exact copy). Where the whole flow plane is integral
-(always so for dequantized submissions), both alphas are 0 inside the grid and the value is the origin cell itself:
-one nearest-neighbour gather with zeros outside, the same bits as the full formula (a zero comes out as +0, as the
-formula gives for origins without negative values).
+Work is done one [H, W] plane at a time in reused scratch planes (they stay in cache), with the same bits as the
+formula everywhere:
+- a cell whose 4 corners are all zero (of either sign) comes out +0 whatever its alphas, so where few cells touch a
+  non-zero corner (occupancy is sparse) only those are interpolated; otherwise the 4 corners of every cell are
+  gathered by `cv2.remap(INTER_NEAREST)` at the clamped floors (an exact copy);
+- where the whole flow plane is integral (always so for dequantized submissions), both alphas are 0 inside the grid
+  and the value is the origin cell itself: one nearest-neighbour gather with zeros outside (a zero comes out +0, as
+  the formula gives for origins without negative values).
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ import cv2
 import numpy as np
 
 _PAD = 2  # one zero border from the metric code, one from tensorflow_graphics' BorderType.ZERO
+_QUAD = np.ones((2, 2), np.uint8)
+_SPARSE_FRACTION = 0.25  # above this share of cells with a non-zero corner, interpolate every cell
 _F0, _F1 = np.float32(0.0), np.float32(1.0)
 
 
@@ -38,6 +43,9 @@ class _WarpScratch:
         self.corners = tuple(np.empty((h, w), np.float32) for _ in range(4))
         self.dx, self.dy = np.empty((h, w), np.float32), np.empty((h, w), np.float32)
         self.same = np.empty((h, w), bool)
+        self.nonzero = np.empty(self.padded.shape, bool)
+        self.quad = np.empty(self.padded.shape, np.uint8)  # [y, x]: any of the 4 cells from (y, x) is non-zero
+        self.touched = np.empty((h, w), np.uint8)
 
 
 _local = threading.local()
@@ -54,15 +62,35 @@ def warp_scratch(h: int, w: int) -> _WarpScratch:
     return s
 
 
-def _axis_query(index: np.ndarray, offset: np.ndarray, size_padded: int, alpha: np.ndarray, floor: np.ndarray) -> None:
-    """Clamped float32 floor and alpha of the padded sample coordinate along one axis, into `floor` and `alpha`."""
-    np.add(index, offset, out=alpha)
-    alpha += _F1  # two separate float32 additions, as the reference does
-    alpha += _F1
-    np.floor(alpha, out=floor)
+def _axis_floor(index: np.ndarray, offset: np.ndarray, size_padded: int, coord: np.ndarray,
+                floor: np.ndarray) -> None:
+    """The padded float32 sample coordinate along one axis and its clamped floor, into `coord` and `floor`."""
+    np.add(index, offset, out=coord)
+    coord += _F1  # two separate float32 additions, as the reference does
+    coord += _F1
+    np.floor(coord, out=floor)
     np.clip(floor, _F0, np.float32(size_padded - 2), out=floor)
-    alpha -= floor
-    np.clip(alpha, _F0, _F1, out=alpha)
+
+
+def _alpha(coord: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """clip(coord - floor, 0, 1), in place of `coord`."""
+    coord -= floor
+    return np.clip(coord, _F0, _F1, out=coord)
+
+
+def _lerp(tl: np.ndarray, tr: np.ndarray, bl: np.ndarray, br: np.ndarray, ax: np.ndarray, ay: np.ndarray,
+          out: np.ndarray) -> np.ndarray:
+    """ay * (bottom - top) + top, top = ax * (tr - tl) + tl, bottom = ax * (br - bl) + bl; tr and br are overwritten."""
+    np.subtract(tr, tl, out=tr)
+    tr *= ax
+    tr += tl
+    np.subtract(br, bl, out=br)
+    br *= ax
+    br += bl
+    np.subtract(br, tr, out=out)
+    out *= ay
+    out += tr
+    return out
 
 
 def _is_integral(a: np.ndarray, tmp: np.ndarray, same: np.ndarray) -> bool:
@@ -96,22 +124,29 @@ def warp_plane(origin: np.ndarray, dx: np.ndarray, dy: np.ndarray, out: np.ndarr
         out += _F0  # -0 -> +0, as alpha * (b - a) + a gives
         return out
     hp, wp = s.padded.shape
-    s.padded[_PAD : _PAD + h, _PAD : _PAD + w] = origin
-    _axis_query(s.cols, dx, wp, s.ax, s.fx)
-    _axis_query(s.rows, dy, hp, s.ay, s.fy)
     p = s.padded
-    tl, tr, bl, br = s.corners
-    for src, dst in ((p[:-1, :-1], tl), (p[:-1, 1:], tr), (p[1:, :-1], bl), (p[1:, 1:], br)):
-        cv2.remap(src, s.fx, s.fy, cv2.INTER_NEAREST, dst=dst)  # floors are in range: a plain copy
-    np.subtract(tr, tl, out=tr)  # top = ax * (tr - tl) + tl
-    tr *= s.ax
-    tr += tl
-    np.subtract(br, bl, out=br)  # bottom = ax * (br - bl) + bl
-    br *= s.ax
-    br += bl
-    np.subtract(br, tr, out=out)  # ay * (bottom - top) + top
-    out *= s.ay
-    out += tr
+    p[_PAD : _PAD + h, _PAD : _PAD + w] = origin
+    _axis_floor(s.cols, dx, wp, s.ax, s.fx)
+    _axis_floor(s.rows, dy, hp, s.ay, s.fy)
+    # Cells whose 4 corners are all zero come out +0 whatever the alphas: find the others first.
+    np.not_equal(p, _F0, out=s.nonzero)
+    cv2.dilate(s.nonzero.view(np.uint8), _QUAD, dst=s.quad, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT,
+               borderValue=0)
+    cv2.remap(s.quad[:-1, :-1], s.fx, s.fy, cv2.INTER_NEAREST, dst=s.touched)  # floors are in range: a copy
+    active = np.flatnonzero(s.touched.view(bool))  # 0 or 1: a bool view, several times faster
+    if len(active) > _SPARSE_FRACTION * h * w:
+        tl, tr, bl, br = s.corners
+        for src, dst in ((p[:-1, :-1], tl), (p[:-1, 1:], tr), (p[1:, :-1], bl), (p[1:, 1:], br)):
+            cv2.remap(src, s.fx, s.fy, cv2.INTER_NEAREST, dst=dst)
+        return _lerp(tl, tr, bl, br, _alpha(s.ax, s.fx), _alpha(s.ay, s.fy), out)
+    out.fill(_F0)
+    if len(active):
+        fx, fy = s.fx.reshape(-1)[active], s.fy.reshape(-1)[active]
+        ax, ay = _alpha(s.ax.reshape(-1)[active], fx), _alpha(s.ay.reshape(-1)[active], fy)
+        corner = (fy * np.float32(wp) + fx).astype(np.intp)  # exact: below 2**24
+        flat = p.reshape(-1)
+        tl, tr, bl, br = flat[corner], flat[corner + 1], flat[corner + wp], flat[corner + (wp + 1)]
+        out.reshape(-1)[active] = _lerp(tl, tr, bl, br, ax, ay, tl)
     return out
 
 

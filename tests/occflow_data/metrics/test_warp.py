@@ -113,3 +113,18 @@ def test_one_fractional_cell_takes_the_formula():
     want = warp_plane(origin, dx, dy, np.empty((9, 11), np.float32), integral=False)
     assert got.tobytes() == want.tobytes()
     assert got[8, 10] == pytest.approx(0.5 * origin[8, 10])  # half of the cell, half of the zero outside
+
+
+@pytest.mark.parametrize("name", ["blobs_0", "flow_outside", "random_dense"])
+def test_sparse_and_dense_interpolation_agree_bit_for_bit(monkeypatch, built_scenes, name):
+    import occflow_data.metrics.warp as warp
+
+    true, pred = built_scenes[name]
+    origin, flow = true["flow_origin_occupancy"][:3].copy(), pred["flow"][:3]
+    origin[0, 5:9, 5:9] = -0.0  # zero corners of either sign come out +0 on both paths
+    got = {}
+    for fraction in (0.0, 1.0):  # every cell interpolated / only cells with a non-zero corner
+        monkeypatch.setattr(warp, "_SPARSE_FRACTION", fraction)
+        got[fraction] = warp.warp_flow_origin(origin, flow)
+    assert got[0.0].tobytes() == got[1.0].tobytes()
+    assert not np.signbit(got[1.0][got[1.0] == 0]).any()

@@ -3,9 +3,14 @@
 Scenes: the real WOMD samples (read in place from ../shared/data/womd when present) and synthetic scenes of the
 project's generator. Parts: `gt` = compute_ground_truth (vehicles), `2d` = render_input_layers (draws every input
 raster once, including the occupancy the 3D input reuses), `3d` = input_3d_from_layers on those layers, `sample` =
-rasterize_sample end to end. Reports the minimum and median over --repeats runs after a warm-up, the peak RSS of this
-process (resource.getrusage), and, when /work/venvs/waymo-gt/bin/python exists, the official TensorFlow ground truth
-time of the real scenes (scripts/official/make_gt_fixtures.py, run in that venv).
+rasterize_sample end to end. Reports the minimum and median wall time over --repeats runs after a warm-up, the
+minimum CPU time of this process (time.process_time: less affected by other processes on a shared machine) of the
+whole sample, the load average before and after, the peak RSS of this process (resource.getrusage), and, when
+/work/venvs/waymo-gt/bin/python exists, the official TensorFlow ground truth time of the real scenes
+(scripts/official/make_gt_fixtures.py, run in that venv).
+
+The process first calls occflow_data.raster.scratch.reuse_freed_memory(), as the rasterize pipeline's workers do
+(freed memory is reused instead of fresh pages every sample); --default-malloc measures without it.
 
 Usage:
     .venv/bin/python benchmarks/rasterize.py [--repeats 5] [--synthetic 4] [--json out.json] [--no-official]
@@ -32,6 +37,7 @@ from occflow_data.raster import RasterConfig, rasterize_sample
 from occflow_data.raster.ground_truth import compute_ground_truth
 from occflow_data.raster.inputs_2d import render_input_layers
 from occflow_data.raster.inputs_3d import input_3d_from_layers
+from occflow_data.raster.scratch import reuse_freed_memory
 from occflow_data.readers.womd import read_scenarios
 from occflow_data.schema import GRID_PRESETS
 from occflow_data.synth import generate_scenarios
@@ -43,13 +49,13 @@ OFFICIAL_PYTHON = Path("/work/venvs/waymo-gt/bin/python")
 OFFICIAL_SCRIPT = REPO / "scripts" / "official" / "make_gt_fixtures.py"
 
 
-def _times_ms(fn, repeats: int) -> list[float]:
+def _times_ms(fn, repeats: int, clock=time.perf_counter) -> list[float]:
     fn()  # warm-up
     out = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        out.append((time.perf_counter() - t0) * 1e3)
+        out.append((clock() - t0) * 1e3)
     return out
 
 
@@ -61,6 +67,7 @@ def bench_scene(scenario, grid, config: RasterConfig, repeats: int) -> dict[str,
         "2d": _times_ms(lambda: render_input_layers(scenario, grid, config), repeats),
         "3d": _times_ms(lambda: input_3d_from_layers(layers), repeats),
         "sample": _times_ms(lambda: rasterize_sample(scenario, grid, config), repeats),
+        "sample_cpu": _times_ms(lambda: rasterize_sample(scenario, grid, config), repeats, time.process_time),
     }
 
 
@@ -90,8 +97,11 @@ def main() -> None:
     ap.add_argument("--grids", default="paper,challenge")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     ap.add_argument("--no-official", action="store_true", help="skip the official TensorFlow ground truth timing")
+    ap.add_argument("--default-malloc", action="store_true", help="leave glibc's malloc settings as they are")
     args = ap.parse_args()
     cv2.setNumThreads(1)
+    malloc_tuned = False if args.default_malloc else reuse_freed_memory()
+    load_before = os.getloadavg()
     config = RasterConfig()
 
     scenes = []
@@ -117,25 +127,43 @@ def main() -> None:
                 }
             )
     peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    load_after = os.getloadavg()
     official = None if args.no_official else official_gt_ms(args.repeats)
 
-    print("| grid | scene | GT ms | 2D ms | 3D ms | sample ms (min / median) |")
-    print("|---|---|---|---|---|---|")
+    print("| grid | scene | GT ms | 2D ms | 3D ms | sample ms (min / median) | sample CPU ms (min) |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['grid']} | {r['scene']} | {r['gt_ms_min']:.1f} | {r['2d_ms_min']:.1f} | {r['3d_ms_min']:.1f} "
-            f"| {r['sample_ms_min']:.1f} / {r['sample_ms_median']:.1f} |"
+            f"| {r['sample_ms_min']:.1f} / {r['sample_ms_median']:.1f} | {r['sample_cpu_ms_min']:.1f} |"
         )
     for grid_name in args.grids.split(","):
-        sel = [r["sample_ms_min"] for r in rows if r["grid"] == grid_name]
-        print(f"\n{grid_name}: mean sample {np.mean(sel):.1f} ms/scenario/core over {len(sel)} scenes")
-    print(f"peak RSS {peak_rss_mb:.0f} MB")
+        sel = [r for r in rows if r["grid"] == grid_name]
+        print(
+            f"\n{grid_name}: mean sample {np.mean([r['sample_ms_min'] for r in sel]):.1f} ms/scenario/core wall, "
+            f"{np.mean([r['sample_cpu_ms_min'] for r in sel]):.1f} ms CPU, over {len(sel)} scenes; "
+            f"slowest {max(r['sample_ms_min'] for r in sel):.1f} ms wall"
+        )
+    print(f"peak RSS {peak_rss_mb:.0f} MB; malloc reuse {'on' if malloc_tuned else 'off'}")
+    print(f"load average (1, 5, 15 min) before {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f}, "
+          f"after {load_after[0]:.2f} {load_after[1]:.2f} {load_after[2]:.2f}")
     if official:
         for sid, ms in official.items():
             print(f"official TF ground truth {sid}: {ms:.1f} ms/scene (median)")
     if args.json:
         args.json.write_text(
-            json.dumps({"rows": rows, "peak_rss_mb": peak_rss_mb, "official_gt_ms": official, "cpus": os.cpu_count()}, indent=1)
+            json.dumps(
+                {
+                    "rows": rows,
+                    "peak_rss_mb": peak_rss_mb,
+                    "official_gt_ms": official,
+                    "cpus": os.cpu_count(),
+                    "malloc_reuse": malloc_tuned,
+                    "load_before": load_before,
+                    "load_after": load_after,
+                },
+                indent=1,
+            )
         )
 
 

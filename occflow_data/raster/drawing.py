@@ -123,6 +123,8 @@ def fill_discs(img: np.ndarray, centers_fixed: np.ndarray, radius_px: float, val
 
 
 def draw_segment_ids(img: np.ndarray, starts_fixed: np.ndarray, ends_fixed: np.ndarray, thickness: int) -> None:
-    """Draw segment k (int32 [K, 2] fixed-point ends) with value k + 1 into an int32 id image; later segments win."""
+    """Draw segment k (int32 [K, 2] fixed-point ends) with value k + 1 into an integer id image (uint16 or int32,
+    holding K); later segments win."""
+    line, line_type = cv2.line, cv2.LINE_8
     for k, (c0, r0, c1, r1) in enumerate(np.concatenate([starts_fixed, ends_fixed], axis=1).tolist(), start=1):
-        cv2.line(img, (c0, r0), (c1, r1), k, thickness, cv2.LINE_8, SHIFT)
+        line(img, (c0, r0), (c1, r1), k, thickness, line_type, SHIFT)

@@ -237,7 +237,8 @@ def _draw_lane_direction(scenario: Scenario, geom: _MapGeometry, lanes: np.ndarr
     keep = (norm > 0) & (hi >= -reach).all(1) & (lo <= size - 1 + reach).all(1)
     if not keep.any():
         return
-    seg_ids = np.zeros((size, size), np.int32)  # segment k + 1, 0 = no lane
+    # Segment k + 1, 0 = no lane; uint16 while the ids fit (half the memory traffic of int32).
+    seg_ids = np.zeros((size, size), np.uint16 if np.count_nonzero(keep) < 1 << 16 else np.int32)
     drawing.draw_segment_ids(seg_ids, drawing.to_fixed(p0[keep]), drawing.to_fixed(p1[keep]), thickness)
     # [K + 1] lookup tables, entry 0 for "no lane".
     cos = np.concatenate([[0.0], d[keep, 0] / norm[keep]]).astype(np.float32)

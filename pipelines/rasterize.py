@@ -345,11 +345,13 @@ def clean_task_outputs(out_dir: Path, name: str, keep_complete_shards: bool = Fa
 def run_task(task: RasterizeTask) -> TaskResult:
     """Rasterize one input file into its shards, then write its part files (atomically, the manifest part last)."""
     from occflow_data.raster.sample import rasterize_sample
+    from occflow_data.raster.scratch import reuse_freed_memory
     from occflow_data.readers.womd import iter_scenarios
     from occflow_data.scenario.validate import validate_scenario
     from occflow_data.schema import get_grid
     from occflow_data.storage import write_manifest, write_shard
 
+    reuse_freed_memory()  # per-sample temporaries reuse freed memory instead of fresh pages (PERF)
     t0 = time.monotonic()
     out_dir = Path(task.out_dir)
     shards_dir, parts_dir = out_dir / SHARDS_DIR, out_dir / PARTS_DIR

@@ -126,3 +126,23 @@ def test_stream_ranks_are_disjoint_with_equal_batches(datasets):
     assert [len(p) for p in per_rank] == [2, 2, 2]  # 7 samples: one dropped so all ranks step together
     flat = [s for p in per_rank for s in p]
     assert len(set(flat)) == 6
+
+
+@pytest.mark.parametrize("fmt", ["zarr", "webdataset"])
+def test_read_batch_equals_collate_of_the_samples(datasets, fmt):
+    from occflow_data.torch_adapters import read_batch
+
+    ds = open_dataset(datasets[fmt])
+    got = read_batch(ds, [3, 0])
+    ref = collate_samples([ds[3], ds[0]])
+    assert set(got) == set(ref) and got["scenario_id"] == ref["scenario_id"]
+    for k, v in ref.items():
+        if torch.is_tensor(v):
+            assert got[k].dtype == v.dtype and got[k].shape == v.shape, k
+            assert got[k].numpy().tobytes() == v.numpy().tobytes(), k
+    assert got["input_2d"].any()
+    # Inside workers the rasters decode into tensors born in shared memory.
+    stream = ShardBatchStream(datasets[fmt], batch_size=2, seed=0, epoch=0)
+    for batch in DataLoader(stream, batch_size=None, num_workers=2):
+        ref = collate_samples([ds[i] for i in stream.plan.batch(batch["_batch_index"])])
+        assert batch["input_2d"].numpy().tobytes() == ref["input_2d"].numpy().tobytes()

@@ -117,3 +117,14 @@ def test_rewrite_replaces_a_shard(tmp_path, challenge_samples, fmt):
     assert [p.name for p in (tmp_path / "shards").iterdir()] == [path.name]
     with pytest.raises(ValueError, match="must be named"):
         write_shard(fmt, tmp_path / "shards" / "x.bad", [], {})
+
+
+def test_get_decodes_into_rows_of_a_batch(dataset_dir, builders, challenge_samples):
+    ds = open_dataset(dataset_dir)
+    shape = challenge_samples[0]["input_2d"].shape
+    batch = np.zeros((3, *shape), np.float32)
+    for row, i in enumerate((4, 0, 2)):
+        got = ds.get(i, out={"input_2d": batch[row]})
+        assert np.shares_memory(got["input_2d"], batch)
+        builders.assert_same_sample(challenge_samples[i], got)
+        np.testing.assert_array_equal(batch[row], challenge_samples[i]["input_2d"])

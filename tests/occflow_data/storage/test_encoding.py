@@ -130,3 +130,38 @@ def test_corrupt_member_is_a_named_shard_error(builders):
         decode_sample({"gt_vehicles_flow.ofb": bytes(blob)}, where="x.tar: sample 0")
     head = json.loads(bytes(blob[8 : 8 + int.from_bytes(blob[4:8], "little")]))
     assert head["kind"] == "raster"
+
+
+def test_decode_into_given_zeroed_buffers(builders):
+    s = builders.realistic_sample(PAPER, seed=5, num_agents=20)
+    members = encode_sample(s)
+    batch = np.zeros((2, *s["input_2d"].shape), np.float32)
+    flow = np.zeros_like(s["gt_vehicles_flow"])
+    got = decode_sample(members, out={"input_2d": batch[1], "gt_vehicles_flow": flow})
+    assert np.shares_memory(got["input_2d"], batch)
+    assert np.shares_memory(got["gt_vehicles_flow"], flow)
+    builders.assert_same_sample(s, got)
+    assert batch[1].tobytes() == s["input_2d"].tobytes() and not batch[0].any()
+    with pytest.raises(ShardError, match="input_2d.ofb.*does not fit"):
+        decode_sample(members, out={"input_2d": np.zeros((98, 4, 4), np.float32)})
+    with pytest.raises(ShardError, match="does not fit"):
+        decode_sample(members, out={"input_2d": np.zeros(s["input_2d"].shape, np.float64)})
+
+
+def test_voxel_codes_beyond_the_features_are_a_shard_error():
+    coords = np.array([[0, 0, 1], [1, 0, 1]], np.int32)
+    feats = np.array([[1, 0, 0, 1, 0, 0], [0, 0, 0, 1, 0, 0]], np.float32)
+    blob = encode_input_3d(coords, feats)
+    header, parts = unpack_blob(blob)
+    assert header["kind"] == "voxel_codes"
+    got = decode_sample({INPUT_3D_MEMBER: blob})
+    np.testing.assert_array_equal(got["input_3d_coords"], coords)
+    np.testing.assert_array_equal(got["input_3d_feats"], feats)
+    from occflow_data.storage.codecs import compress
+    from occflow_data.storage.encoding import pack_blob
+
+    agents = np.zeros((header["t"], header["h"] * header["w"]), np.uint8)
+    agents[0, 1] = 0b1000000  # bit 6: no such feature
+    bad = pack_blob({k: v for k, v in header.items() if k != "parts"}, [compress(np.zeros(header["h"] * header["w"], np.uint8)), compress(agents)])
+    with pytest.raises(ShardError, match="voxel code 64"):
+        decode_sample({INPUT_3D_MEMBER: bad})

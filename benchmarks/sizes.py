@@ -3,13 +3,16 @@
     .venv/bin/python benchmarks/sizes.py [--synthetic N] [--grid paper|challenge] [--repeats R]
 
 Prints one line per (source, format): encoded MB/sample, MB/sample on disk (shard files / samples), encode ms,
-decode ms (random access through open_dataset, to numpy), and samples/s of sequential iteration.
+decode ms (decode_sample to new numpy arrays, and into zeroed rows of a batch buffer as the torch loader does;
+wall median and CPU median), and samples/s of sequential iteration; then the load average. Round trips are
+checked bit for bit on every sample.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -40,19 +43,44 @@ def synthetic_samples(grid, n: int) -> list[dict]:
     return [mod.realistic_sample(grid, seed=i, num_agents=60) for i in range(n)]
 
 
+def _check_same(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for k, v in a.items():
+        if isinstance(v, np.ndarray):
+            assert v.dtype == b[k].dtype and v.shape == b[k].shape and v.tobytes() == b[k].tobytes(), k
+        else:
+            assert v == b[k], k
+
+
+def _decode_ms(encoded: list[dict], repeats: int, into_rows: bool) -> tuple[float, float]:
+    """Median wall and CPU ms of decode_sample (into zeroed rows of a 2-sample batch buffer when `into_rows`)."""
+    wall, cpu = [], []
+    for _ in range(repeats):
+        for m in encoded:
+            out = None
+            if into_rows:
+                shapes = {k: decode_sample(m, [k])[k] for k in ("input_2d",) if "input_2d.ofb" in m}
+                out = {k: np.zeros((2, *v.shape), v.dtype)[1] for k, v in shapes.items()}
+            t, c = time.perf_counter(), time.process_time()
+            decode_sample(m, out=out)
+            wall.append(time.perf_counter() - t)
+            cpu.append(time.process_time() - c)
+    return float(np.median(wall)) * 1e3, float(np.median(cpu)) * 1e3
+
+
 def measure(name: str, samples: list[dict], grid, repeats: int) -> None:
     t0 = time.perf_counter()
     encoded = [encode_sample(s) for s in samples]
     enc_ms = (time.perf_counter() - t0) / len(samples) * 1e3
-    times = []
-    for _ in range(repeats):
-        for m in encoded:
-            t = time.perf_counter()
-            decode_sample(m)
-            times.append(time.perf_counter() - t)
-    dec_ms = float(np.median(times)) * 1e3
+    for s, m in zip(samples, encoded):
+        _check_same(s, decode_sample(m))
+    dec_wall, dec_cpu = _decode_ms(encoded, repeats, into_rows=False)
+    row_wall, row_cpu = _decode_ms(encoded, repeats, into_rows=True)
     mb = np.mean([sum(map(len, m.values())) for m in encoded]) / 1e6
-    print(f"{name:<10} encoded      {mb:.3f} MB/sample  encode {enc_ms:6.0f} ms  decode {dec_ms:6.0f} ms (median)")
+    print(
+        f"{name:<10} encoded      {mb:.3f} MB/sample  encode {enc_ms:6.0f} ms  decode {dec_wall:5.1f} ms "
+        f"(CPU {dec_cpu:5.1f}), into batch rows {row_wall:5.1f} ms (CPU {row_cpu:5.1f}) (medians)"
+    )
     for fmt in FORMATS:
         with tempfile.TemporaryDirectory() as d:
             d = Path(d)
@@ -85,6 +113,8 @@ def main() -> None:
         print(f"real WOMD samples not found in {WOMD.resolve()}; skipped")
     if args.synthetic:
         measure("synthetic", synthetic_samples(grid, args.synthetic), grid, args.repeats)
+    load = os.getloadavg()
+    print(f"load average (1, 5, 15 min) {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
 
 
 if __name__ == "__main__":

@@ -31,7 +31,8 @@ class FPN3d(nn.Module):
 
     def forward(self, ps: list[torch.Tensor]) -> torch.Tensor:
         lats = [lat(p) for lat, p in zip(self.lateral, ps)]  # [B, C, H_l, W_l], finest first
-        x = lats[-1][:, :, None]  # [B, C, H, W] -> [B, C, 1, H, W]
+        # [B, C, H, W] -> [B, C, 1, H, W]; channels-last 3D runs the small-channel 3D convs several times faster on CPU
+        x = lats[-1][:, :, None].contiguous(memory_format=torch.channels_last_3d)
         for j, stage in enumerate(self.stages):
             x = stage(x)
             level = len(lats) - 1 - j

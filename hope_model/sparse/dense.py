@@ -73,18 +73,41 @@ class SparseConv3d(_SparseConvBase):
 
 
 class SparseBatchNorm(nn.BatchNorm1d):
-    """BatchNorm1d over the active sites' features only (spconv applies nn.BatchNorm1d to its [N, C] features)."""
+    """BatchNorm1d over the active sites' features only (spconv applies nn.BatchNorm1d to its [N, C] features).
+
+    Computed on the dense volume: inactive sites are zero, so the active sites' sums are the whole volume's sums,
+    and no gather / scatter of the active features is needed.
+    """
 
     def forward(self, x: DenseVolume) -> DenseVolume:  # type: ignore[override]
-        feats = x.active_features()  # [N, C]
-        if feats.shape[0] == 0:
+        feats, mask = x.features, x.mask
+        n = int(mask.sum())
+        if n == 0:
             return x
-        if self.training and feats.shape[0] == 1:
-            # BatchNorm1d cannot take batch statistics of one site; use the running ones.
-            y = F.batch_norm(feats, self.running_mean, self.running_var, self.weight, self.bias, False, 0.0, self.eps)
+        m = mask.to(feats.dtype)  # [B, 1, T, H, W]
+        dims = (0, 2, 3, 4)
+        if (self.training or self.running_mean is None) and n > 1:
+            mean = feats.sum(dims) / n
+            var = ((feats - mean.view(1, -1, 1, 1, 1)) * m).square().sum(dims) / n  # biased, as BN normalizes
+            if self.training and self.track_running_stats:
+                self._update_running_stats(mean.detach(), var.detach(), n)
         else:
-            y = super().forward(feats)
-        return x.with_active_features(y)
+            # Eval, or one active site in training (no batch statistics of one site): the running statistics.
+            mean, var = self.running_mean, self.running_var
+        scale = torch.rsqrt(var + self.eps)
+        shift = -mean * scale
+        if self.affine:
+            scale, shift = scale * self.weight, shift * self.weight + self.bias
+        y = torch.addcmul(shift.view(1, -1, 1, 1, 1), feats, scale.view(1, -1, 1, 1, 1)) * m
+        return DenseVolume(y, mask)
+
+    @torch.no_grad()
+    def _update_running_stats(self, mean: torch.Tensor, var: torch.Tensor, n: int) -> None:
+        """nn.BatchNorm1d's update: exponential (or, with momentum None, cumulative) average, unbiased variance."""
+        self.num_batches_tracked += 1
+        momentum = 1.0 / float(self.num_batches_tracked) if self.momentum is None else self.momentum
+        self.running_mean.lerp_(mean, momentum)
+        self.running_var.lerp_(var * (n / (n - 1)), momentum)
 
 
 class SparseReLU(nn.Module):

@@ -43,6 +43,23 @@ def future_targets(batch: dict, grid: GridPreset, flow_scale: float) -> torch.Te
     return F.pad(y, (m, m, m, m)) if m else y
 
 
+def downsampled_targets(targets: torch.Tensor, sizes: list[tuple[int, int]]) -> list[torch.Tensor]:
+    """Area averages of `targets` [B, C, H, W] at each size (finest first), each level pooled from the one before.
+
+    Equal to F.interpolate(mode="area") when every size divides the previous one (the FPN strides), up to rounding;
+    pooling from the previous level reads each full-size cell once instead of once per level.
+    """
+    out, prev = [], targets
+    for size in sizes:
+        h, w = prev.shape[-2:]
+        if h % size[0] or w % size[1]:
+            prev = F.interpolate(prev, size=size, mode="area")
+        elif (h, w) != tuple(size):
+            prev = F.avg_pool2d(prev, (h // size[0], w // size[1]))
+        out.append(prev)
+    return out
+
+
 def gaussian_kl(mu_q: torch.Tensor, log_sigma_q: torch.Tensor, mu_p: torch.Tensor, log_sigma_p: torch.Tensor):
     """Elementwise KL(N(mu_q, sigma_q^2) || N(mu_p, sigma_p^2))."""
     var_q, var_p = torch.exp(2 * log_sigma_q), torch.exp(2 * log_sigma_p)
@@ -54,8 +71,19 @@ def _split(params: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return mu, log_sigma.clamp(*LOG_SIGMA_RANGE)
 
 
+def _zero_init(layer: nn.Module) -> nn.Module:
+    """Zero weight and bias: every distribution starts as N(0, 1), so the KL starts at 0 instead of ~1e3."""
+    nn.init.zeros_(layer.weight)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
 def _head(cin: int, hidden: int, cout: int) -> nn.Sequential:
-    return nn.Sequential(conv_bn_act(cin, hidden, 3), nn.Conv2d(hidden, cout, 1))
+    return nn.Sequential(conv_bn_act(cin, hidden, 3), _zero_init(nn.Conv2d(hidden, cout, 1)))
+
+
+def _global_head(channels: int, cout: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(channels, channels), nn.SiLU(), _zero_init(nn.Linear(channels, cout)))
 
 
 class MultiScaleLatent(nn.Module):
@@ -67,17 +95,23 @@ class MultiScaleLatent(nn.Module):
         self.present = nn.ModuleList(_head(channels, channels, 2 * lc) for _ in range(num_levels))
         self.future = nn.ModuleList(_head(channels + target_channels, channels, 2 * lc) for _ in range(num_levels))
         self.present_global_conv = conv_bn_act(channels, channels, 3)
-        self.present_global = nn.Sequential(nn.Linear(channels, channels), nn.SiLU(), nn.Linear(channels, 2 * gc))
+        self.present_global = _global_head(channels, 2 * gc)
         self.future_global_conv = conv_bn_act(channels + target_channels, channels, 3)
-        self.future_global = nn.Sequential(nn.Linear(channels, channels), nn.SiLU(), nn.Linear(channels, 2 * gc))
+        self.future_global = _global_head(channels, 2 * gc)
         self.fuse = nn.ModuleList(conv_bn_act(channels + lc + gc, channels) for _ in range(num_levels))
+        # Diagnostics only: outside training, use the future (posterior) mean instead of the present one when the
+        # targets are given, to measure how much of a fit travels through the latent (benchmarks/overfit.py).
+        self.posterior_mean_at_eval = False
+
+    def _eval_mean(self, mu_future: torch.Tensor, mu_present: torch.Tensor) -> torch.Tensor:
+        return mu_future if self.posterior_mean_at_eval else mu_present
 
     def forward(self, xs: list[torch.Tensor], targets: torch.Tensor | None) -> tuple[list[torch.Tensor], torch.Tensor]:
         """xs: L maps [B, C, H_l, W_l]; targets: `future_targets` output or None (then no KL, present mean used)."""
         if self.training and targets is None:
             raise ValueError("training a model with latent=True needs the gt_vehicles_* tensors in the batch")
         sample = self.training
-        ys = [F.interpolate(targets, size=x.shape[-2:], mode="area") for x in xs] if targets is not None else None
+        ys = downsampled_targets(targets, [x.shape[-2:] for x in xs]) if targets is not None else None
         kls, zs = [], []
         for i, x in enumerate(xs):
             mu_p, ls_p = _split(self.present[i](x))  # [B, lc, H, W] each
@@ -86,7 +120,7 @@ class MultiScaleLatent(nn.Module):
                 continue
             mu_f, ls_f = _split(self.future[i](torch.cat([x, ys[i]], 1)))
             kls.append(gaussian_kl(mu_f, ls_f, mu_p, ls_p).sum(1).mean())
-            zs.append(mu_f + torch.exp(ls_f) * torch.randn_like(mu_f) if sample else mu_p)
+            zs.append(mu_f + torch.exp(ls_f) * torch.randn_like(mu_f) if sample else self._eval_mean(mu_f, mu_p))
         top = xs[-1]
         mu_p, ls_p = _split(self.present_global(self.present_global_conv(top).mean((2, 3))))  # [B, gc]
         if ys is None:
@@ -94,7 +128,7 @@ class MultiScaleLatent(nn.Module):
         else:
             mu_f, ls_f = _split(self.future_global(self.future_global_conv(torch.cat([top, ys[-1]], 1)).mean((2, 3))))
             kls.append(gaussian_kl(mu_f, ls_f, mu_p, ls_p).sum(1).mean())
-            z_g = mu_f + torch.exp(ls_f) * torch.randn_like(mu_f) if sample else mu_p
+            z_g = mu_f + torch.exp(ls_f) * torch.randn_like(mu_f) if sample else self._eval_mean(mu_f, mu_p)
         out = []
         for x, z, fuse in zip(xs, zs, self.fuse):
             g = z_g[:, :, None, None].expand(-1, -1, *x.shape[-2:])  # [B, gc] -> [B, gc, H, W]

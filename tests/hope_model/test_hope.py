@@ -7,6 +7,15 @@ from occflow_data.schema.channels import ROAD_ALL, SPEED, VEHICLE_OCCUPANCY
 from hope_model import create_model, list_models
 from hope_model.losses import hope_loss
 
+def _random_latent_heads(model) -> None:
+    """Random last layers of the latent's distribution heads (zero at init, where the KL is exactly 0)."""
+    with torch.no_grad():
+        lat = model.latent
+        for head in [*lat.present, *lat.future, lat.present_global, lat.future_global]:
+            head[-1].weight.normal_(0, 0.1)
+            head[-1].bias.normal_(0, 0.1)
+
+
 OUTPUT_KEYS = {"observed_occupancy_logits", "occluded_occupancy_logits", "flow", "kl"}
 
 
@@ -25,6 +34,8 @@ def test_forward_backward_tiny(variant, grid, batch_size, make_batch):
     torch.manual_seed(0)
     model = create_model(variant, "tiny", grid).train()
     batch = make_batch(grid, batch_size)
+    assert float(model(batch)["kl"].detach()) == 0.0  # distributions start as N(0, 1)
+    _random_latent_heads(model)
     out = model(batch)
     _check_outputs(out, batch_size)
     assert float(out["kl"].detach()) > 0
@@ -39,6 +50,7 @@ def test_forward_backward_tiny(variant, grid, batch_size, make_batch):
 def test_eval_is_deterministic_and_needs_no_ground_truth(make_batch):
     torch.manual_seed(0)
     model = create_model("3d", "tiny", "challenge").eval()
+    _random_latent_heads(model)
     batch = make_batch("challenge", 2)
     inputs = {k: batch[k] for k in ("input_2d", "input_3d_coords", "input_3d_feats")}
     a, b = model(inputs), model(batch)

@@ -6,7 +6,10 @@ import pytest
 import torch
 
 from occflow_data.schema.grids import CHALLENGE, PAPER
+import torch.nn.functional as F
+
 from hope_model.aggregator import MultiScaleLatent, future_targets, gaussian_kl
+from hope_model.aggregator.latent import downsampled_targets
 
 
 def test_gaussian_kl_values():
@@ -43,10 +46,29 @@ def _levels(batch_size: int):
     return [torch.randn(batch_size, 8, 128 // 2**i, 128 // 2**i) for i in range(6)]
 
 
+def randomize_distribution_heads(lat: MultiScaleLatent) -> None:
+    """Random weights in the last layers of the distribution heads (zero at init)."""
+    with torch.no_grad():
+        for head in [*lat.present, *lat.future, lat.present_global, lat.future_global]:
+            head[-1].weight.normal_(0, 0.1)
+            head[-1].bias.normal_(0, 0.1)
+
+
+@torch.no_grad()
+def test_distributions_start_as_standard_normals_with_zero_kl():
+    torch.manual_seed(0)
+    lat = MultiScaleLatent(8, 6, 3, 4, 32).train()
+    _, kl = lat(_levels(2), _targets(2, CHALLENGE))
+    assert float(kl) == 0.0
+    heads = [*lat.present, *lat.future]
+    assert all(bool((h(torch.randn(1, h[0][0].in_channels, 4, 4)) == 0).all()) for h in heads)
+
+
 @torch.no_grad()
 def test_kl_is_zero_when_future_equals_present():
     torch.manual_seed(0)
     lat = MultiScaleLatent(8, 6, 3, 4, 32).eval()
+    randomize_distribution_heads(lat)
     pairs = [(p[0], f[0]) for p, f in zip(lat.present, lat.future)] + [(lat.present_global_conv, lat.future_global_conv)]
     with torch.no_grad():
         for pres, fut in pairs:  # conv_bn_act on the features; the future one also sees the targets
@@ -66,6 +88,7 @@ def test_kl_is_zero_when_future_equals_present():
 def test_sampling_in_training_mean_in_eval_and_missing_targets():
     torch.manual_seed(0)
     lat = MultiScaleLatent(8, 6, 3, 4, 32)
+    randomize_distribution_heads(lat)
     xs, y = _levels(1), _targets(1, CHALLENGE)
     lat.train()
     a, kl = lat(xs, y)
@@ -79,3 +102,28 @@ def test_sampling_in_training_mean_in_eval_and_missing_targets():
     d, kl1 = lat(xs, y)
     assert float(kl0) == 0 and float(kl1) > 0
     assert all(torch.equal(u, v) for u, v in zip(c, d))  # the present mean, targets or not
+
+
+def test_downsampled_targets_are_area_averages():
+    y = torch.rand(2, 32, 256, 256)
+    sizes = [(128 // 2**i, 128 // 2**i) for i in range(6)]
+    for got, size in zip(downsampled_targets(y, sizes), sizes):
+        torch.testing.assert_close(got, F.interpolate(y, size=size, mode="area"), atol=1e-5, rtol=0)
+    (odd,) = downsampled_targets(y, [(100, 100)])  # not a divisor: plain area interpolation
+    assert torch.equal(odd, F.interpolate(y, size=(100, 100), mode="area"))
+
+
+@torch.no_grad()
+def test_posterior_mean_at_eval_uses_the_future_mean():
+    torch.manual_seed(0)
+    lat = MultiScaleLatent(8, 6, 3, 4, 32).eval()
+    randomize_distribution_heads(lat)
+    xs, y = _levels(1), _targets(1, CHALLENGE)
+    present, _ = lat(xs, y)
+    lat.posterior_mean_at_eval = True
+    future, _ = lat(xs, y)
+    again, _ = lat(xs, y)
+    no_targets, _ = lat(xs, None)  # nothing to condition on: the present mean
+    assert not torch.allclose(future[0], present[0])
+    assert all(torch.equal(u, v) for u, v in zip(future, again))  # the mean, not a sample
+    assert all(torch.equal(u, v) for u, v in zip(no_targets, present))

@@ -35,6 +35,13 @@ class HopeConfig:
     # Encoders. Weights are never downloaded: a *_pretrained_file is a local state-dict file.
     regnet: str = "regnetx_320"
     regnet_pretrained_file: str | None = None
+    # RegNet width/depth rule (timm RegNetCfg); None: the timm model's own. The tiny preset shrinks it.
+    regnet_depth: int | None = None
+    regnet_w0: int | None = None
+    regnet_wa: float | None = None
+    regnet_wm: float | None = None
+    regnet_group_size: int | None = None
+    regnet_stem_width: int | None = None
     swin: str = "swinv2_tiny_window16_256"
     swin_pretrained_file: str | None = None
     swin_patch_size: int = 2
@@ -83,6 +90,18 @@ class HopeConfig:
                 f"decoder_channels/2 ({self.decoder_channels // 2}) must be divisible by decoder_groups "
                 f"({self.decoder_groups})"
             )
+
+    def regnet_arch(self) -> dict:
+        """The RegNetCfg fields this config overrides (timm names), for `RegNetEncoder`."""
+        arch = dict(
+            depth=self.regnet_depth,
+            w0=self.regnet_w0,
+            wa=self.regnet_wa,
+            wm=self.regnet_wm,
+            group_size=self.regnet_group_size,
+            stem_width=self.regnet_stem_width,
+        )
+        return {k: v for k, v in arch.items() if v is not None}
 
     def to_dict(self) -> dict:
         """Plain JSON-able dict of every field."""

@@ -48,7 +48,7 @@ class HopeModel(nn.Module):
         self.grid = grid = get_grid(cfg.grid)
         in_chans = len(INPUT_2D_CHANNELS)
         self.register_buffer("input_mask", basic_input_mask().view(1, -1, 1, 1), persistent=False)
-        self.regnet = RegNetEncoder(cfg.regnet, in_chans, cfg.regnet_pretrained_file)
+        self.regnet = RegNetEncoder(cfg.regnet, in_chans, cfg.regnet_pretrained_file, **cfg.regnet_arch())
         encoders = [self.regnet]
         self.swin = self.sparse3d = None
         if cfg.use_swin:

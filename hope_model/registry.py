@@ -12,21 +12,31 @@ from .config import HopeConfig
 # gives no widths for the sparse encoder, BiFPN, latent and decoder, so those are this project's choice.
 PRESETS: dict[str, dict] = {
     "paper": dict(),
+    # `tiny`: every block of `paper`, sized to train in ~0.25 s per step (batch 2, challenge grid) on 2 CPU cores:
+    # a 4-block RegNet of widths 8..64, SwinV2 with one block per stage and window 8, 4..8 sparse channels, width-16
+    # aggregator and decoder, an 8-channel ConvLSTM and heads (benchmarks/overfit.py times it).
     "tiny": dict(
         regnet="regnetx_002",
-        swin_embed_dim=24,
+        regnet_depth=4,
+        regnet_w0=8,
+        regnet_wa=13.6,
+        regnet_wm=2.0,
+        regnet_group_size=8,
+        regnet_stem_width=8,
+        swin_embed_dim=16,
         swin_depths=(1, 1, 1, 1),
-        swin_num_heads=(1, 2, 4, 8),
-        sparse_channels=(4, 8, 8, 16, 16),
-        fpn_channels=24,
+        swin_num_heads=(1, 1, 2, 4),
+        swin_window_size=8,
+        sparse_channels=(4, 4, 8, 8, 8),
+        fpn_channels=16,
         bifpn_layers=2,
         latent_channels=4,
         latent_global_channels=8,
-        decoder_channels=24,
-        decoder_groups=4,
+        decoder_channels=16,
+        decoder_groups=2,
         decoder_dilations=(1, 2),
-        lstm_channels=16,
-        head_channels=16,
+        lstm_channels=8,
+        head_channels=8,
     ),
 }
 

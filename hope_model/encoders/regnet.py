@@ -17,13 +17,25 @@ def timm_kwargs(pretrained_file: str | None) -> dict:
 
 
 class RegNetEncoder(nn.Module):
-    """timm RegNet (e.g. regnetx_320 = RegNetX-32GF) returning [C1..C5], C_i float [B, c_i, H/2^i, W/2^i]."""
+    """timm RegNet (e.g. regnetx_320 = RegNetX-32GF) returning [C1..C5], C_i float [B, c_i, H/2^i, W/2^i].
 
-    def __init__(self, name: str, in_chans: int, pretrained_file: str | None = None) -> None:
+    `arch` overrides fields of timm's RegNetCfg (depth, w0, wa, wm, group_size, stem_width); they must still give
+    four stages, so that the strides are 2..32.
+    """
+
+    def __init__(self, name: str, in_chans: int, pretrained_file: str | None = None, **arch) -> None:
         super().__init__()
-        self.body = timm.create_model(
-            name, features_only=True, in_chans=in_chans, out_indices=(0, 1, 2, 3, 4), **timm_kwargs(pretrained_file)
-        )
+        try:
+            self.body = timm.create_model(
+                name,
+                features_only=True,
+                in_chans=in_chans,
+                out_indices=(0, 1, 2, 3, 4),
+                **arch,
+                **timm_kwargs(pretrained_file),
+            )
+        except (AssertionError, IndexError) as e:  # timm asserts on out_indices past the stages it built
+            raise ValueError(f"{name} with {arch}: the width rule does not give four stages") from e
         if tuple(self.body.feature_info.reduction()) != STRIDES:
             raise ValueError(f"{name}: feature strides {self.body.feature_info.reduction()} are not {STRIDES}")
 

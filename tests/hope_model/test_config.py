@@ -34,3 +34,10 @@ def test_report_defaults():
     assert (cfg.observed_weight, cfg.occluded_weight, cfg.traced_ce_weight, cfg.traced_focal_weight) == (1, 1, 1, 1)
     assert cfg.tta_weight == 0.25 and cfg.swin_patch_size == 2 and cfg.swin_window_size == 16
     assert cfg.regnet == "regnetx_320" and cfg.swin == "swinv2_tiny_window16_256"
+
+
+def test_regnet_arch_lists_only_the_overridden_fields():
+    assert HopeConfig().regnet_arch() == {}
+    tiny = model_config("swin", "tiny", "challenge")
+    assert tiny.regnet_arch() == dict(depth=4, w0=8, wa=13.6, wm=2.0, group_size=8, stem_width=8)
+    assert model_config("swin", "tiny", "challenge", regnet_depth=6).regnet_arch()["depth"] == 6

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import pytest
 import timm
 import torch
 
@@ -24,3 +25,11 @@ def test_pretrained_file_loads_a_local_state_dict(tmp_path):
     w = src.state_dict()["stem.conv.weight"]
     assert torch.equal(loaded.body.state_dict()["stem.conv.weight"], w)
     assert not torch.equal(fresh.body.state_dict()["stem.conv.weight"], w)
+
+
+def test_width_rule_overrides_and_a_rule_without_four_stages():
+    enc = RegNetEncoder("regnetx_002", 98, None, depth=4, w0=8, wa=13.6, wm=2.0, group_size=8, stem_width=8)
+    assert enc.channels() == [8, 8, 16, 32, 64] and enc.reduction() == [2, 4, 8, 16, 32]
+    assert [len(list(s.children())) for s in (enc.body.s1, enc.body.s2, enc.body.s3, enc.body.s4)] == [1, 1, 1, 1]
+    with pytest.raises(ValueError, match="does not give four stages"):
+        RegNetEncoder("regnetx_002", 98, None, depth=4, w0=8, wa=8, wm=2.0)

@@ -110,14 +110,15 @@ class _Job:
     prediction: Mapping | SharedArrays | EncodedPrediction
 
 
-def _ship(job: _Job, ring: SharedArrayRing) -> tuple[_Job, SharedArrays | None]:
-    """`job` with its arrays moved into a block of `ring` (unchanged, to be pickled, when they do not fit)."""
-    arrays = {}
-    for part in ("truth", "prediction"):
-        value = getattr(job, part)
-        if isinstance(value, Mapping):
-            arrays.update({f"{part}/{k}": v for k, v in value.items()})
-    ref = ring.put(arrays) if arrays else None
+def _arrays_of(job: _Job) -> dict[str, np.ndarray]:
+    """The in-memory arrays of a job, as "truth/<key>" and "prediction/<key>"."""
+    return {f"{part}/{k}": v for part in ("truth", "prediction") if isinstance(getattr(job, part), Mapping)
+            for k, v in getattr(job, part).items()}
+
+
+def _ship(job: _Job, arrays: dict[str, np.ndarray], ring: SharedArrayRing) -> tuple[_Job, SharedArrays | None]:
+    """`job` with its `arrays` moved into a block of `ring` (unchanged, to be pickled, when they do not fit)."""
+    ref = ring.put(arrays)
     if ref is None:
         return job, None
     parts = {p: ref if isinstance(getattr(job, p), Mapping) else getattr(job, p) for p in ("truth", "prediction")}
@@ -228,13 +229,13 @@ def _run_parallel(jobs: Iterable[_Job], workers: int, chunk: int,
                 yield from collect()
             refs = []
             for j, job in enumerate(part):
-                heavy = {f"{p}/{k}": v for p in ("truth", "prediction") if isinstance(getattr(job, p), Mapping)
-                         for k, v in getattr(job, p).items()}
-                if heavy and ring is None:
-                    ring = SharedArrayRing(in_flight * chunk, SharedArrayRing.size_of(heavy))
-                if heavy:
-                    part[j], ref = _ship(job, ring)
-                    refs += [ref] if ref is not None else []
+                arrays = _arrays_of(job)
+                if not arrays:
+                    continue
+                if ring is None:  # sized by the first scenario: one block per scenario that can be in flight
+                    ring = SharedArrayRing(in_flight * chunk, SharedArrayRing.size_of(arrays))
+                part[j], ref = _ship(job, arrays, ring)
+                refs += [ref] if ref is not None else []
             chunks[i] = (part, refs)
             pending[pool.submit(_run_chunk, part)] = i
         while pending:

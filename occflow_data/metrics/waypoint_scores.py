@@ -127,8 +127,7 @@ def waypoint_sums(true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray]
       ValueError: a plane holds NaN or infinity (naming the array).
     """
     arrays = [(true if which == "true" else pred)[key] for which, key in INPUT_PLANES]
-    to, tc, tf, tflow, po, pc, pflow = arrays
-    b, k_max, h, w = to.shape
+    b, k_max, h, w = arrays[0].shape
     s = waypoint_scratch(h, w)
     flags = np.zeros((3, b, k_max), bool)
     hists = np.zeros((3, b, k_max, HISTOGRAM_BINS))
@@ -138,26 +137,27 @@ def waypoint_sums(true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray]
         prev_obs = prev_occ = True  # waypoint -1 counts as non-empty
         for k in range(k_max):
             planes = [a[i, k] for a in arrays]
+            to, tc, tf, tflow, po, pc, pflow = planes
             totals = [cv2.sumElems(p) for p in planes]
             for (which, key), total in zip(INPUT_PLANES, totals):
                 _check_finite(total[:2], which, key)
-            has_obs, has_occ = bool(planes[0].max() > 0), bool(planes[1].max() > 0)
+            has_obs, has_occ = bool(to.max() > 0), bool(tc.max() > 0)
             has_flow = (has_obs and prev_obs) or (has_occ and prev_occ)
             flags[:, i, k] = has_obs, has_occ, has_flow
             prev_obs, prev_occ = has_obs, has_occ
             if has_obs or not only_valid:
-                _curve(to[i, k], po[i, k], s, hists[0, i, k], sums[0, i, k], totals[0][0], totals[4][0])
+                _curve(to, po, s, hists[0, i, k], sums[0, i, k], totals[0][0], totals[4][0])
             if has_occ or not only_valid:
-                _curve(tc[i, k], pc[i, k], s, hists[1, i, k], sums[1, i, k], totals[1][0], totals[5][0])
-            if not (has_flow or not only_valid):
+                _curve(tc, pc, s, hists[1, i, k], sums[1, i, k], totals[1][0], totals[5][0])
+            if only_valid and not has_flow:
                 continue
-            cv2.split(pflow[i, k], [s.px, s.py])
-            plane_epe(tflow[i, k], s, epe[i, k])
-            np.add(po[i, k], pc[i, k], out=s.pred_all)
+            cv2.split(pflow, [s.px, s.py])
+            plane_epe(tflow, s, epe[i, k])
+            np.add(po, pc, out=s.pred_all)
             np.clip(s.pred_all, _F0, _F1, out=s.pred_all)
-            warp_plane(tf[i, k], s.px, s.py, s.warped)
+            warp_plane(tf, s.px, s.py, s.warped)
             s.warped *= s.pred_all  # clip(P_obs + P_occ, 0, 1) * warped origin
-            np.add(to[i, k], tc[i, k], out=s.true_all)
+            np.add(to, tc, out=s.true_all)
             np.clip(s.true_all, _F0, _F1, out=s.true_all)
             _curve(s.true_all, s.warped, s, hists[2, i, k], sums[2, i, k], cv2.sumElems(s.true_all)[0],
                    cv2.sumElems(s.warped)[0])

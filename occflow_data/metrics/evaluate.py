@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import threading
 from collections.abc import Iterable, Iterator, Mapping
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
@@ -24,7 +25,7 @@ from ..errors import OccflowError
 from ..schema.sample import gt_key
 from .occupancy_flow import METRIC_NAMES, PRED_KEYS, TRUE_KEYS, compute_per_scenario_metrics, mean_metrics
 from .shared_arrays import SharedArrays, SharedArrayRing
-from .submission import EncodedPrediction, SubmissionPredictions
+from .submission import EncodedPrediction, SubmissionPredictions, empty_prediction
 
 if TYPE_CHECKING:
     from ..storage.dataset import Dataset
@@ -162,9 +163,20 @@ def _init_worker(dataset_root: str | None, columns: list[str] | None) -> None:
         _worker_dataset = open_dataset(Path(dataset_root), columns=columns)
 
 
+_local = threading.local()
+
+
+def _decode_reusing(prediction: EncodedPrediction) -> dict[str, np.ndarray]:
+    """Decode into this thread's buffers (fresh pages for every scenario cost more than the decoding)."""
+    buffers = getattr(_local, "prediction", None)
+    if buffers is None:
+        buffers = _local.prediction = empty_prediction()
+    return prediction.decode(out=buffers)
+
+
 def _run(job: _Job, dataset: Dataset | None) -> dict[str, float] | None:
     pred = _unship(job.prediction, "prediction")
-    pred = pred.decode() if isinstance(pred, EncodedPrediction) else pred
+    pred = _decode_reusing(pred) if isinstance(pred, EncodedPrediction) else pred
     if job.truth is None:
         return None
     truth = dataset[job.truth] if isinstance(job.truth, int) else _unship(job.truth, "truth")
@@ -277,7 +289,7 @@ def evaluate_submissions(
     allowed = None if scenario_ids is None else set(scenario_ids)
     parallel = workers > 1
     dataset = gt_iter if parallel and isinstance(gt_iter, Dataset) else None
-    encoded = parallel and isinstance(predictions, SubmissionPredictions)
+    encoded = isinstance(predictions, SubmissionPredictions)  # decoded where scored, into reused buffers
     seen: set[str] = set()
     missing: list[str] = []
 

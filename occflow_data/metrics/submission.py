@@ -246,18 +246,25 @@ class EncodedPrediction:
             for field, (dtype, shape) in enumerate(_WAYPOINT_FIELDS.values()):
                 self._inflate(k, field, dtype, shape)
 
-    def decode(self) -> dict[str, np.ndarray]:
+    def decode(self, out: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
         """{"observed_occupancy", "occluded_occupancy": float32 [8, 256, 256] q / 255,
-        "flow": float32 [8, 256, 256, 2]}."""
-        obs = np.empty((NUM_WAYPOINTS,) + OCCUPANCY_SHAPE, np.float32)
-        occ = np.empty((NUM_WAYPOINTS,) + OCCUPANCY_SHAPE, np.float32)
-        flow = np.empty((NUM_WAYPOINTS,) + FLOW_SHAPE, np.float32)
+        "flow": float32 [8, 256, 256, 2]}, into the arrays of `out` when given (e.g. reused buffers)."""
+        if out is None:
+            out = empty_prediction()
+        obs, occ, flow = out["observed_occupancy"], out["occluded_occupancy"], out["flow"]
         scale = np.float32(255)
         for k in range(NUM_WAYPOINTS):
             np.divide(self._inflate(k, 0, np.uint8, OCCUPANCY_SHAPE), scale, out=obs[k])  # float32(q) / 255
             np.divide(self._inflate(k, 1, np.uint8, OCCUPANCY_SHAPE), scale, out=occ[k])
             np.copyto(flow[k], self._inflate(k, 2, np.int8, FLOW_SHAPE))
         return {"observed_occupancy": obs, "occluded_occupancy": occ, "flow": flow}
+
+
+def empty_prediction() -> dict[str, np.ndarray]:
+    """Uninitialized float32 arrays of one scenario's prediction, as `EncodedPrediction.decode` fills them."""
+    return {"observed_occupancy": np.empty((NUM_WAYPOINTS,) + OCCUPANCY_SHAPE, np.float32),
+            "occluded_occupancy": np.empty((NUM_WAYPOINTS,) + OCCUPANCY_SHAPE, np.float32),
+            "flow": np.empty((NUM_WAYPOINTS,) + FLOW_SHAPE, np.float32)}
 
 
 _FIELD_NAMES = tuple(_WAYPOINT_FIELDS)

@@ -9,6 +9,7 @@ non-empty (k-1 = -1 counts as non-empty); a scenario's metric is the mean over i
 Batches: the official function pools a whole batch into one AUC / IoU / EPE per waypoint (and applies the skip rule to
 the batch). SPEC §4 reports the mean of per-scenario metrics instead, so every function here scores each scenario on
 its own (exactly the official function called with a batch of one) and `compute_occupancy_flow_metrics` averages them.
+The 7 registered metrics are computed together, one waypoint plane at a time, by `waypoint_scores.waypoint_sums`.
 """
 
 from __future__ import annotations
@@ -120,14 +121,16 @@ class WaypointInputs:
     @functools.cached_property
     def builtin_results(self) -> dict[str, MetricResult]:
         """All 7 SPEC §4 metrics at once, one waypoint plane at a time (raises ValueError on non-finite inputs)."""
-        true = {"observed_occupancy": self.true_observed, "occluded_occupancy": self.true_occluded,
-                "flow_origin_occupancy": self.true_flow_origin, "flow": self.true_flow}
-        pred = {"observed_occupancy": self.pred_observed, "occluded_occupancy": self.pred_occluded,
-                "flow": self.pred_flow}
+        c = functools.partial(np.ascontiguousarray, dtype=np.float32)  # no copy for `waypoint_inputs`' arrays
+        true = {"observed_occupancy": c(self.true_observed), "occluded_occupancy": c(self.true_occluded),
+                "flow_origin_occupancy": c(self.true_flow_origin), "flow": c(self.true_flow)}
+        pred = {"observed_occupancy": c(self.pred_observed), "occluded_occupancy": c(self.pred_occluded),
+                "flow": c(self.pred_flow)}
         return metric_results(waypoint_sums(true, pred, self.only_valid))
 
 
 def _builtin(name: str) -> None:
+    """Register SPEC metric `name`: its slot of the results computed all at once."""
     register_metric(name)(lambda x: x.builtin_results[name])
 
 

@@ -1,7 +1,7 @@
 """Official-parity occupancy-flow metrics (SPEC §4) and challenge submission files, in numpy (no TensorFlow, no torch)."""
 
 from .auc import NUM_THRESHOLDS, pr_auc
-from .evaluate import EvaluationResult, evaluate_submissions
+from .evaluate import EvaluationResult, evaluate_submissions, score_scenario
 from .occupancy_flow import (
     METRIC_NAMES,
     PRED_KEYS,
@@ -16,6 +16,7 @@ from .occupancy_flow import (
 )
 from .registry import MetricResult, get_metric, metric_names, register_metric
 from .submission import (
+    EncodedPrediction,
     ScenarioPredictionArrays,
     SubmissionError,
     SubmissionInfo,
@@ -26,6 +27,7 @@ from .submission import (
 from .warp import warp_flow_origin
 
 __all__ = [
+    "EncodedPrediction",
     "METRIC_NAMES",
     "NUM_THRESHOLDS",
     "PRED_KEYS",
@@ -48,6 +50,7 @@ __all__ = [
     "pr_auc",
     "read_submission",
     "register_metric",
+    "score_scenario",
     "soft_iou",
     "warp_flow_origin",
     "write_submission_files",

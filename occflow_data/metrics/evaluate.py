@@ -288,6 +288,11 @@ def evaluate_submissions(
 
     allowed = None if scenario_ids is None else set(scenario_ids)
     parallel = workers > 1
+    if parallel and isinstance(gt_iter, Dataset):
+        ids = gt_iter.manifest.column("scenario_id").to_pylist()
+        scored = sum(1 for sid in ids if sid in predictions and (allowed is None or sid in allowed))
+        workers = min(workers, -(-scored // _CHUNK_LIGHT))
+        parallel = workers > 1  # a handful of scenarios is scored sooner than processes start
     dataset = gt_iter if parallel and isinstance(gt_iter, Dataset) else None
     encoded = isinstance(predictions, SubmissionPredictions)  # decoded where scored, into reused buffers
     seen: set[str] = set()

@@ -154,9 +154,12 @@ def test_workers_give_bit_identical_numbers(built_scenes, tmp_path: Path):
         evaluate_submissions(iter(gt), sub, workers=0)
 
 
-def test_dataset_evaluation_with_workers(rasterized: Path, tmp_path: Path):
+def test_dataset_evaluation_with_workers(rasterized: Path, tmp_path: Path, monkeypatch):
+    import occflow_data.metrics.evaluate as ev
     from occflow_data.metrics.evaluate import evaluate_dataset
     from occflow_data.readers.protos import occupancy_flow_submission_pb2 as pb
+
+    monkeypatch.setattr(ev, "_CHUNK_LIGHT", 1)  # one scenario a task: 3 tasks, so the 2 workers do start
 
     gt = list(open_dataset(rasterized, columns=list(GT_COLUMNS)))
     preds = _predictions_from(gt, 1)
@@ -184,3 +187,18 @@ def test_dataset_evaluation_with_workers(rasterized: Path, tmp_path: Path):
         with pytest.raises(SubmissionError, match=rf"{bad_paths[f].name}, record {i}: scenario {sid}: waypoint 6 "
                                                   r"all_vehicles_flow is not zlib data"):
             evaluate_dataset(rasterized, bad_paths, workers=2)
+
+
+def test_a_handful_of_scenarios_is_not_worth_starting_workers(rasterized: Path, tmp_path: Path, monkeypatch):
+    import occflow_data.metrics.evaluate as ev
+
+    gt = list(open_dataset(rasterized, columns=list(GT_COLUMNS)))
+    paths = write_submission_files(tmp_path / "sub", _predictions_from(gt, 2), INFO, num_shards=1)
+    serial = ev.evaluate_dataset(rasterized, paths, workers=1)
+
+    def no_pool(*args, **kwargs):
+        raise AssertionError("a process pool was started for 4 scenarios")
+
+    monkeypatch.setattr(ev, "ProcessPoolExecutor", no_pool)
+    many = ev.evaluate_dataset(rasterized, paths, workers=64)
+    assert many.to_json() == serial.to_json() and many.num_scored == 4

@@ -113,6 +113,14 @@ def warp_plane(origin: np.ndarray, dx: np.ndarray, dy: np.ndarray, out: np.ndarr
     Returns:
       `out`.
     """
+    warp_plane_support(origin, dx, dy, out, integral)
+    return out
+
+
+def warp_plane_support(origin: np.ndarray, dx: np.ndarray, dy: np.ndarray, out: np.ndarray,
+                       integral: bool | None = None) -> np.ndarray | None:
+    """`warp_plane`, returning besides the flat indices of the cells outside which `out` is +0 when they are few
+    (at most a quarter of the cells), else None."""
     h, w = origin.shape
     s = warp_scratch(h, w)
     if integral is None:
@@ -122,7 +130,9 @@ def warp_plane(origin: np.ndarray, dx: np.ndarray, dy: np.ndarray, out: np.ndarr
         np.add(s.rows, dy, out=s.fy)
         cv2.remap(origin, s.fx, s.fy, cv2.INTER_NEAREST, dst=out, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         out += _F0  # -0 -> +0, as alpha * (b - a) + a gives
-        return out
+        np.not_equal(out, _F0, out=s.same)
+        support = np.flatnonzero(s.same)
+        return support if len(support) <= _SPARSE_FRACTION * h * w else None
     hp, wp = s.padded.shape
     p = s.padded
     p[_PAD : _PAD + h, _PAD : _PAD + w] = origin
@@ -138,7 +148,8 @@ def warp_plane(origin: np.ndarray, dx: np.ndarray, dy: np.ndarray, out: np.ndarr
         tl, tr, bl, br = s.corners
         for src, dst in ((p[:-1, :-1], tl), (p[:-1, 1:], tr), (p[1:, :-1], bl), (p[1:, 1:], br)):
             cv2.remap(src, s.fx, s.fy, cv2.INTER_NEAREST, dst=dst)
-        return _lerp(tl, tr, bl, br, _alpha(s.ax, s.fx), _alpha(s.ay, s.fy), out)
+        _lerp(tl, tr, bl, br, _alpha(s.ax, s.fx), _alpha(s.ay, s.fy), out)
+        return None
     out.fill(_F0)
     if len(active):
         fx, fy = s.fx.reshape(-1)[active], s.fy.reshape(-1)[active]
@@ -147,7 +158,7 @@ def warp_plane(origin: np.ndarray, dx: np.ndarray, dy: np.ndarray, out: np.ndarr
         flat = p.reshape(-1)
         tl, tr, bl, br = flat[corner], flat[corner + 1], flat[corner + wp], flat[corner + (wp + 1)]
         out.reshape(-1)[active] = _lerp(tl, tr, bl, br, ax, ay, tl)
-    return out
+    return active
 
 
 def warp_flow_origin(origin: np.ndarray, flow: np.ndarray) -> np.ndarray:

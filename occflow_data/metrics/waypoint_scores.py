@@ -18,9 +18,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .auc import HISTOGRAM_BINS, buckets_from_histograms, label_offsets, plane_histogram, pr_auc_from_buckets
+from .auc import (HISTOGRAM_BINS, NUM_THRESHOLDS, buckets_from_histograms, label_offsets, plane_histogram,
+                  pr_auc_from_buckets)
 from .registry import MetricResult
-from .warp import warp_plane
+from .warp import warp_plane_support
 
 # (which dict, key) of the planes in the order they are checked
 INPUT_PLANES = (
@@ -98,6 +99,28 @@ def _curve(true: np.ndarray, pred: np.ndarray, s: _Scratch, hist: np.ndarray, su
     sums[0], sums[1], sums[2] = cv2.sumElems(s.work)[0], sum_true, sum_pred
 
 
+def _sparse_curve(true_all: np.ndarray, warped: np.ndarray, pred_observed: np.ndarray, pred_occluded: np.ndarray,
+                  support: np.ndarray, hist: np.ndarray, sums: np.ndarray, sum_true: float) -> None:
+    """`_curve` of (true_all, clip(P_obs + P_occ, 0, 1) * warped) when `warped` is +0 outside the flat indices
+    `support`: the prediction is 0 there (bucket 0, nothing to add), so only `support` is computed."""
+    pred = pred_observed.reshape(-1)[support] + pred_occluded.reshape(-1)[support]
+    np.clip(pred, _F0, _F1, out=pred)
+    pred *= warped.reshape(-1)[support]
+    true = true_all.reshape(-1)[support]
+    labels = true != 0
+    c = np.multiply(pred, np.float32(NUM_THRESHOLDS - 1))
+    np.clip(c, _F0, np.float32(NUM_THRESHOLDS - 1), out=c)
+    np.ceil(c, out=c)
+    index = c.astype(np.intp)
+    index += labels * NUM_THRESHOLDS
+    hist[:] = np.bincount(index, minlength=HISTOGRAM_BINS)
+    positives_outside = np.count_nonzero(true_all) - np.count_nonzero(labels)
+    hist[0] += true_all.size - len(support) - positives_outside
+    hist[NUM_THRESHOLDS] += positives_outside
+    sums[0] = np.add.reduce(pred * true, dtype=np.float64)
+    sums[1], sums[2] = sum_true, np.add.reduce(pred, dtype=np.float64)
+
+
 def plane_epe(true_flow: np.ndarray, s: _Scratch, out: np.ndarray) -> None:
     """Sum of the end-point errors and the number of cells with true flow != (0, 0), into `out` [2]; s.px, s.py hold
     the predicted flow. In the reference's order: (T - P) * mask, then sqrt(dx * dx + dy * dy), all float32."""
@@ -153,14 +176,17 @@ def waypoint_sums(true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray]
                 continue
             cv2.split(pflow, [s.px, s.py])
             plane_epe(tflow, s, epe[i, k])
-            np.add(po, pc, out=s.pred_all)
-            np.clip(s.pred_all, _F0, _F1, out=s.pred_all)
-            warp_plane(tf, s.px, s.py, s.warped)
-            s.warped *= s.pred_all  # clip(P_obs + P_occ, 0, 1) * warped origin
+            support = warp_plane_support(tf, s.px, s.py, s.warped)
             np.add(to, tc, out=s.true_all)
             np.clip(s.true_all, _F0, _F1, out=s.true_all)
-            _curve(s.true_all, s.warped, s, hists[2, i, k], sums[2, i, k], cv2.sumElems(s.true_all)[0],
-                   cv2.sumElems(s.warped)[0])
+            sum_true_all = cv2.sumElems(s.true_all)[0]
+            if support is not None:
+                _sparse_curve(s.true_all, s.warped, po, pc, support, hists[2, i, k], sums[2, i, k], sum_true_all)
+                continue
+            np.add(po, pc, out=s.pred_all)
+            np.clip(s.pred_all, _F0, _F1, out=s.pred_all)
+            s.warped *= s.pred_all  # clip(P_obs + P_occ, 0, 1) * warped origin
+            _curve(s.true_all, s.warped, s, hists[2, i, k], sums[2, i, k], sum_true_all, cv2.sumElems(s.warped)[0])
     return WaypointSums(
         has_observed=flags[0], has_occluded=flags[1], has_flow=flags[2],
         observed_hist=hists[0], occluded_hist=hists[1], warped_hist=hists[2],

@@ -224,3 +224,23 @@ def test_empty_grids_are_rejected():
     from occflow_data.metrics import pr_auc
 
     assert pr_auc(np.zeros((2, 0, 3), np.float32), np.zeros((2, 0, 3), np.float32)).tolist() == [0.0, 0.0]
+
+
+@pytest.mark.parametrize("integral", [False, True])
+def test_flow_grounded_curve_on_the_warp_support_equals_the_full_plane(monkeypatch, built_scenes, integral):
+    import occflow_data.metrics.warp as warp
+
+    true, pred = _batch(*(built_scenes[n] for n in ("blobs_0", "flow_outside", "empty_waypoints", "random_dense")))
+    if integral:  # the gather-only warp of dequantized submissions
+        pred = {**pred, "flow": np.round(pred["flow"])}
+    got = {}
+    for fraction in (0.0, 1.0):  # every cell / only the cells where the warped origin is not +0
+        monkeypatch.setattr(warp, "_SPARSE_FRACTION", fraction)
+        got[fraction] = compute_waypoint_metrics(true, pred)
+    for n in ("vehicles_flow_warped_occupancy_auc", "vehicles_flow_warped_occupancy_iou"):
+        dense, sparse = got[0.0][n].value, got[1.0][n].value
+        if n.endswith("auc"):
+            np.testing.assert_array_equal(sparse, dense)  # same histograms
+        else:  # the same float32 terms summed in float64 in another order
+            np.testing.assert_allclose(sparse, dense, rtol=2 * np.finfo(np.float32).eps, atol=0)
+    assert got[1.0]["vehicles_flow_warped_occupancy_auc"].value.max() > 0.1

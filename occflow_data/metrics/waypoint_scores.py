@@ -3,9 +3,10 @@
 For each scenario and waypoint, the seven [H, W] input planes are checked for finiteness through their sums (a
 float64 sum of float32 values is finite exactly when every value is), then the observed and occluded curves
 (histogram, IoU sums), the flow EPE sums and the flow-grounded curve are computed in reused scratch planes, which
-stay in cache. A scenario's numbers never depend on the rest of its batch. With `only_valid`, waypoints that the
-skip rule leaves out are not computed (their values are 0): the observed / occluded ones would be 0 anyway, and the
-flow ones do not count in the per-scenario means.
+stay in cache. Where the warped origin is +0 outside a few cells (sparse occupancy), the flow-grounded curve is
+computed on those cells only. A scenario's numbers never depend on the rest of its batch. With `only_valid`,
+waypoints that the skip rule leaves out are not computed (their values are 0): the observed / occluded ones would be
+0 anyway, and the flow ones do not count in the per-scenario means.
 """
 
 from __future__ import annotations

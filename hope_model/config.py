@@ -65,6 +65,7 @@ class HopeConfig:
     decoder_dilations: tuple[int, ...] = (1, 2, 4)  # one bottleneck per dilation, per FPN level
     lstm_channels: int = 64
     head_channels: int = 64
+    flow_output_scale: float = 1.0  # px per unit of the flow head's output (GT displacements are ~10 px a waypoint)
 
     # Losses (report §Losses / Experiment settings).
     occ_weight: float = 500.0

@@ -91,9 +91,9 @@ class HopeModel(nn.Module):
                 cfg.decoder_dilations,
             )
             self.refiner = ConvLSTMRefiner(cfg.decoder_channels, cfg.fpn_channels, cfg.lstm_channels)
-            self.heads = SharedHeads(cfg.lstm_channels, cfg.head_channels)
+            self.heads = SharedHeads(cfg.lstm_channels, cfg.head_channels, cfg.flow_output_scale)
         else:
-            self.heads = PlainHead(cfg.fpn_channels, cfg.head_channels)
+            self.heads = PlainHead(cfg.fpn_channels, cfg.head_channels, flow_scale=cfg.flow_output_scale)
 
     def encode(self, batch: dict) -> list[torch.Tensor]:
         """The six aggregated maps P1..P6 (before the latent and the crop), [B, C, H/r, W/r] for r = 2..64."""

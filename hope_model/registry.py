@@ -37,6 +37,7 @@ PRESETS: dict[str, dict] = {
         decoder_dilations=(1, 2),
         lstm_channels=8,
         head_channels=8,
+        flow_output_scale=8.0,
     ),
 }
 

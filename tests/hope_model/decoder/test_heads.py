@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import math
+
 import torch
 
 from hope_model.decoder import PlainHead, SharedHeads
@@ -30,3 +32,20 @@ def test_flow_channels_are_dx_dy_last():
 def test_plain_head_predicts_all_steps_from_p1():
     out = PlainHead(6, 8)(torch.randn(2, 6, 128, 128))
     assert out["observed_occupancy_logits"].shape == (2, 8, 256, 256) and out["flow"].shape == (2, 8, 256, 256, 2)
+
+
+@torch.no_grad()
+def test_occupancy_starts_at_the_prior_and_flow_scale_multiplies_flow():
+    torch.manual_seed(0)
+    prior = math.log(0.01 / 0.99)
+    heads = SharedHeads(4, 8, flow_scale=8.0)
+    assert torch.allclose(heads.occupancy[-1].bias, torch.full((2,), prior))
+    plain = PlainHead(4, 8, flow_scale=8.0)
+    bias = plain.net[-1].bias.view(8, 4)
+    assert torch.allclose(bias[:, :2], torch.full((8, 2), prior)) and not torch.allclose(bias[:, 2:], bias[:, :2])
+    unscaled = SharedHeads(4, 8)
+    unscaled.load_state_dict(heads.state_dict())
+    x = torch.randn(1, 4, 8, 32, 32)
+    a, b = heads(x), unscaled(x)
+    torch.testing.assert_close(a["flow"], 8 * b["flow"])
+    assert torch.equal(a["observed_occupancy_logits"], b["observed_occupancy_logits"])

@@ -1,114 +1,144 @@
-"""Overfit a `tiny` HOPE model on 4 synthetic samples (moving boxes) at the challenge grid and report observed AUC.
+"""Overfit a `tiny` HOPE on 4 synthetic scenes at the challenge grid and report the observed AUC in eval mode.
 
-    .venv/bin/python benchmarks/overfit.py [--variant 3d] [--steps 300]
+    .venv/bin/python benchmarks/overfit.py [--variant swin] [--steps 300] [--lr 3e-3] [--threads 1] [--json out.json]
 
-Covers the slow test tests/hope_model/test_overfit.py (observed AUC > 0.9 after a few hundred steps).
+Samples are real pipeline samples: `occflow_data.synth.generate_scenarios(4, seed)` rasterized by `rasterize_sample`
+at the challenge grid and collated by `collate_samples`, all four in every step (one batch, so BatchNorm's running
+statistics converge to that batch's statistics). Metrics are `occflow_data.metrics.compute_occupancy_flow_metrics`
+of the eval-mode model (BatchNorm running statistics, the latent's present mean: what inference does), and, to show
+the latent's train/eval gap, of the same model using the future (posterior) mean, which sees the ground truth.
+Also times the training steps. Covers the slow test tests/hope_model/test_overfit.py (observed AUC > 0.9).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo's packages, also from a bare checkout
 
-from occflow_data.schema.channels import VEHICLE_OCCUPANCY
-from occflow_data.schema.grids import NUM_WAYPOINTS, OUTPUT_SIZE, STEPS_PER_WAYPOINT, CURRENT_STEP
 from hope_model import create_model  # noqa: E402
-from hope_model.losses import hope_loss
-from hope_model.metrics import occupancy_flow_metrics_torch
+from hope_model.losses import hope_loss  # noqa: E402
+from occflow_data.metrics import compute_occupancy_flow_metrics  # noqa: E402
+from occflow_data.raster.sample import rasterize_sample  # noqa: E402
+from occflow_data.schema.grids import CHALLENGE  # noqa: E402
+from occflow_data.synth import generate_scenarios  # noqa: E402
+from occflow_data.torch_adapters import collate_samples  # noqa: E402
 
-BOX = (6, 12)  # rows, cols (output px)
+GT_PREFIX = "gt_vehicles_"
 
 
-def _box(canvas: torch.Tensor, row: float, col: float) -> None:
-    r, c = int(round(row)), int(round(col))
-    canvas[max(r, 0) : max(r + BOX[0], 0), max(c, 0) : max(c + BOX[1], 0)] = 1
-
-
-def moving_boxes(num_samples: int = 4, agents: int = 3, seed: int = 0) -> dict[str, torch.Tensor]:
-    """Challenge-grid batch: each agent a box at constant integer velocity; history in input_2d / 3D voxels, GT future."""
-    g = torch.Generator().manual_seed(seed)
-    s, k = OUTPUT_SIZE, NUM_WAYPOINTS
-    x2d = torch.zeros(num_samples, 98, s, s)
-    obs = torch.zeros(num_samples, k, s, s)
-    origin = torch.zeros(num_samples, k, s, s)
-    flow = torch.zeros(num_samples, k, s, s, 2)
-    for b in range(num_samples):
-        for _ in range(agents):
-            r0, c0 = (torch.randint(60, 180, (2,), generator=g)).tolist()
-            vr, vc = (torch.randint(-3, 4, (2,), generator=g) / 10).tolist()  # px per 0.1 s step
-            for t in range(CURRENT_STEP + 1):
-                _box(x2d[b, VEHICLE_OCCUPANCY.start + t], r0 + vr * (t - CURRENT_STEP), c0 + vc * (t - CURRENT_STEP))
-            for w in range(k):
-                dt = STEPS_PER_WAYPOINT * (w + 1)
-                _box(obs[b, w], r0 + vr * dt, c0 + vc * dt)
-                _box(origin[b, w], r0 + vr * (dt - STEPS_PER_WAYPOINT), c0 + vc * (dt - STEPS_PER_WAYPOINT))
-                m = torch.zeros(s, s)
-                _box(m, r0 + vr * dt, c0 + vc * dt)
-                flow[b, w][m > 0] = torch.tensor([-vc * STEPS_PER_WAYPOINT, -vr * STEPS_PER_WAYPOINT])
-    occ = x2d[:, VEHICLE_OCCUPANCY]  # [B, 11, H, W]
-    coords = occ.nonzero()  # (b, t, row, col), sorted
-    feats = torch.zeros(len(coords), 6)
-    feats[:, 0] = 1
-    return {
-        "input_2d": x2d,
-        "input_3d_coords": coords.int(),
-        "input_3d_feats": feats,
-        "gt_vehicles_observed_occupancy": obs,
-        "gt_vehicles_occluded_occupancy": torch.zeros_like(obs),
-        "gt_vehicles_flow_origin_occupancy": origin,
-        "gt_vehicles_flow": flow,
-    }
+def scene_batch(num_scenes: int = 4, seed: int = 0) -> dict[str, torch.Tensor]:
+    """Collated challenge-grid samples of `num_scenes` synthetic scenes: input_2d, input_3d_*, gt_vehicles_*."""
+    samples = [rasterize_sample(s, CHALLENGE) for s in generate_scenarios(num_scenes, seed)]
+    batch = collate_samples(samples)
+    return {k: v for k, v in batch.items() if isinstance(v, torch.Tensor) and k != "sdc_pose"}
 
 
 @torch.no_grad()
-def evaluate(model: torch.nn.Module, batch: dict) -> dict[str, float]:
-    """SPEC §4 metrics of the model (eval mode) on the batch."""
+def evaluate(model: torch.nn.Module, batch: dict, posterior: bool = False) -> dict[str, float]:
+    """SPEC §4 metrics of the eval-mode model on `batch`; `posterior` uses the latent's future mean instead."""
     model.eval()
-    out = model({k: v for k, v in batch.items() if k.startswith("input_")})
+    if model.latent is not None:
+        model.latent.posterior_mean_at_eval = posterior
+    try:
+        out = model(batch if posterior else {k: v for k, v in batch.items() if k.startswith("input_")})
+    finally:
+        if model.latent is not None:
+            model.latent.posterior_mean_at_eval = False
     pred = {
-        "observed_occupancy": torch.sigmoid(out["observed_occupancy_logits"]),
-        "occluded_occupancy": torch.sigmoid(out["occluded_occupancy_logits"]),
-        "flow": out["flow"],
+        "observed_occupancy": torch.sigmoid(out["observed_occupancy_logits"]).numpy(),
+        "occluded_occupancy": torch.sigmoid(out["occluded_occupancy_logits"]).numpy(),
+        "flow": out["flow"].contiguous().numpy(),
     }
-    true = {k.removeprefix("gt_vehicles_"): v for k, v in batch.items() if k.startswith("gt_vehicles_")}
-    return {k: float(v) for k, v in occupancy_flow_metrics_torch(true, pred).items()}
+    true = {k.removeprefix(GT_PREFIX): v.numpy() for k, v in batch.items() if k.startswith(GT_PREFIX)}
+    return compute_occupancy_flow_metrics(true, pred)
 
 
-def run_overfit(variant: str = "3d", steps: int = 300, lr: float = 2e-3, seed: int = 0, log_every: int = 50) -> dict:
-    """Train `tiny` on 4 moving-box samples for `steps` AdamW steps; returns final metrics and timings."""
+def run_overfit(
+    variant: str = "swin",
+    steps: int = 300,
+    lr: float = 3e-3,
+    seed: int = 0,
+    num_scenes: int = 4,
+    log_every: int = 25,
+    **overrides,
+) -> dict:
+    """Train `tiny` on `num_scenes` scenes for `steps` AdamW steps (constant lr); returns metrics and timings.
+
+    Returns:
+        dict with variant, steps, seconds_per_step (median), history (step, loss parts, eval-mode observed AUC and
+        soft IoU, the same with the posterior mean), final (all metrics of the last evaluation), final_posterior.
+    """
     torch.manual_seed(seed)
-    batch = moving_boxes(seed=seed)
-    model = create_model(variant, "tiny", "challenge")
+    batch = scene_batch(num_scenes, seed)
+    model = create_model(variant, "tiny", "challenge", **overrides)
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.01)
-    history = []
-    t0 = time.perf_counter()
+    history, step_s = [], []
+    final = final_post = {}
     for step in range(1, steps + 1):
         model.train()
+        t0 = time.perf_counter()
         total, parts = hope_loss(model(batch), batch, model.cfg)
         opt.zero_grad(set_to_none=True)
         total.backward()
         opt.step()
+        step_s.append(time.perf_counter() - t0)
         if step % log_every == 0 or step == steps:
-            history.append(dict(step=step, loss=parts["total"], **evaluate(model, batch)))
-            print(json.dumps(history[-1]), flush=True)
-    return dict(variant=variant, steps=steps, seconds=time.perf_counter() - t0, final=history[-1], history=history)
+            final = evaluate(model, batch)
+            final_post = evaluate(model, batch, posterior=True) if model.latent is not None else final
+            row = dict(step=step, **{k: round(v, 4) for k, v in parts.items()})
+            row.update(
+                observed_auc=round(final["vehicles_observed_auc"], 4),
+                observed_iou=round(final["vehicles_observed_iou"], 4),
+                flow_warped_auc=round(final["vehicles_flow_warped_occupancy_auc"], 4),
+                observed_auc_posterior=round(final_post["vehicles_observed_auc"], 4),
+                seconds_per_step=round(float(np.median(step_s[-log_every:])), 3),
+            )
+            history.append(row)
+            print(json.dumps(row), flush=True)
+    return dict(
+        variant=variant,
+        steps=steps,
+        lr=lr,
+        num_scenes=num_scenes,
+        overrides=overrides,
+        threads=torch.get_num_threads(),
+        seconds_per_step=float(np.median(step_s)),
+        history=history,
+        final=final,
+        final_posterior=final_post,
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--variant", default="3d")
+    ap.add_argument("--variant", default="swin")
     ap.add_argument("--steps", type=int, default=300)
-    ap.add_argument("--lr", type=float, default=2e-3)
+    ap.add_argument("--lr", type=float, default=3e-3)
+    ap.add_argument("--scenes", type=int, default=4)
+    ap.add_argument("--log-every", type=int, default=25)
+    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=JSON", help="HopeConfig overrides, e.g. latent=false")
+    ap.add_argument("--threads", type=int, help="torch threads (default: torch's); 1 is steadier on a loaded machine")
+    ap.add_argument("--json", type=Path)
     args = ap.parse_args()
-    res = run_overfit(args.variant, args.steps, args.lr)
-    print(json.dumps({k: v for k, v in res.items() if k != "history"}))
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    overrides = {k: json.loads(v) for k, v in (a.split("=", 1) for a in args.set)}
+    load_start = os.getloadavg()
+    res = run_overfit(args.variant, args.steps, args.lr, num_scenes=args.scenes, log_every=args.log_every, **overrides)
+    res["loadavg_start"], res["loadavg_end"] = load_start, os.getloadavg()
+    text = json.dumps({k: v for k, v in res.items() if k != "history"}, indent=2)
+    print(text)
+    if args.json:
+        args.json.write_text(json.dumps(res, indent=2))
 
 
 if __name__ == "__main__":

@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("demo_out"))
     ap.add_argument("--scenarios", type=int, default=24, help="synthetic scenes in all (split over 3 files)")
-    ap.add_argument("--steps", type=int, default=300, help="training steps of the tiny HOPE")
+    ap.add_argument("--steps", type=int, default=200, help="training steps of the tiny HOPE")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
 

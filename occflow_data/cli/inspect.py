@@ -10,7 +10,13 @@ import click
 
 @click.group("inspect")
 def inspect_group() -> None:
-    """Look inside rasterized data."""
+    """Look inside rasterized data.
+
+    \b
+    Examples:
+      occflow-data inspect shard ds
+      occflow-data inspect shard ds/shards/training.tfrecord-00000-of-01000-1a2b3c4d-00000.zarr --render s.png --index 3
+    """
 
 
 @inspect_group.command("shard")
@@ -19,7 +25,13 @@ def inspect_group() -> None:
 @click.option("--index", default=0, show_default=True, help="Sample to draw.")
 @click.option("--max-samples", type=int, default=None, help="Statistics over at most this many samples.")
 def shard(path: Path, render_to: Path | None, index: int, max_samples: int | None) -> None:
-    """Counts, schema, per-channel occupancy and value ranges and sizes of PATH (a shard or a dataset directory)."""
+    """Counts, schema, per-channel occupancy and value ranges and sizes of PATH (a shard or a dataset directory).
+
+    \b
+    Examples:
+      occflow-data inspect shard ds
+      occflow-data inspect shard ds --render sample.png --index 0
+    """
     from ..storage.inspect import is_dataset_dir, iter_samples, summarize
     from ..storage.render import render_sample
     from ..storage import open_dataset

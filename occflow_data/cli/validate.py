@@ -13,7 +13,15 @@ import click
 @click.argument("directory", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
 def validate(directory: Path, as_json: bool) -> None:
-    """Check a dataset DIRECTORY: metadata, manifest, shard checksums, every sample's checksum and schema."""
+    """Check a dataset DIRECTORY: metadata, manifest, shard checksums, every sample's checksum and schema.
+
+    Exits 1 and names the shard and sample of every fault.
+
+    \b
+    Examples:
+      occflow-data validate ds
+      occflow-data validate ds --json > report.json
+    """
     from ..storage import validate_dataset
 
     report = validate_dataset(directory)

@@ -9,21 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..schema.channels import INPUT_3D_FEATURES
 from ..schema.grids import GridPreset
+from ..schema.voxels import voxels_from_codes
 from ..scenario import Scenario
 from .config import RasterConfig
 from .inputs_2d import InputLayers, render_input_layers
 from .scratch import scratch
-
-# Bit k of a voxel code is feature k; row c of the table holds the 6 features of code c.
-_NUM_FEATURES = len(INPUT_3D_FEATURES)
-_CODE_FEATURES = ((np.arange(1 << _NUM_FEATURES)[:, None] >> np.arange(_NUM_FEATURES)) & 1).astype(np.float32)
-# The same table as one 24-byte item per code, so a voxel's features are gathered as one item.
-_CODE_ROWS = _CODE_FEATURES.view(np.dtype((np.void, _CODE_FEATURES.strides[0]))).reshape(-1)
-# One coords row (t, row, col) with (row, col) as a single 8-byte field, to copy pixel positions as one item.
-_VOXEL = np.dtype({"names": ["t", "row_col"], "formats": [np.int32, np.uint64], "offsets": [0, 4], "itemsize": 12})
-
 
 def input_3d_from_layers(layers: InputLayers) -> tuple[np.ndarray, np.ndarray]:
     """Sparse voxels of drawn input layers.
@@ -57,26 +48,7 @@ def input_3d_from_layers(layers: InputLayers) -> tuple[np.ndarray, np.ndarray]:
     pixels = (set_words[in_word >> 3] << 3) | (in_word & 7)
     codes = np.take(agent_code.view(np.uint8).reshape(num_steps, -1), pixels, axis=1)
     codes |= road_code.view(np.uint8)[pixels]
-    present = codes != 0  # [T, U]
-    counts = np.count_nonzero(present, axis=1)
-
-    row_col = np.empty((len(pixels), 2), np.int32)
-    np.divmod(pixels, width, out=(row_col[:, 0], row_col[:, 1]), casting="unsafe")
-    row_col = row_col.view(np.uint64).reshape(-1)
-    n = int(counts.sum())
-    coords = np.empty((n, 3), np.int32)
-    feats = np.empty((n, _NUM_FEATURES), np.float32)
-    coord_rows = coords.reshape(-1).view(_VOXEL)
-    feat_rows = feats.view(_CODE_ROWS.dtype).reshape(-1)
-    start = 0
-    for t in range(num_steps):
-        stop = start + int(counts[t])
-        coord_rows["t"][start:stop] = t
-        coord_rows["row_col"][start:stop] = row_col[present[t]]
-        # mode="clip" (codes are < 64 anyway) lets take write straight into `out` instead of a buffer.
-        np.take(_CODE_ROWS, codes[t][present[t]], out=feat_rows[start:stop], mode="clip")
-        start = stop
-    return coords, feats
+    return voxels_from_codes(codes, pixels, width)
 
 
 def rasterize_input_3d(scenario: Scenario, grid: GridPreset, config: RasterConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import ShardError
 from ..schema import channels as ch
+from ..schema.voxels import CODE_FEATURES, voxels_from_codes
 from .codecs import ONE_BITS, compress, decode_group, decompress, encode_group, shuffle_bytes, unshuffle_bytes
 
 ENCODING_NAME = "occflow-ofb"
@@ -133,13 +134,6 @@ def _decode_raw(header: dict, parts: list[memoryview]) -> np.ndarray:
 # -- the sparse 3D input -----------------------------------------------------------------------------------------
 
 
-# Feature vector of each 6-bit voxel code: bit j set <=> feature j is 1.0; as one 24-byte item per code for gathers.
-_CODE_FEATS = ((np.arange(64)[:, None] >> np.arange(6)[None]) & 1).astype(np.float32)
-_CODE_ROWS = _CODE_FEATS.view(np.dtype((np.void, _CODE_FEATS.strides[0]))).reshape(-1)
-# One coords row (t, row, col) with (row, col) as a single 8-byte field, to copy pixel positions as one item.
-_VOXEL = np.dtype({"names": ["t", "row_col"], "formats": [np.int32, np.uint64], "offsets": [0, 4], "itemsize": 12})
-
-
 def _decode_voxel_codes(header: dict, parts: list[memoryview]) -> tuple[np.ndarray, np.ndarray]:
     t_n, h, w = header["t"], header["h"], header["w"]
     p = h * w
@@ -151,27 +145,9 @@ def _decode_voxel_codes(header: dict, parts: list[memoryview]) -> tuple[np.ndarr
     pixels = np.flatnonzero(union != 0)  # nonzero() over bools is several times faster than over integers
     codes = np.take(agents, pixels, axis=1)
     codes |= road[pixels]
-    if codes.size and int(codes.max()) >= len(_CODE_FEATS):
-        raise ValueError(f"voxel code {int(codes.max())} has bits beyond the {_CODE_FEATS.shape[1]} features")
-    present = codes != 0
-    counts = np.count_nonzero(present, axis=1)
-    row_col = np.empty((len(pixels), 2), np.int32)
-    np.divmod(pixels, w, out=(row_col[:, 0], row_col[:, 1]), casting="unsafe")
-    row_col = row_col.view(np.uint64).reshape(-1)
-    n = int(counts.sum())
-    coords = np.empty((n, 3), np.int32)
-    feats = np.empty((n, _CODE_FEATS.shape[1]), np.float32)
-    coord_rows = coords.reshape(-1).view(_VOXEL)
-    feat_rows = feats.view(_CODE_ROWS.dtype).reshape(-1)
-    start = 0
-    for t in range(t_n):
-        stop = start + int(counts[t])
-        coord_rows["t"][start:stop] = t
-        coord_rows["row_col"][start:stop] = row_col[present[t]]
-        # mode="clip" (codes were checked above) lets take write straight into `out` instead of a buffer.
-        np.take(_CODE_ROWS, codes[t][present[t]], out=feat_rows[start:stop], mode="clip")
-        start = stop
-    return coords, feats
+    if codes.size and int(codes.max()) >= len(CODE_FEATURES):
+        raise ValueError(f"voxel code {int(codes.max())} has bits beyond the {CODE_FEATURES.shape[1]} features")
+    return voxels_from_codes(codes, pixels, w)
 
 
 def _try_voxel_codes(coords: np.ndarray, feats: np.ndarray) -> bytes | None:

@@ -22,23 +22,14 @@ from torch.utils.data import DataLoader
 from occflow_data.raster.config import RasterConfig
 from occflow_data.raster.sample import rasterize_sample
 from occflow_data.schema import get_grid
-from occflow_data.storage import dataset_metadata, shard_suffix, write_dataset_metadata, write_manifest, write_shard
+from occflow_data.storage import write_dataset
 from occflow_data.synth import generate_scenarios
 from occflow_data.torch_adapters import ShardBatchStream
 
 
 def write_benchmark_dataset(out: Path, fmt: str, grid: str, samples: list[dict], per_shard: int) -> Path:
     """Shards of `per_shard` samples, manifest and metadata, as the rasterize pipeline writes them."""
-    g = get_grid(grid)
-    meta = dataset_metadata(fmt, g, RasterConfig().to_metadata(), counts={"samples": len(samples)})
-    rows = []
-    for k in range(0, len(samples), per_shard):
-        items = [(s, {"source_file": "synthetic", "source_record": k + i, "source_offset": 0})
-                 for i, s in enumerate(samples[k : k + per_shard])]
-        rows += write_shard(fmt, out / "shards" / f"bench-{k // per_shard}{shard_suffix(fmt)}", items, meta)
-    write_manifest(out, rows)
-    write_dataset_metadata(out, meta)
-    return out
+    return write_dataset(out, fmt, samples, get_grid(grid), RasterConfig().to_metadata(), per_shard, "bench")
 
 
 def time_loader(root: Path, workers: int, batch_size: int, epochs: int) -> dict:

@@ -1,6 +1,7 @@
 """Shards (zarr v3 stores and webdataset tars) of encoded samples, the manifest, metadata, reading and validation."""
 
 from .dataset import Dataset, open_dataset
+from .dataset_writer import write_dataset
 from .encoding import decode_sample, encode_sample
 from .manifest import MANIFEST_COLUMNS, read_manifest, write_manifest
 from .metadata import dataset_metadata, read_dataset_metadata, write_dataset_metadata
@@ -21,6 +22,7 @@ __all__ = [
     "read_manifest",
     "shard_suffix",
     "validate_dataset",
+    "write_dataset",
     "write_dataset_metadata",
     "write_manifest",
     "write_shard",

@@ -11,13 +11,7 @@ from pathlib import Path
 from occflow_data.raster.config import RasterConfig
 from occflow_data.raster.sample import rasterize_sample
 from occflow_data.schema import get_grid
-from occflow_data.storage import (
-    dataset_metadata,
-    shard_suffix,
-    write_dataset_metadata,
-    write_manifest,
-    write_shard,
-)
+from occflow_data.storage import write_dataset as _write_dataset
 from occflow_data.synth import generate_scenarios
 
 
@@ -29,14 +23,4 @@ def rasterized_samples(n: int, seed: int, grid: str = "challenge") -> list[dict]
 
 def write_dataset(out: Path, samples: list[dict], fmt: str = "zarr", grid: str = "challenge", per_shard: int = 2) -> Path:
     """Write `samples` as a dataset directory of `per_shard`-sample shards of `fmt`; returns `out`."""
-    out = Path(out)
-    g = get_grid(grid)
-    meta = dataset_metadata(fmt, g, RasterConfig().to_metadata(), counts={"samples": len(samples)})
-    rows = []
-    for k in range(0, len(samples), per_shard):
-        items = [(s, {"source_file": "synthetic", "source_record": k + i, "source_offset": 0})
-                 for i, s in enumerate(samples[k : k + per_shard])]
-        rows += write_shard(fmt, out / "shards" / f"synth-{k // per_shard}{shard_suffix(fmt)}", items, meta)
-    write_manifest(out, rows)
-    write_dataset_metadata(out, meta)
-    return out
+    return _write_dataset(Path(out), fmt, samples, get_grid(grid), RasterConfig().to_metadata(), per_shard, "synth")

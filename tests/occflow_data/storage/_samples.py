@@ -194,19 +194,10 @@ def write_dataset(root, fmt: str, samples: list[dict], per_shard: int = 2, grid:
     from pathlib import Path
 
     from occflow_data.schema import CHALLENGE
-    from occflow_data.storage import shard_suffix, write_dataset_metadata, write_manifest, write_shard
-    from occflow_data.storage.metadata import dataset_metadata
+    from occflow_data.storage import write_dataset as _write_dataset
 
-    root = Path(root)
-    meta = dataset_metadata(fmt, grid or CHALLENGE, {"gt_classes": ["vehicles"]}, counts={"samples": len(samples)})
-    rows = []
-    for k in range(0, len(samples), per_shard):
-        items = [(s, {"source_file": "synthetic.tfrecord", "source_record": k + j, "source_offset": 100 * (k + j)})
-                 for j, s in enumerate(samples[k : k + per_shard])]
-        rows += write_shard(fmt, root / "shards" / f"t-{k // per_shard}{shard_suffix(fmt)}", items, meta)
-    write_manifest(root, rows)
-    write_dataset_metadata(root, meta)
-    return root
+    sources = [{"source_file": "synthetic.tfrecord", "source_record": i, "source_offset": 100 * i} for i in range(len(samples))]
+    return _write_dataset(Path(root), fmt, samples, grid or CHALLENGE, {"gt_classes": ["vehicles"]}, per_shard, "t", sources)
 
 
 def assert_same_sample(expected: dict, got: dict) -> None:

@@ -1,0 +1,49 @@
+"""Write in-memory samples as a complete dataset directory (shards/, manifest.parquet, metadata.json).
+
+The rasterize pipeline builds datasets task by task from WOMD files; this is the direct path for samples already in
+memory (benchmarks, tests, other tools), with the same layout and metadata.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..schema.grids import GridPreset
+from .manifest import write_manifest
+from .metadata import dataset_metadata, write_dataset_metadata
+from .shard import shard_suffix, write_shard
+
+
+def write_dataset(
+    root: Path,
+    fmt: str,
+    samples: Sequence[dict],
+    grid: GridPreset,
+    raster_meta: dict,
+    per_shard: int = 32,
+    shard_prefix: str = "samples",
+    sources: Sequence[dict] | None = None,
+) -> Path:
+    """Write `samples` as `per_shard`-sample shards `shards/<prefix>-<k>` of `fmt`, plus manifest and metadata.
+
+    Args:
+        raster_meta: the raster config of the samples (RasterConfig.to_metadata()), for metadata.json.
+        sources: per-sample manifest fields (source_file, source_record, source_offset); default
+            ("synthetic", index, 0).
+    Returns:
+        `root`.
+    """
+    root = Path(root)
+    if sources is None:
+        sources = [{"source_file": "synthetic", "source_record": i, "source_offset": 0} for i in range(len(samples))]
+    if len(sources) != len(samples):
+        raise ValueError(f"{len(sources)} sources for {len(samples)} samples")
+    meta = dataset_metadata(fmt, grid, raster_meta, counts={"samples": len(samples)})
+    rows = []
+    for k in range(0, len(samples), per_shard):
+        items = list(zip(samples[k : k + per_shard], sources[k : k + per_shard]))
+        rows += write_shard(fmt, root / "shards" / f"{shard_prefix}-{k // per_shard}{shard_suffix(fmt)}", items, meta)
+    write_manifest(root, rows)
+    write_dataset_metadata(root, meta)
+    return root

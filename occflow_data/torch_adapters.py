@@ -6,7 +6,10 @@ process, so they can be handed to DataLoader workers (they pickle as a path plus
 
 Batch layout (`collate_samples`): dense keys are stacked along a new batch axis; `input_3d_coords` of the B samples
 are concatenated into int32 [N, 4] = (batch, t, row, col) with `input_3d_feats` float32 [N, 6] in the same order;
-`scenario_id` becomes a list of str.
+`scenario_id` becomes a list of str. Raster keys read `packed` (the `packed=` option of the views) come as
+`PackedBatch`: only their non-zero entries, a few per cent of the dense bytes (a paper-preset input_2d is 231 MB of
+float32), so DataLoader workers hand them over cheaply and they become dense in `to_device`, on the device that
+uses them.
 """
 
 from __future__ import annotations
@@ -22,8 +25,56 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, IterableDataset, get_worker_info
 
+from .lazy_zeros import lazy_zeros
+from .storage.packed import PackedRaster
+
 SPARSE_COORDS = "input_3d_coords"
 SPARSE_FEATS = "input_3d_feats"
+
+
+@dataclass(frozen=True)
+class PackedBatch:
+    """B rasters of one key as their non-zero entries: `index` [N] flat C-order positions within each sample
+    (int32, or int64 for samples of 2**31 entries or more), `values` [N] bit-exact, `counts` int64 [B] entries per
+    sample in batch order; everything else is +0.0. `shape` is (B, *sample shape)."""
+
+    shape: tuple[int, ...]
+    index: torch.Tensor
+    values: torch.Tensor
+    counts: torch.Tensor
+
+    def to(self, device: torch.device | str, non_blocking: bool = False) -> "PackedBatch":
+        """The same entries on `device`."""
+        move = lambda t: t.to(device, non_blocking=non_blocking)  # noqa: E731
+        return PackedBatch(self.shape, move(self.index), move(self.values), move(self.counts))
+
+    def pin_memory(self) -> "PackedBatch":
+        """Entries in pinned memory (DataLoader's pin_memory=True calls this)."""
+        return PackedBatch(self.shape, self.index.pin_memory(), self.values.pin_memory(), self.counts.pin_memory())
+
+    def dense(self) -> torch.Tensor:
+        """The dense [B, ...] tensor, on the device of the entries (on CPU in lazily zeroed memory)."""
+        device = self.values.device
+        if device.type == "cpu":
+            out = torch.from_numpy(lazy_zeros(self.shape, self.values.numpy().dtype))
+        else:
+            out = torch.zeros(self.shape, dtype=self.values.dtype, device=device)
+        per_sample = math.prod(self.shape[1:])
+        starts = torch.arange(self.shape[0], device=device, dtype=torch.int64) * per_sample
+        flat = self.index.to(torch.int64) + torch.repeat_interleave(starts, self.counts.to(device))
+        out.view(-1)[flat] = self.values
+        return out
+
+
+def _pack_batch(key: str, values: list[PackedRaster]) -> PackedBatch:
+    shape, dtype = values[0].shape, values[0].dtype
+    for i, v in enumerate(values):
+        if v.shape != shape or v.dtype != dtype:
+            raise ValueError(f"{key}: sample {i} is {v.dtype}{list(v.shape)}, sample 0 is {dtype}{list(shape)}")
+    index = np.concatenate([v.index for v in values])
+    vals = np.concatenate([v.values for v in values])
+    counts = np.array([v.nnz for v in values], np.int64)
+    return PackedBatch((len(values), *shape), torch.from_numpy(index), torch.from_numpy(vals), torch.from_numpy(counts))
 
 
 def collate_samples(samples: Sequence[dict]) -> dict:
@@ -34,7 +85,8 @@ def collate_samples(samples: Sequence[dict]) -> dict:
 
     Returns:
         dict of tensors: dense keys [B, ...]; `input_3d_coords` int32 [N, 4] (batch, t, row, col) and
-        `input_3d_feats` float32 [N, 6] concatenated in batch order; `scenario_id` a list of B str.
+        `input_3d_feats` float32 [N, 6] concatenated in batch order; `scenario_id` a list of B str; a key whose
+        values are `PackedRaster`s a `PackedBatch`.
     """
     if not samples:
         raise ValueError("collate_samples needs at least one sample")
@@ -55,6 +107,8 @@ def collate_samples(samples: Sequence[dict]) -> dict:
             batch[key] = torch.from_numpy(np.concatenate([np.asarray(v, np.float32) for v in values], axis=0))
         elif isinstance(values[0], str):
             batch[key] = list(values)
+        elif isinstance(values[0], PackedRaster):
+            batch[key] = _pack_batch(key, values)
         else:
             batch[key] = _stack(key, [np.asarray(v) for v in values])
     return batch
@@ -106,13 +160,14 @@ class ShardDataset(Dataset):
     """Map-style dataset over a rasterized dataset directory (either format); item i = sample i of open_dataset.
 
     Works with `DistributedSampler` (its length is the manifest's row count, known without reading a sample) and
-    with `collate_samples` as the DataLoader's collate_fn.
+    with `collate_samples` as the DataLoader's collate_fn. Raster keys in `packed` come as `PackedRaster`s.
     """
 
-    def __init__(self, root: str | Path, columns: Sequence[str] | None = None):
+    def __init__(self, root: str | Path, columns: Sequence[str] | None = None, packed: Sequence[str] = ()):
         self.root = Path(root)
         self._store = _LazyStore(self.root, columns)
         self._len = len(self._store.get())
+        self.packed = tuple(packed)
 
     def __len__(self) -> int:
         return self._len
@@ -120,7 +175,7 @@ class ShardDataset(Dataset):
     def __getitem__(self, index: int) -> dict:
         if not -self._len <= index < self._len:
             raise IndexError(f"{self.root}: index {index} out of range for {self._len} samples")
-        return self._store.get()[index % self._len]
+        return self._store.get().get(index % self._len, packed=self.packed)
 
 
 @dataclass(frozen=True)
@@ -202,7 +257,8 @@ class ShardBatchStream(IterableDataset):
     DataLoader worker at batch granularity: worker w of k yields batches start+w, start+w+k, ... Because the
     DataLoader takes batches from its workers round-robin, the loader yields batches start, start+1, ... of the
     plan in order for any k, so resuming at `start_batch` reproduces the uninterrupted order exactly.
-    Use with `DataLoader(stream, batch_size=None, num_workers=k)`.
+    Use with `DataLoader(stream, batch_size=None, num_workers=k)`. Raster keys in `packed` (e.g. "input_2d") come
+    as `PackedBatch`es, made dense by `to_device`.
     """
 
     def __init__(
@@ -219,9 +275,11 @@ class ShardBatchStream(IterableDataset):
         equalize: str = "drop",
         drop_last: bool = True,
         columns: Sequence[str] | None = None,
+        packed: Sequence[str] = (),
     ):
         self.root = Path(root)
         self._store = _LazyStore(self.root, columns)
+        self.packed = tuple(packed)
         self.shard_sizes = shard_sizes(self._store.get())
         self.plan = plan_epoch(
             self.shard_sizes,
@@ -246,16 +304,17 @@ class ShardBatchStream(IterableDataset):
         worker, workers = (0, 1) if info is None else (info.id, info.num_workers)
         ds = self._store.get()
         for b in range(self.start_batch + worker, self.plan.num_batches, workers):
-            batch = read_batch(ds, self.plan.batch(b))
+            batch = read_batch(ds, self.plan.batch(b), packed=self.packed)
             batch["_batch_index"] = b
             yield batch
 
 
-def read_batch(dataset, indices: Sequence[int]) -> dict:
+def read_batch(dataset, indices: Sequence[int], packed: Sequence[str] = ()) -> dict:
     """collate_samples of dataset samples `indices`, the raster keys (input_2d, gt_*) decoded straight into the batch.
 
     Each raster key gets one zero-filled [B, ...] tensor (in shared memory inside a DataLoader worker, so handing
     the batch to the main process copies nothing) and every sample decodes into its row: no stacking copy.
+    Raster keys in `packed` are not made dense: they come as one `PackedBatch` each.
     """
     from .schema.sample import sample_keys
     from .storage.metadata import grid_from_metadata, gt_classes_from_metadata
@@ -266,10 +325,10 @@ def read_batch(dataset, indices: Sequence[int]) -> dict:
     tensors: dict[str, torch.Tensor] = {}
     for key, spec in sample_keys(grid_from_metadata(meta), gt_classes_from_metadata(meta)).items():
         raster = key == "input_2d" or key.startswith("gt_")
-        if raster and f"{key}.ofb" in dataset.member_names and (wanted is None or key in wanted):
+        if raster and key not in packed and f"{key}.ofb" in dataset.member_names and (wanted is None or key in wanted):
             tensors[key] = _zeros((len(indices), *spec.shape), np.dtype(spec.dtype), shared=in_worker)
     rows = {k: t.numpy() for k, t in tensors.items()}
-    samples = [dataset.get(i, out={k: r[j] for k, r in rows.items()}) for j, i in enumerate(indices)]
+    samples = [dataset.get(i, out={k: r[j] for k, r in rows.items()}, packed=packed) for j, i in enumerate(indices)]
     batch = collate_samples([{k: v for k, v in s.items() if k not in tensors} for s in samples])
     batch.update(tensors)
     return batch
@@ -278,7 +337,7 @@ def read_batch(dataset, indices: Sequence[int]) -> dict:
 def _zeros(shape: tuple[int, ...], dtype: np.dtype, shared: bool) -> torch.Tensor:
     """A zero tensor whose pages are only touched where written: fresh shared memory, or numpy's lazily zeroed pages."""
     if not shared:
-        return torch.from_numpy(np.zeros(shape, dtype))
+        return torch.from_numpy(lazy_zeros(shape, dtype))
     numel = math.prod(shape)
     storage = torch.UntypedStorage._new_shared(numel * dtype.itemsize)  # fresh, hence zero, shared memory
     return torch.empty(0, dtype=torch.from_numpy(np.zeros(0, dtype)).dtype).set_(storage, 0, shape)
@@ -296,5 +355,12 @@ def shard_sizes(dataset) -> list[int]:
 
 
 def to_device(batch: dict, device: torch.device | str, non_blocking: bool = True) -> dict:
-    """Move the tensors of a batch to `device` (other values as they are)."""
-    return {k: v.to(device, non_blocking=non_blocking) if torch.is_tensor(v) else v for k, v in batch.items()}
+    """Move the tensors of a batch to `device`, `PackedBatch`es made dense there (other values as they are)."""
+    out = {}
+    for k, v in batch.items():
+        if isinstance(v, PackedBatch):
+            v = v.to(device, non_blocking=non_blocking).dense()
+        elif torch.is_tensor(v):
+            v = v.to(device, non_blocking=non_blocking)
+        out[k] = v
+    return out

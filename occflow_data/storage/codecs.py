@@ -16,6 +16,8 @@ Each part is compressed with zstd.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numcodecs
 import numpy as np
 
@@ -121,20 +123,26 @@ def encode_group(x: np.ndarray, codecs: tuple[str, ...] = ("zeros", "bits", "pal
     return best
 
 
-def decode_group(desc: dict, parts: list[bytes], out: np.ndarray, rows: list[int]) -> None:
-    """Write a group decoded from `parts` into rows `rows` of `out`, a uint32 [R, P] array that is all zero there."""
-    c, p = len(rows), out.shape[1]
+def group_rows(desc: dict, parts: list[bytes], rows: list[int], p: int) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """The decoded group row by row: (row, pixel indices, uint32 values there; all other pixels are +0.0).
+
+    Pixel indices ascend within a row; values may be one uint32 scalar for all of them (`bits`). The one place
+    that parses the codecs: dense decoding scatters these, packed decoding keeps them as flat entries.
+    """
+    c = len(rows)
     codec = desc["codec"]
     if codec == "zeros":
         return
     if codec == "bits":
         bits = _unpack_mask(parts[0], c * p).reshape(c, p)
         for i, r in enumerate(rows):
-            out[r][np.flatnonzero(bits[i])] = ONE_BITS
+            yield r, np.flatnonzero(bits[i]), ONE_BITS
         return
     if codec == "palette":
         k, nbytes = desc["k"], desc["id_bytes"]
         ids = np.frombuffer(decompress(parts[0]), "u1" if nbytes == 1 else "<u2")
+        if len(ids) != p:
+            raise ValueError(f"palette id map has {len(ids)} pixels, the group has {p}")
         palette = unshuffle_bytes(decompress(parts[1]), c * k).reshape(c, k)
         pix = np.flatnonzero(ids != 0)
         sel = ids[pix].astype(np.intp)  # (fancy indexing is fastest with intp indices)
@@ -148,18 +156,25 @@ def decode_group(desc: dict, parts: list[bytes], out: np.ndarray, rows: list[int
             count = np.count_nonzero(nonzero)
             if count == 0:
                 continue
-            row = out[r]
             if count == k:
-                row[pix] = lut[sel]
-            else:  # write only the non-zero values: fewer scattered stores and untouched zero pages
+                yield r, pix, lut[sel]
+            else:  # only the non-zero values: fewer scattered stores and untouched zero pages
                 keep = np.flatnonzero(nonzero[sel])
-                row[pix[keep]] = lut[sel[keep]]
+                yield r, pix[keep], lut[sel[keep]]
         return
     if codec == "sparse":
         n = desc["n"]
         pix = np.flatnonzero(_unpack_mask(parts[0], p))
+        if len(pix) != n:
+            raise ValueError(f"sparse group mask has {len(pix)} pixels set, its header says {n}")
         values = unshuffle_bytes(decompress(parts[1]), c * n).reshape(c, n)
         for i, r in enumerate(rows):
-            out[r][pix] = values[i]
+            yield r, pix, values[i]
         return
     raise ValueError(f"unknown channel codec {codec!r}; known: zeros, bits, palette, sparse")
+
+
+def decode_group(desc: dict, parts: list[bytes], out: np.ndarray, rows: list[int]) -> None:
+    """Write a group decoded from `parts` into rows `rows` of `out`, a uint32 [R, P] array that is all zero there."""
+    for r, pix, values in group_rows(desc, parts, rows, out.shape[1]):
+        out[r][pix] = values

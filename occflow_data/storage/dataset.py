@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Collection, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -84,7 +84,9 @@ class Dataset(Sequence):
     def _where(self, i: int) -> str:
         return f"{self.root / self.shards[self._shard_of[i]]}: sample {self._index_in_shard[i]}"
 
-    def _decode(self, i: int, window: memoryview, start: int, out: Mapping[str, np.ndarray] | None = None) -> dict:
+    def _decode(
+        self, i: int, window: memoryview, start: int, out: Mapping[str, np.ndarray] | None = None, packed: Collection[str] = ()
+    ) -> dict:
         members = {}
         for m in self._members:
             off, size = int(self._offsets[i, m]) - start, int(self._sizes[i, m])
@@ -92,7 +94,7 @@ class Dataset(Sequence):
             if crc32c(data) != int(self._crcs[i, m]):
                 raise ShardError(f"{self._where(i)}: member {self.member_names[m]!r} fails its CRC-32C")
             members[self.member_names[m]] = data
-        return decode_sample(members, self.columns, where=self._where(i), out=out)
+        return decode_sample(members, self.columns, where=self._where(i), out=out, packed=packed)
 
     def _span(self, i: int) -> tuple[int, int]:
         if not self._members:
@@ -105,10 +107,11 @@ class Dataset(Sequence):
             return [self[j] for j in range(*i.indices(len(self)))]
         return self.get(i)
 
-    def get(self, i: int, out: Mapping[str, np.ndarray] | None = None) -> dict:
+    def get(self, i: int, out: Mapping[str, np.ndarray] | None = None, packed: Collection[str] = ()) -> dict:
         """Sample i, as self[i]; `out` maps raster keys (input_2d, gt_*) to all-zero arrays to decode into.
 
         Decoding into rows of one zeroed [B, ...] buffer per key gives a batch without the copy of a stack.
+        Raster keys in `packed` come as `PackedRaster`s (non-zero entries only), to be made dense where they are used.
         """
         n = len(self)
         if not -n <= i < n:
@@ -116,7 +119,7 @@ class Dataset(Sequence):
         i = i % n
         start, stop = self._span(i)
         window = self._reader(int(self._shard_of[i])).read(start, stop - start) if stop > start else memoryview(b"")
-        return self._decode(i, window, start, out)
+        return self._decode(i, window, start, out, packed)
 
     def __iter__(self) -> Iterator[dict]:
         """Sequential reading: consecutive samples of a shard come from one large read."""

@@ -11,14 +11,16 @@ from __future__ import annotations
 import io
 import json
 import struct
-from collections.abc import Iterable, Mapping
+from collections.abc import Collection, Iterable, Mapping
 
 import numpy as np
 
 from ..errors import ShardError
+from ..lazy_zeros import lazy_zeros
 from ..schema import channels as ch
 from ..schema.voxels import CODE_FEATURES, voxels_from_codes
 from .codecs import ONE_BITS, compress, decode_group, decompress, encode_group, shuffle_bytes, unshuffle_bytes
+from .packed import pack_raster
 
 ENCODING_NAME = "occflow-ofb"
 ENCODING_VERSION = 1
@@ -110,7 +112,7 @@ def encode_raster(a: np.ndarray, channel_axis: int | None = None, groups: list[l
 def _decode_raster(header: dict, parts: list[memoryview], out: np.ndarray | None = None) -> np.ndarray:
     shape, dtype = tuple(header["shape"]), np.dtype(header["dtype"])
     if out is None:
-        out = np.zeros(shape, dtype)
+        out = lazy_zeros(shape, dtype)
     elif out.shape != shape or out.dtype != dtype or not out.flags.c_contiguous or not out.flags.writeable:
         raise ValueError(f"output buffer {out.dtype}{list(out.shape)} does not fit the stored {dtype}{list(shape)} (C-contiguous, writable)")
     axis = header["channel_axis"]
@@ -269,12 +271,15 @@ def members_for(member_names: Iterable[str], columns: Iterable[str] | None) -> l
     return chosen
 
 
-def decode_member(name: str, data: bytes | memoryview, out: Mapping[str, np.ndarray] | None = None) -> dict:
+def decode_member(
+    name: str, data: bytes | memoryview, out: Mapping[str, np.ndarray] | None = None, packed: Collection[str] = ()
+) -> dict:
     """Decode one member to its sample keys.
 
     Args:
         out: for raster members, an all-zero C-contiguous array per key (of the stored dtype and shape) to decode into
             instead of a new one; other keys ignore it.
+        packed: raster keys to give as `PackedRaster` (their non-zero entries) instead of dense arrays.
     """
     ext = name.rsplit(".", 1)[-1]
     if ext == "json":
@@ -287,6 +292,8 @@ def decode_member(name: str, data: bytes | memoryview, out: Mapping[str, np.ndar
     kind = header["kind"]
     if kind == "raster":
         key = member_keys(name)[0]
+        if key in packed:
+            return {key: pack_raster(header, parts)}
         return {key: _decode_raster(header, parts, None if out is None else out.get(key))}
     if kind == "raw":
         return {member_keys(name)[0]: _decode_raw(header, parts)}
@@ -301,17 +308,19 @@ def decode_sample(
     columns: Iterable[str] | None = None,
     where: str = "",
     out: Mapping[str, np.ndarray] | None = None,
+    packed: Collection[str] = (),
 ) -> dict:
     """Decode members to a sample dict (only `columns` when given); ShardError naming `where` on bad bytes.
 
     `out` maps keys to all-zero arrays to decode into (e.g. rows of a batch buffer, so a collate need not copy);
     it applies to raster keys (input_2d, gt_*), and a buffer that does not fit the stored array is a ShardError.
+    Raster keys in `packed` come as `PackedRaster` (non-zero entries only; `.dense()` gives the array).
     """
     cols = None if columns is None else set(columns)
     sample: dict = {}
     for name in members_for(members, cols):
         try:
-            sample.update(decode_member(name, members[name], out))
+            sample.update(decode_member(name, members[name], out, packed))
         except ShardError:
             raise
         except Exception as e:  # any malformed byte surfaces as one named error

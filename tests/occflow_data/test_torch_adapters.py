@@ -146,3 +146,44 @@ def test_read_batch_equals_collate_of_the_samples(datasets, fmt):
     for batch in DataLoader(stream, batch_size=None, num_workers=2):
         ref = collate_samples([ds[i] for i in stream.plan.batch(batch["_batch_index"])])
         assert batch["input_2d"].numpy().tobytes() == ref["input_2d"].numpy().tobytes()
+
+
+@pytest.mark.parametrize("fmt", ["zarr", "webdataset"])
+def test_packed_batches_become_the_dense_batch_in_to_device(datasets, fmt):
+    from occflow_data.torch_adapters import PackedBatch, read_batch, to_device
+
+    ds = open_dataset(datasets[fmt])
+    dense = read_batch(ds, [5, 2, 6])
+    packed = read_batch(ds, [5, 2, 6], packed=("input_2d", "gt_vehicles_flow"))
+    p = packed["input_2d"]
+    assert isinstance(p, PackedBatch) and p.shape == (3, 98, *dense["input_2d"].shape[2:])
+    nonzero = [int(dense["input_2d"][b].count_nonzero()) for b in range(3)]
+    # entries are the non-zero values (plus the zeros of partly zero tuples in `sparse` groups, e.g. lane direction)
+    assert all(c >= n for c, n in zip(p.counts.tolist(), nonzero)) and int(p.values.count_nonzero()) == sum(nonzero)
+    assert p.index.dtype == torch.int32 and p.values.dtype == torch.float32
+    assert p.index.numel() < dense["input_2d"].numel() // 10
+    moved = to_device(packed, "cpu")
+    assert set(moved) == set(dense)
+    for k, v in dense.items():
+        if torch.is_tensor(v):
+            assert torch.is_tensor(moved[k]) and moved[k].dtype == v.dtype and moved[k].shape == v.shape, k
+            assert moved[k].numpy().tobytes() == v.numpy().tobytes(), k
+    # Through DataLoader workers (entries in shared memory), and from the map-style view with the collate.
+    stream = ShardBatchStream(datasets[fmt], batch_size=2, seed=1, epoch=0, packed=("input_2d",))
+    for batch in DataLoader(stream, batch_size=None, num_workers=2):
+        assert isinstance(batch["input_2d"], PackedBatch)
+        ref = read_batch(ds, stream.plan.batch(batch["_batch_index"]))
+        assert to_device(batch, "cpu")["input_2d"].numpy().tobytes() == ref["input_2d"].numpy().tobytes()
+    loader = DataLoader(ShardDataset(datasets[fmt], packed=("input_2d",)), batch_size=2, collate_fn=collate_samples)
+    first = next(iter(loader))
+    assert to_device(first, "cpu")["input_2d"].numpy().tobytes() == read_batch(ds, [0, 1])["input_2d"].numpy().tobytes()
+
+
+def test_packed_batches_of_different_shapes_are_refused():
+    from occflow_data.storage.packed import PackedRaster
+
+    a = PackedRaster((2, 3), np.dtype(np.float32), np.array([1], np.int32), np.ones(1, np.float32))
+    b = PackedRaster((3, 3), np.dtype(np.float32), np.array([1], np.int32), np.ones(1, np.float32))
+    assert collate_samples([{"x": a}, {"x": a}])["x"].dense().tolist() == [[[0, 1, 0], [0, 0, 0]]] * 2
+    with pytest.raises(ValueError, match="x: sample 1 is float32"):
+        collate_samples([{"x": a}, {"x": b}])

@@ -2,7 +2,15 @@
 
 Writes a dataset of synthetic scenes at the given grid preset (paper by default: 98 x 768 x 768 inputs) in each
 shard format, then times `ShardBatchStream` (the hope-train loader: rank/worker split, collate with [N, 4] sparse
-coords) through a torch DataLoader with 0 and 2 workers. Target: >= 10 samples/s per core.
+coords) through a torch DataLoader with 0 and 2 workers, in two modes:
+
+- `dense`: every key a dense tensor (input_2d [B, 98, 768, 768] float32, 231 MB per sample) made by the loader;
+- `packed`: input_2d as a `PackedBatch` (its non-zero entries, what hope-train streams), everything else dense;
+  the consumer makes it dense with `to_device` on its device. The cost of doing that on the CPU is timed separately
+  (`densify_cpu_ms_per_sample`); on a GPU it is one index_put on the device.
+
+Each run reports wall-clock samples/s and, because other jobs may share the machine, the CPU time of all processes
+(main and workers, getrusage) per sample. Target: >= 10 samples/s per core.
 
     .venv/bin/python -m benchmarks.loader --samples 24 --workers 0 2
 """
@@ -10,8 +18,10 @@ coords) through a torch DataLoader with 0 and 2 workers. Target: >= 10 samples/s
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
+import resource
 import shutil
 import tempfile
 import time
@@ -32,13 +42,20 @@ def write_benchmark_dataset(out: Path, fmt: str, grid: str, samples: list[dict],
     return write_dataset(out, fmt, samples, get_grid(grid), RasterConfig().to_metadata(), per_shard, "bench")
 
 
-def time_loader(root: Path, workers: int, batch_size: int, epochs: int) -> dict:
+def _cpu_seconds() -> float:
+    """CPU time of this process and of its reaped children (DataLoader workers are joined after each epoch)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def time_loader(root: Path, workers: int, batch_size: int, epochs: int, packed: tuple[str, ...] = ()) -> dict:
     """samples/s over `epochs` passes (the first batch, worker start-up included, is timed separately)."""
     n = 0
+    cpu0 = _cpu_seconds()
     t0 = time.perf_counter()
     first = None
     for epoch in range(epochs):
-        stream = ShardBatchStream(root, batch_size=batch_size, seed=0, epoch=epoch)
+        stream = ShardBatchStream(root, batch_size=batch_size, seed=0, epoch=epoch, packed=packed)
         loader = DataLoader(stream, batch_size=None, num_workers=workers, prefetch_factor=2 if workers else None)
         for batch in loader:
             if first is None:
@@ -48,15 +65,33 @@ def time_loader(root: Path, workers: int, batch_size: int, epochs: int) -> dict:
             n_steady += len(batch["scenario_id"])
     total = time.perf_counter() - t0
     steady = time.perf_counter() - t_steady
+    cpu = _cpu_seconds() - cpu0
     n_steady -= batch_size  # the first batch is not in the steady window
     return {
+        "mode": "packed" if packed else "dense",
         "workers": workers,
         "samples": n,
         "seconds": round(total, 3),
         "samples_per_s": round(n / total, 2),
         "steady_samples_per_s": round(n_steady / steady, 2) if steady > 0 and n_steady > 0 else None,
         "first_batch_s": round(first, 3),
+        "cpu_ms_per_sample": round(cpu / n * 1e3, 1),
     }
+
+
+def time_densify(root: Path, batch_size: int) -> float:
+    """ms per sample of making a packed input_2d batch dense on the CPU (`PackedBatch.dense`)."""
+    from occflow_data.storage import open_dataset
+    from occflow_data.torch_adapters import read_batch
+
+    ds = open_dataset(root)
+    batches = [read_batch(ds, range(i, i + batch_size), packed=("input_2d",))["input_2d"]
+               for i in range(0, len(ds) - batch_size + 1, batch_size)]
+    batches[0].dense()
+    t = time.perf_counter()
+    for b in batches:
+        b.dense()
+    return round((time.perf_counter() - t) / (len(batches) * batch_size) * 1e3, 1)
 
 
 def time_decode_only(root: Path) -> float:
@@ -76,10 +111,13 @@ def main() -> None:
     p.add_argument("--grid", default="paper", choices=["paper", "challenge"])
     p.add_argument("--samples", type=int, default=24, help="synthetic scenes in the dataset")
     p.add_argument("--per-shard", type=int, default=8)
+    p.add_argument("--repeat", type=int, default=4,
+                   help="write the scenes this many times, so an epoch (and its worker start-up) spans more samples")
     p.add_argument("--batch-size", type=int, default=2)
     p.add_argument("--epochs", type=int, default=2, help="passes over the dataset per measurement")
     p.add_argument("--workers", type=int, nargs="+", default=[0, 2])
     p.add_argument("--formats", nargs="+", default=["zarr", "webdataset"])
+    p.add_argument("--modes", nargs="+", default=["dense", "packed"], choices=["dense", "packed"])
     p.add_argument("--dir", help="where to write the datasets (default: a temporary directory, removed after)")
     args = p.parse_args()
 
@@ -89,16 +127,23 @@ def main() -> None:
         samples = [rasterize_sample(s, get_grid(args.grid)) for s in generate_scenarios(args.samples, seed=0)]
         raster_s = time.perf_counter() - t
         results = {"grid": args.grid, "batch_size": args.batch_size, "cpu_count": os.cpu_count(),
+                   "scenes": args.samples, "samples_per_epoch": args.samples * args.repeat, "epochs": args.epochs,
+                   "loadavg_start": os.getloadavg(),
                    "rasterize_s_per_sample": round(raster_s / args.samples, 3), "formats": {}}
-        for fmt in args.formats:
-            root = write_benchmark_dataset(work / fmt, fmt, args.grid, samples, args.per_shard)
-            size = sum(f.stat().st_size for f in root.rglob("*") if f.is_file())
-            runs = [time_loader(root, w, args.batch_size, args.epochs) for w in args.workers]
+        roots = {fmt: write_benchmark_dataset(work / fmt, fmt, args.grid, samples * args.repeat, args.per_shard)
+                 for fmt in args.formats}
+        del samples  # a forked worker would copy the page tables of these gigabytes at every start
+        gc.collect()
+        for fmt, root in roots.items():
+            size = sum(f.stat().st_size for f in root.rglob("*") if f.is_file()) // args.repeat
+            runs = [time_loader(root, w, args.batch_size, args.epochs, ("input_2d",) if mode == "packed" else ())
+                    for mode in args.modes for w in args.workers]
             for r in runs:
                 r["samples_per_s_per_core"] = round(r["samples_per_s"] / max(1, r["workers"]), 2)
             results["formats"][fmt] = {"bytes_per_sample": size // args.samples,
-                                       "decode_only_samples_per_s": time_decode_only(root), "runs": runs}
-        del samples
+                                       "decode_only_samples_per_s": time_decode_only(root),
+                                       "densify_cpu_ms_per_sample": time_densify(root, args.batch_size), "runs": runs}
+        results["loadavg_end"] = os.getloadavg()
         print(json.dumps(results, indent=2))
     finally:
         if not args.dir:

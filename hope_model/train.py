@@ -313,7 +313,7 @@ def evaluate(model: nn.Module, loader, dist: DistInfo, autocast) -> dict[str, fl
 def _eval_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str]) -> DataLoader | None:
     if not cfg.data.val_shards:
         return None
-    ds = ShardDataset(cfg.data.val_shards, columns=columns)
+    ds = ShardDataset(cfg.data.val_shards, columns=columns, packed=("input_2d",))
     n = len(ds) if cfg.data.max_eval_samples is None else min(len(ds), cfg.data.max_eval_samples)
     mine = list(range(dist.rank, n, dist.world_size))  # no padding: metric sums are all-reduced, no duplicates
     return DataLoader(
@@ -337,6 +337,7 @@ def _train_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str], epoch: i
         epoch=epoch,
         start_batch=start_batch,
         columns=columns,
+        packed=("input_2d",),  # its non-zero entries cross from workers; to_device makes it dense on the device
     )
     workers = cfg.data.num_workers
     loader = DataLoader(

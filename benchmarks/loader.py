@@ -5,14 +5,16 @@ shard format, then times `ShardBatchStream` (the hope-train loader: rank/worker 
 coords) through a torch DataLoader with 0 and 2 workers, in two modes:
 
 - `dense`: every key a dense tensor (input_2d [B, 98, 768, 768] float32, 231 MB per sample) made by the loader;
-- `packed`: input_2d as a `PackedBatch` (its non-zero entries, what hope-train streams), everything else dense;
-  the consumer makes it dense with `to_device` on its device. The cost of doing that on the CPU is timed separately
-  (`densify_cpu_ms_per_sample`); on a GPU it is one index_put on the device.
+- `packed`: input_2d and the ground truth as `PackedBatch`es (their non-zero entries) and the 3D input as a
+  `PackedVoxelBatch` (voxel codes), what hope-train streams; the consumer makes them the SPEC arrays with
+  `to_device` on its device. The cost of doing that on the CPU is timed separately
+  (`densify_cpu_ms_per_sample`); on a GPU it is a few index and gather kernels on the device.
 
 Each run reports wall-clock samples/s and, because other jobs may share the machine, the CPU time of all processes
 (main and workers, getrusage) per sample. Target: >= 10 samples/s per core.
 
     .venv/bin/python -m benchmarks.loader --samples 24 --workers 0 2
+    .venv/bin/python -m benchmarks.loader --records ../shared/data/womd/*.tfrecord --repeat 24
 """
 
 from __future__ import annotations
@@ -35,6 +37,10 @@ from occflow_data.schema import get_grid
 from occflow_data.storage import write_dataset
 from occflow_data.synth import generate_scenarios
 from occflow_data.torch_adapters import ShardBatchStream
+
+
+PACKED = ("input_2d", "input_3d", "gt_vehicles_observed_occupancy", "gt_vehicles_occluded_occupancy",
+          "gt_vehicles_flow_origin_occupancy", "gt_vehicles_flow")  # what hope-train streams packed
 
 
 def write_benchmark_dataset(out: Path, fmt: str, grid: str, samples: list[dict], per_shard: int) -> Path:
@@ -80,17 +86,17 @@ def time_loader(root: Path, workers: int, batch_size: int, epochs: int, packed: 
 
 
 def time_densify(root: Path, batch_size: int) -> float:
-    """ms per sample of making a packed input_2d batch dense on the CPU (`PackedBatch.dense`)."""
+    """ms per sample of making a packed batch dense on the CPU (`to_device(batch, "cpu")`)."""
     from occflow_data.storage import open_dataset
-    from occflow_data.torch_adapters import read_batch
+    from occflow_data.torch_adapters import read_batch, to_device
 
     ds = open_dataset(root)
-    batches = [read_batch(ds, range(i, i + batch_size), packed=("input_2d",))["input_2d"]
-               for i in range(0, len(ds) - batch_size + 1, batch_size)]
-    batches[0].dense()
+    batches = [read_batch(ds, range(i, i + batch_size), packed=PACKED)
+               for i in range(0, min(len(ds), 16) - batch_size + 1, batch_size)]
+    to_device(batches[0], "cpu")
     t = time.perf_counter()
     for b in batches:
-        b.dense()
+        to_device(b, "cpu")
     return round((time.perf_counter() - t) / (len(batches) * batch_size) * 1e3, 1)
 
 
@@ -110,6 +116,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grid", default="paper", choices=["paper", "challenge"])
     p.add_argument("--samples", type=int, default=24, help="synthetic scenes in the dataset")
+    p.add_argument("--records", nargs="+", metavar="FILE",
+                   help="use the scenes of these WOMD record files instead of synthetic ones (e.g. ../shared/data/womd/*)")
     p.add_argument("--per-shard", type=int, default=8)
     p.add_argument("--repeat", type=int, default=4,
                    help="write the scenes this many times, so an epoch (and its worker start-up) spans more samples")
@@ -124,9 +132,17 @@ def main() -> None:
     work = Path(args.dir) if args.dir else Path(tempfile.mkdtemp(prefix="occflow-loader-bench-"))
     try:
         t = time.perf_counter()
-        samples = [rasterize_sample(s, get_grid(args.grid)) for s in generate_scenarios(args.samples, seed=0)]
+        if args.records:
+            from occflow_data.readers.womd import read_scenarios
+
+            scenes = [sc for f in args.records for sc in read_scenarios(f)]
+            args.samples = len(scenes)
+        else:
+            scenes = generate_scenarios(args.samples, seed=0)
+        samples = [rasterize_sample(s, get_grid(args.grid)) for s in scenes]
         raster_s = time.perf_counter() - t
         results = {"grid": args.grid, "batch_size": args.batch_size, "cpu_count": os.cpu_count(),
+                   "source": "records" if args.records else "synthetic",
                    "scenes": args.samples, "samples_per_epoch": args.samples * args.repeat, "epochs": args.epochs,
                    "loadavg_start": os.getloadavg(),
                    "rasterize_s_per_sample": round(raster_s / args.samples, 3), "formats": {}}
@@ -136,7 +152,7 @@ def main() -> None:
         gc.collect()
         for fmt, root in roots.items():
             size = sum(f.stat().st_size for f in root.rglob("*") if f.is_file()) // args.repeat
-            runs = [time_loader(root, w, args.batch_size, args.epochs, ("input_2d",) if mode == "packed" else ())
+            runs = [time_loader(root, w, args.batch_size, args.epochs, PACKED if mode == "packed" else ())
                     for mode in args.modes for w in args.workers]
             for r in runs:
                 r["samples_per_s_per_core"] = round(r["samples_per_s"] / max(1, r["workers"]), 2)

@@ -122,7 +122,8 @@ def iter_predictions(cfg: PredictConfig, models: list[LoadedModel], device: torc
     truth_keys = ("observed_occupancy", "occluded_occupancy", "flow")
     if cfg.render_dir:
         columns += [gt_key("vehicles", f) for f in truth_keys]
-    ds = ShardDataset(cfg.shards, columns=columns, packed=("input_2d",))  # made dense on the device by to_device
+    packed = ["input_2d", "input_3d"] + [c for c in columns if c.startswith("gt_")]  # made dense by to_device
+    ds = ShardDataset(cfg.shards, columns=columns, packed=packed)
     rows = list(range(len(ds)))
     if cfg.scenario_ids_file:
         from occflow_data.metrics.submission import read_scenario_ids

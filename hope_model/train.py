@@ -310,10 +310,16 @@ def evaluate(model: nn.Module, loader, dist: DistInfo, autocast) -> dict[str, fl
     return out
 
 
+def _packed_keys(columns: list[str]) -> list[str]:
+    """What the loaders hand over packed: the raster keys among `columns` (input_2d, gt_*) and the 3D input."""
+    keys = [c for c in columns if c == "input_2d" or c.startswith("gt_")]
+    return keys + (["input_3d"] if "input_3d_coords" in columns else [])
+
+
 def _eval_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str]) -> DataLoader | None:
     if not cfg.data.val_shards:
         return None
-    ds = ShardDataset(cfg.data.val_shards, columns=columns, packed=("input_2d",))
+    ds = ShardDataset(cfg.data.val_shards, columns=columns, packed=_packed_keys(columns))
     n = len(ds) if cfg.data.max_eval_samples is None else min(len(ds), cfg.data.max_eval_samples)
     mine = list(range(dist.rank, n, dist.world_size))  # no padding: metric sums are all-reduced, no duplicates
     return DataLoader(
@@ -337,7 +343,7 @@ def _train_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str], epoch: i
         epoch=epoch,
         start_batch=start_batch,
         columns=columns,
-        packed=("input_2d",),  # its non-zero entries cross from workers; to_device makes it dense on the device
+        packed=_packed_keys(columns),  # non-zero entries cross from workers; to_device makes them dense on the device
     )
     workers = cfg.data.num_workers
     loader = DataLoader(

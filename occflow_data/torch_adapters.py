@@ -8,8 +8,9 @@ Batch layout (`collate_samples`): dense keys are stacked along a new batch axis;
 are concatenated into int32 [N, 4] = (batch, t, row, col) with `input_3d_feats` float32 [N, 6] in the same order;
 `scenario_id` becomes a list of str. Raster keys read `packed` (the `packed=` option of the views) come as
 `PackedBatch`: only their non-zero entries, a few per cent of the dense bytes (a paper-preset input_2d is 231 MB of
-float32), so DataLoader workers hand them over cheaply and they become dense in `to_device`, on the device that
-uses them.
+float32); with "input_3d" packed, key "input_3d" is a `PackedVoxelBatch` (5 bytes per voxel instead of 40) in place
+of input_3d_coords/input_3d_feats. DataLoader workers hand these over cheaply and `to_device` makes them the
+SPEC arrays on the device that uses them.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import torch
 from torch.utils.data import Dataset, IterableDataset, get_worker_info
 
 from .lazy_zeros import lazy_zeros
-from .storage.packed import PackedRaster
+from .storage.packed import PACKED_3D_KEY, PackedRaster, PackedVoxels
 
 SPARSE_COORDS = "input_3d_coords"
 SPARSE_FEATS = "input_3d_feats"
@@ -55,15 +56,94 @@ class PackedBatch:
     def dense(self) -> torch.Tensor:
         """The dense [B, ...] tensor, on the device of the entries (on CPU in lazily zeroed memory)."""
         device = self.values.device
-        if device.type == "cpu":
-            out = torch.from_numpy(lazy_zeros(self.shape, self.values.numpy().dtype))
-        else:
-            out = torch.zeros(self.shape, dtype=self.values.dtype, device=device)
         per_sample = math.prod(self.shape[1:])
+        if device.type == "cpu":  # numpy's scatter is several times faster than torch's index_put on the CPU
+            values = self.values.numpy()
+            out = lazy_zeros(self.shape, values.dtype)
+            flat, start = out.reshape(len(self.counts), per_sample), 0
+            for b, n in enumerate(self.counts.tolist()):
+                flat[b][self.index[start : start + n].numpy()] = values[start : start + n]
+                start += n
+            return torch.from_numpy(out)
+        return self.dense_torch()
+
+    def dense_torch(self) -> torch.Tensor:
+        """`dense` in torch ops on any device (what runs on a GPU; on the CPU `dense` takes a faster numpy path)."""
+        device = self.values.device
+        per_sample = math.prod(self.shape[1:])
+        out = torch.zeros(self.shape, dtype=self.values.dtype, device=device)
         starts = torch.arange(self.shape[0], device=device, dtype=torch.int64) * per_sample
         flat = self.index.to(torch.int64) + torch.repeat_interleave(starts, self.counts.to(device))
         out.view(-1)[flat] = self.values
         return out
+
+
+@dataclass(frozen=True)
+class PackedVoxelBatch:
+    """The 3D inputs of B samples as voxel codes (`PackedVoxels` of each, concatenated): voxel i of sample b is at
+    t * plane[b] + row * width[b] + col = `index[i]` with features `table[codes[i]]`; `counts` int64 [B] voxels per
+    sample. `dense` gives the collate's input_3d_coords [N, 4] (batch, t, row, col) and input_3d_feats [N, 6]."""
+
+    index: torch.Tensor
+    codes: torch.Tensor
+    table: torch.Tensor
+    counts: torch.Tensor
+    plane: torch.Tensor
+    width: torch.Tensor
+
+    def to(self, device: torch.device | str, non_blocking: bool = False) -> "PackedVoxelBatch":
+        """The same voxels on `device`."""
+        return PackedVoxelBatch(*(t.to(device, non_blocking=non_blocking) for t in self._tensors()))
+
+    def pin_memory(self) -> "PackedVoxelBatch":
+        """Voxels in pinned memory (DataLoader's pin_memory=True calls this)."""
+        return PackedVoxelBatch(*(t.pin_memory() for t in self._tensors()))
+
+    def _tensors(self) -> tuple[torch.Tensor, ...]:
+        return self.index, self.codes, self.table, self.counts, self.plane, self.width
+
+    def dense(self) -> dict[str, torch.Tensor]:
+        """{input_3d_coords: int32 [N, 4] (batch, t, row, col), input_3d_feats: float32 [N, 6]} on the voxels' device."""
+        device = self.index.device
+        if device.type == "cpu":  # numpy, sample by sample: several times faster than torch's ops on the CPU
+            coords = torch.empty((len(self.index), 4), dtype=torch.int32)
+            c, table, start = coords.numpy(), self.table.numpy(), 0
+            for b, (n, plane, width) in enumerate(zip(*(t.tolist() for t in (self.counts, self.plane, self.width)))):
+                index = self.index[start : start + n].numpy()
+                c[start : start + n, 0] = b
+                c[start : start + n, 1], rc = np.divmod(index, plane)
+                c[start : start + n, 2], c[start : start + n, 3] = np.divmod(rc, width)
+                start += n
+            return {SPARSE_COORDS: coords, SPARSE_FEATS: torch.from_numpy(table[self.codes.numpy()])}
+        return self.dense_torch()
+
+    def dense_torch(self) -> dict[str, torch.Tensor]:
+        """`dense` in torch ops on any device (what runs on a GPU; on the CPU `dense` takes a faster numpy path)."""
+        device = self.index.device
+        counts = self.counts.to(device)
+        b = torch.repeat_interleave(torch.arange(len(counts), device=device), counts)
+        index = self.index.to(torch.int64)
+        plane, width = self.plane.to(device)[b], self.width.to(device)[b]
+        t = torch.div(index, plane, rounding_mode="floor")
+        rc = index - t * plane
+        row = torch.div(rc, width, rounding_mode="floor")
+        coords = torch.stack([b, t, row, rc - row * width], dim=1).to(torch.int32)
+        return {SPARSE_COORDS: coords, SPARSE_FEATS: self.table[self.codes.to(torch.int64)]}
+
+
+def _pack_voxel_batch(values: list[PackedVoxels]) -> PackedVoxelBatch:
+    table = values[0].table
+    for i, v in enumerate(values):
+        if not np.array_equal(v.table.view(np.uint32), table.view(np.uint32)):
+            raise ValueError(f"{PACKED_3D_KEY}: sample {i} has another feature table than sample 0")
+    shared = get_worker_info() is not None
+    n = sum(v.nnz for v in values)
+    index, codes = _zeros((n,), np.dtype(np.int32), shared), _zeros((n,), values[0].codes.dtype, shared)
+    np.concatenate([v.index for v in values], out=index.numpy())
+    np.concatenate([v.codes for v in values], out=codes.numpy())
+    per_sample = lambda name: torch.tensor([getattr(v, name) for v in values], dtype=torch.int64)  # noqa: E731
+    return PackedVoxelBatch(index, codes, torch.from_numpy(table.copy()), per_sample("nnz"), per_sample("plane"),
+                            per_sample("width"))
 
 
 def _pack_batch(key: str, values: list[PackedRaster]) -> PackedBatch:
@@ -71,10 +151,14 @@ def _pack_batch(key: str, values: list[PackedRaster]) -> PackedBatch:
     for i, v in enumerate(values):
         if v.shape != shape or v.dtype != dtype:
             raise ValueError(f"{key}: sample {i} is {v.dtype}{list(v.shape)}, sample 0 is {dtype}{list(shape)}")
-    index = np.concatenate([v.index for v in values])
-    vals = np.concatenate([v.values for v in values])
-    counts = np.array([v.nnz for v in values], np.int64)
-    return PackedBatch((len(values), *shape), torch.from_numpy(index), torch.from_numpy(vals), torch.from_numpy(counts))
+    shared = get_worker_info() is not None
+    n = sum(v.nnz for v in values)
+    index = _zeros((n,), values[0].index.dtype, shared)
+    vals = _zeros((n,), dtype, shared)
+    np.concatenate([v.index for v in values], out=index.numpy())
+    np.concatenate([v.values for v in values], out=vals.numpy())
+    counts = torch.tensor([v.nnz for v in values], dtype=torch.int64)
+    return PackedBatch((len(values), *shape), index, vals, counts)
 
 
 def collate_samples(samples: Sequence[dict]) -> dict:
@@ -90,28 +174,51 @@ def collate_samples(samples: Sequence[dict]) -> dict:
     """
     if not samples:
         raise ValueError("collate_samples needs at least one sample")
+    samples = _unify_3d(samples)
     keys = list(samples[0])
     for i, s in enumerate(samples[1:], 1):
         if list(s) != keys and set(s) != set(keys):
             raise ValueError(f"sample {i} has keys {sorted(s)}, sample 0 has {sorted(keys)}")
     batch: dict = {}
+    in_worker = get_worker_info() is not None  # then tensors are born in shared memory: the hand-off copies nothing
     for key in keys:
         values = [s[key] for s in samples]
         if key == SPARSE_COORDS:
-            parts = []
-            for b, c in enumerate(values):
-                c = np.asarray(c, dtype=np.int32).reshape(-1, 3)
-                parts.append(np.concatenate([np.full((len(c), 1), b, np.int32), c], axis=1))
-            batch[key] = torch.from_numpy(np.concatenate(parts, axis=0))
+            coords = [np.asarray(c, dtype=np.int32).reshape(-1, 3) for c in values]
+            out = _zeros((sum(map(len, coords)), 4), np.dtype(np.int32), shared=in_worker)
+            rows, start = out.numpy(), 0
+            for b, c in enumerate(coords):
+                rows[start : start + len(c), 0] = b
+                rows[start : start + len(c), 1:] = c
+                start += len(c)
+            batch[key] = out
         elif key == SPARSE_FEATS:
-            batch[key] = torch.from_numpy(np.concatenate([np.asarray(v, np.float32) for v in values], axis=0))
+            feats = [np.asarray(v, np.float32) for v in values]
+            out = _zeros((sum(map(len, feats)), *feats[0].shape[1:]), np.dtype(np.float32), shared=in_worker)
+            np.concatenate(feats, axis=0, out=out.numpy())
+            batch[key] = out
         elif isinstance(values[0], str):
             batch[key] = list(values)
         elif isinstance(values[0], PackedRaster):
             batch[key] = _pack_batch(key, values)
+        elif isinstance(values[0], PackedVoxels):
+            batch[key] = _pack_voxel_batch(values)
         else:
             batch[key] = _stack(key, [np.asarray(v) for v in values])
     return batch
+
+
+def _unify_3d(samples: Sequence[dict]) -> Sequence[dict]:
+    """Samples whose 3D input came packed made plain when others of the batch have plain arrays (a voxel table)."""
+    if not any(PACKED_3D_KEY in s for s in samples) or all(PACKED_3D_KEY in s for s in samples):
+        return samples
+    out = []
+    for s in samples:
+        if PACKED_3D_KEY in s:
+            s = dict(s)
+            s[SPARSE_COORDS], s[SPARSE_FEATS] = s.pop(PACKED_3D_KEY).dense()
+        out.append(s)
+    return out
 
 
 def _stack(key: str, arrays: list[np.ndarray]) -> torch.Tensor:
@@ -355,11 +462,18 @@ def shard_sizes(dataset) -> list[int]:
 
 
 def to_device(batch: dict, device: torch.device | str, non_blocking: bool = True) -> dict:
-    """Move the tensors of a batch to `device`, `PackedBatch`es made dense there (other values as they are)."""
+    """Move the tensors of a batch to `device`, packed ones made dense there (other values as they are).
+
+    A `PackedBatch` becomes the dense tensor of its key; a `PackedVoxelBatch` (key "input_3d") becomes the keys
+    input_3d_coords and input_3d_feats.
+    """
     out = {}
     for k, v in batch.items():
         if isinstance(v, PackedBatch):
             v = v.to(device, non_blocking=non_blocking).dense()
+        elif isinstance(v, PackedVoxelBatch):
+            out.update(v.to(device, non_blocking=non_blocking).dense())
+            continue
         elif torch.is_tensor(v):
             v = v.to(device, non_blocking=non_blocking)
         out[k] = v

@@ -20,7 +20,7 @@ from ..lazy_zeros import lazy_zeros
 from ..schema import channels as ch
 from ..schema.voxels import CODE_FEATURES, voxels_from_codes
 from .codecs import ONE_BITS, compress, decode_group, decompress, encode_group, shuffle_bytes, unshuffle_bytes
-from .packed import pack_raster
+from .packed import PACKED_3D_KEY, pack_raster, pack_voxel_codes
 
 ENCODING_NAME = "occflow-ofb"
 ENCODING_VERSION = 1
@@ -136,7 +136,7 @@ def _decode_raw(header: dict, parts: list[memoryview]) -> np.ndarray:
 # -- the sparse 3D input -----------------------------------------------------------------------------------------
 
 
-def _decode_voxel_codes(header: dict, parts: list[memoryview]) -> tuple[np.ndarray, np.ndarray]:
+def _decode_voxel_codes(header: dict, parts: list[memoryview], packed: bool = False):
     t_n, h, w = header["t"], header["h"], header["w"]
     p = h * w
     road = np.frombuffer(decompress(parts[0]), np.uint8).reshape(p)
@@ -149,6 +149,8 @@ def _decode_voxel_codes(header: dict, parts: list[memoryview]) -> tuple[np.ndarr
     codes |= road[pixels]
     if codes.size and int(codes.max()) >= len(CODE_FEATURES):
         raise ValueError(f"voxel code {int(codes.max())} has bits beyond the {CODE_FEATURES.shape[1]} features")
+    if packed:
+        return pack_voxel_codes(codes, pixels, h, w)
     return voxels_from_codes(codes, pixels, w)
 
 
@@ -279,7 +281,8 @@ def decode_member(
     Args:
         out: for raster members, an all-zero C-contiguous array per key (of the stored dtype and shape) to decode into
             instead of a new one; other keys ignore it.
-        packed: raster keys to give as `PackedRaster` (their non-zero entries) instead of dense arrays.
+        packed: raster keys to give as `PackedRaster` (their non-zero entries) instead of dense arrays, and
+            "input_3d" to give the 3D input as `PackedVoxels` under that key (when stored as voxel codes).
     """
     ext = name.rsplit(".", 1)[-1]
     if ext == "json":
@@ -297,7 +300,9 @@ def decode_member(
         return {key: _decode_raster(header, parts, None if out is None else out.get(key))}
     if kind == "raw":
         return {member_keys(name)[0]: _decode_raw(header, parts)}
-    if kind in ("voxel_codes", "voxel_table"):
+    if kind == "voxel_codes" and PACKED_3D_KEY in packed:
+        return {PACKED_3D_KEY: _decode_voxel_codes(header, parts, packed=True)}
+    if kind in ("voxel_codes", "voxel_table"):  # (a voxel table is never packed: its features need not be codes)
         coords, feats = (_decode_voxel_codes if kind == "voxel_codes" else _decode_voxel_table)(header, parts)
         return {"input_3d_coords": coords, "input_3d_feats": feats}
     raise ValueError(f"unknown blob kind {kind!r} in member {name!r}")
@@ -314,7 +319,9 @@ def decode_sample(
 
     `out` maps keys to all-zero arrays to decode into (e.g. rows of a batch buffer, so a collate need not copy);
     it applies to raster keys (input_2d, gt_*), and a buffer that does not fit the stored array is a ShardError.
-    Raster keys in `packed` come as `PackedRaster` (non-zero entries only; `.dense()` gives the array).
+    Raster keys in `packed` come as `PackedRaster` (non-zero entries only; `.dense()` gives the array); with
+    "input_3d" in `packed` and the 3D input stored as voxel codes, key "input_3d" holds `PackedVoxels` instead of
+    input_3d_coords and input_3d_feats.
     """
     cols = None if columns is None else set(columns)
     sample: dict = {}
@@ -326,5 +333,5 @@ def decode_sample(
         except Exception as e:  # any malformed byte surfaces as one named error
             raise ShardError(f"cannot decode member {name!r}: {type(e).__name__}: {e}", where or None) from e
     if cols is not None:
-        sample = {k: v for k, v in sample.items() if k in cols}
+        sample = {k: v for k, v in sample.items() if k in cols or (k == PACKED_3D_KEY and cols & set(INPUT_3D_KEYS))}
     return sample

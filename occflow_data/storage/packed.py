@@ -1,8 +1,9 @@
-"""Rasters as their non-zero entries: how a decoded input_2d can travel (to a GPU, between processes) at a few per
-cent of its dense size and become dense where it is used.
+"""Rasters as their non-zero entries and the sparse 3D input as voxel codes: how decoded samples can travel (to a
+GPU, between processes) at a fraction of their SPEC §5 size and take that form where they are used.
 
 A paper-preset input_2d is 231 MB of float32 of which a few per cent is non-zero; `PackedRaster` holds only the
-flat C-order positions and bit-exact values of those entries. Decoding into one costs no dense memory at all.
+flat C-order positions and bit-exact values of those entries. The 3D input of a real scene is 0.4-0.8 M voxels,
+28 bytes each as SPEC arrays (int32 coords, float32 feats); `PackedVoxels` keeps 5: a flat position and a code.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..lazy_zeros import lazy_zeros
+from ..schema.voxels import CODE_FEATURES
 from .codecs import group_rows
 
 INT32_LIMIT = 1 << 31
@@ -79,3 +81,44 @@ def pack_raster(header: dict, parts: list) -> PackedRaster:
     index = np.concatenate(indices) if indices else np.zeros(0, index_dtype)
     vals = np.concatenate(values).astype(np.uint32, copy=False) if values else np.zeros(0, np.uint32)
     return PackedRaster(shape, dtype, index, vals.view(dtype))
+
+
+PACKED_3D_KEY = "input_3d"  # the key of a PackedVoxels, standing for input_3d_coords and input_3d_feats
+
+
+@dataclass(frozen=True)
+class PackedVoxels:
+    """The sparse 3D input as voxel i at flat position `index[i]` = t * plane + row * width + col (int32, ascending,
+    so in SPEC order) with features `table[codes[i]]` (codes uint8, table float32 [K, 6])."""
+
+    plane: int
+    width: int
+    index: np.ndarray
+    codes: np.ndarray
+    table: np.ndarray
+
+    @property
+    def nnz(self) -> int:
+        """Voxels."""
+        return len(self.index)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the per-voxel arrays (what a hand-off copies)."""
+        return self.index.nbytes + self.codes.nbytes
+
+    def dense(self) -> tuple[np.ndarray, np.ndarray]:
+        """The SPEC §5 arrays: input_3d_coords int32 [N, 3] (t, row, col) and input_3d_feats float32 [N, 6]."""
+        t, rc = np.divmod(self.index, self.plane)
+        row, col = np.divmod(rc, self.width)
+        return np.stack([t, row, col], axis=1).astype(np.int32), self.table[self.codes]
+
+
+def pack_voxel_codes(codes: np.ndarray, pixels: np.ndarray, height: int, width: int) -> PackedVoxels:
+    """PackedVoxels of the non-zero codes (uint8 [T, U] at flat pixels [U], increasing) of a T x height x width grid."""
+    plane = height * width
+    if codes.shape[0] * plane >= INT32_LIMIT:
+        raise ValueError(f"a {codes.shape[0]} x {height} x {width} voxel grid is too big for int32 positions")
+    t, u = np.nonzero(codes)  # row-major: sorted by (t, pixel), i.e. SPEC order
+    index = t.astype(np.int32) * np.int32(plane) + pixels[u].astype(np.int32)
+    return PackedVoxels(plane, width, index, codes[t, u], CODE_FEATURES)

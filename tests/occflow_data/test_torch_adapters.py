@@ -164,6 +164,7 @@ def test_packed_batches_become_the_dense_batch_in_to_device(datasets, fmt):
     assert p.index.numel() < dense["input_2d"].numel() // 10
     moved = to_device(packed, "cpu")
     assert set(moved) == set(dense)
+    assert p.dense_torch().numpy().tobytes() == dense["input_2d"].numpy().tobytes()  # the device-generic path
     for k, v in dense.items():
         if torch.is_tensor(v):
             assert torch.is_tensor(moved[k]) and moved[k].dtype == v.dtype and moved[k].shape == v.shape, k
@@ -187,3 +188,37 @@ def test_packed_batches_of_different_shapes_are_refused():
     assert collate_samples([{"x": a}, {"x": a}])["x"].dense().tolist() == [[[0, 1, 0], [0, 0, 0]]] * 2
     with pytest.raises(ValueError, match="x: sample 1 is float32"):
         collate_samples([{"x": a}, {"x": b}])
+
+
+@pytest.mark.parametrize("fmt", ["zarr", "webdataset"])
+def test_packed_voxels_become_the_collated_3d_input(datasets, fmt):
+    from occflow_data.torch_adapters import PackedVoxelBatch, read_batch, to_device
+
+    ds = open_dataset(datasets[fmt])
+    dense = read_batch(ds, [4, 1, 6])
+    packed = read_batch(ds, [4, 1, 6], packed=("input_3d",))
+    v = packed["input_3d"]
+    assert isinstance(v, PackedVoxelBatch) and "input_3d_coords" not in packed
+    assert v.counts.tolist() == [len(ds[i]["input_3d_coords"]) for i in (4, 1, 6)]
+    assert v.index.dtype == torch.int32 and v.codes.dtype == torch.uint8
+    moved = to_device(packed, "cpu")
+    on_gpu = v.dense_torch()  # the device-generic path, run here on the CPU
+    for k in ("input_3d_coords", "input_3d_feats"):
+        assert moved[k].dtype == dense[k].dtype and torch.equal(moved[k], dense[k]), k
+        assert on_gpu[k].dtype == dense[k].dtype and torch.equal(on_gpu[k], dense[k]), k
+    stream = ShardBatchStream(datasets[fmt], batch_size=2, seed=2, epoch=0, packed=("input_3d",))
+    for batch in DataLoader(stream, batch_size=None, num_workers=2):
+        ref = read_batch(ds, stream.plan.batch(batch["_batch_index"]))
+        assert torch.equal(to_device(batch, "cpu")["input_3d_coords"], ref["input_3d_coords"])
+
+
+def test_a_batch_mixing_packed_and_plain_3d_inputs_collates_plain(datasets):
+    from occflow_data.storage.packed import PackedVoxels
+
+    ds = open_dataset(datasets["zarr"])
+    a, b = ds.get(2, packed=("input_3d",)), ds[3]
+    assert isinstance(a["input_3d"], PackedVoxels)
+    got = collate_samples([a, b])
+    ref = collate_samples([ds[2], b])
+    assert "input_3d" not in got
+    assert torch.equal(got["input_3d_coords"], ref["input_3d_coords"]) and torch.equal(got["input_3d_feats"], ref["input_3d_feats"])

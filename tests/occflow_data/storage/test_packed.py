@@ -104,3 +104,33 @@ def test_corrupt_palette_id_map_is_refused():
     short = compress(np.frombuffer(decompress(parts[0]), np.uint8)[:-1].copy())
     with pytest.raises(ValueError, match="id map has 1999 pixels"):
         pack_raster(header, [short, parts[1]])
+
+
+def test_voxel_codes_pack_to_five_bytes_per_voxel_and_back(builders):
+    from occflow_data.schema import PAPER
+    from occflow_data.storage.packed import PackedVoxels
+
+    s = builders.realistic_sample(PAPER, seed=4, num_agents=30)
+    members = encode_sample(s)
+    got = decode_sample(members, packed=("input_3d",))
+    assert "input_3d_coords" not in got and "input_3d_feats" not in got
+    v = got["input_3d"]
+    assert isinstance(v, PackedVoxels) and v.nnz == len(s["input_3d_coords"]) > 0
+    assert v.index.dtype == np.int32 and v.codes.dtype == np.uint8 and v.nbytes == 5 * v.nnz
+    assert (np.diff(v.index) > 0).all()  # ascending flat positions: SPEC order
+    coords, feats = v.dense()
+    np.testing.assert_array_equal(coords, s["input_3d_coords"])
+    np.testing.assert_array_equal(_bits(feats), _bits(s["input_3d_feats"]))
+    assert coords.dtype == np.int32 and feats.dtype == np.float32
+    only = decode_sample(members, columns=["input_3d_feats"], packed=("input_3d",))
+    assert list(only) == ["input_3d"]  # a 3D column asked for keeps its packed form
+
+
+def test_a_voxel_table_is_never_packed(builders):
+    from occflow_data.schema import CHALLENGE
+
+    s = builders.arbitrary_float_sample(CHALLENGE, seed=2)  # features are not 0/1: stored as a table
+    got = decode_sample(encode_sample(s), packed=("input_3d",))
+    assert "input_3d" not in got
+    np.testing.assert_array_equal(got["input_3d_coords"], s["input_3d_coords"])
+    np.testing.assert_array_equal(_bits(got["input_3d_feats"]), _bits(s["input_3d_feats"]))

@@ -3,7 +3,7 @@ GPU, between processes) at a fraction of their SPEC §5 size and take that form 
 
 A paper-preset input_2d is 231 MB of float32 of which a few per cent is non-zero; `PackedRaster` holds only the
 flat C-order positions and bit-exact values of those entries. The 3D input of a real scene is 0.4-0.8 M voxels,
-28 bytes each as SPEC arrays (int32 coords, float32 feats); `PackedVoxels` keeps 5: a flat position and a code.
+36 bytes each as SPEC arrays (int32 coords, float32 feats); `PackedVoxels` keeps 5: a flat position and a code.
 """
 
 from __future__ import annotations

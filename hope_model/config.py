@@ -76,6 +76,9 @@ class HopeConfig:
     occluded_weight: float = 1.0
     traced_ce_weight: float = 1.0
     traced_focal_weight: float = 1.0
+    # The traced loss grounds the occupancy on the predicted flow; True also back-propagates it into the flow,
+    # where its unbounded -(1/W) dW/dF at the warp's edges swamps the flow loss (losses.traced_loss).
+    traced_flow_gradient: bool = False
     focal_alpha: float = 0.25  # < 0 disables the alpha balancing
     focal_gamma: float = 2.0
 

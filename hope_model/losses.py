@@ -8,7 +8,8 @@ All terms are means over pixels (batch x 8 waypoints x 256 x 256), which is what
 - flow: sum over (dx, dy) of smooth-L1(pred - true), weighted per pixel by w = clip(O_obs + O_occ, 0, 1),
   divided by max(sum w, 1);
 - traced: W_k = true flow-origin occupancy at k warped by the predicted flow F_k, p = W_k * clip(sigmoid(obs) +
-  sigmoid(occ), 0, 1), against clip(O_obs + O_occ, 0, 1): lambda_ce * CE(p) + lambda_f * focal(p);
+  sigmoid(occ), 0, 1), against clip(O_obs + O_occ, 0, 1): lambda_ce * CE(p) + lambda_f * focal(p). It trains the
+  occupancy on the predicted flow; the flow itself is trained by the flow term (see `traced_loss`);
 - prob: the model's KL output (already averaged over pixels and scales).
 
 total = occ_weight * occupancy + flow_weight * flow + traced_weight * traced + prob_weight * kl.
@@ -68,8 +69,15 @@ def flow_loss(pred: torch.Tensor, true: torch.Tensor, weight: torch.Tensor) -> t
 
 
 def traced_loss(outputs: dict, origin: torch.Tensor, true_occ: torch.Tensor, cfg: HopeConfig) -> torch.Tensor:
-    """lambda_ce * CE + lambda_f * focal of warp(origin, pred flow) * pred occupancy against true occupancy."""
-    warped = warp_bilinear(origin, outputs["flow"])
+    """lambda_ce * CE + lambda_f * focal of warp(origin, pred flow) * pred occupancy against true occupancy.
+
+    The predicted flow is detached unless `cfg.traced_flow_gradient`: through the warp, d(-log W O)/dF =
+    -(1/W) dW/dF is unbounded where the flow lands just short of an object (W -> 0). At init a few such cells (65
+    of 2.1M carried 98% of its norm) outweighed the whole flow term 140-540x on the flow, so the flow never trained
+    (its loss stayed at the zero-flow value) and the shared decoder followed their noise.
+    """
+    flow = outputs["flow"] if cfg.traced_flow_gradient else outputs["flow"].detach()
+    warped = warp_bilinear(origin, flow)
     pred_occ = (
         torch.sigmoid(outputs["observed_occupancy_logits"]) + torch.sigmoid(outputs["occluded_occupancy_logits"])
     ).clamp(0, 1)

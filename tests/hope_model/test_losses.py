@@ -111,3 +111,52 @@ def test_hope_loss_backpropagates_to_every_output():
     total.backward()
     for name, t in outputs.items():
         assert t.grad is not None and bool(t.grad.abs().sum() > 0), name
+
+
+def _missed_warp_case():
+    """4x4, one occupied cell (1, 2) whose flow lands 0.999 px past the only origin cell (1, 0): W = 0.001 there."""
+    origin = torch.zeros(1, 1, 4, 4)
+    origin[0, 0, 1, 0] = 1.0
+    true_occ = torch.zeros(1, 1, 4, 4)
+    true_occ[0, 0, 1, 2] = 1.0
+    flow = torch.zeros(1, 1, 4, 4, 2)
+    flow[0, 0, 1, 2, 0] = -1.001  # samples col 0.999: 0.001 * origin[1, 0] + 0.999 * origin[1, 1]
+    logits = torch.zeros(1, 1, 4, 4)  # observed 0.5, occluded ~0: O = 0.5 everywhere
+    return origin, true_occ, flow, logits
+
+
+def test_traced_loss_trains_occupancy_not_flow_by_default():
+    """Regression: d(-log W O)/d(dx) = 1/W = 1000 at the missed cell (per cell of the mean: / 16) swamped the flow
+    loss; by default the traced loss leaves the flow to the flow term and still trains the occupancy."""
+    origin, true_occ, flow, logits = _missed_warp_case()
+    value = (-math.log(0.001 * 0.5) - math.log(1 - 0.5)) / 16  # the miss, and origin cell (1, 0) where W = 1, O = 0.5
+    for grad_to_flow, expected in ((False, 0.0), (True, 1000.0 / 16)):
+        f = flow.clone().requires_grad_()
+        obs = logits.clone().requires_grad_()
+        outputs = {"observed_occupancy_logits": obs, "occluded_occupancy_logits": logits - 40, "flow": f}
+        cfg = HopeConfig(traced_focal_weight=0.0, traced_flow_gradient=grad_to_flow)
+        loss = traced_loss(outputs, origin, true_occ, cfg)
+        assert float(loss.detach()) == pytest.approx(value, rel=1e-4)
+        g_flow, g_obs = torch.autograd.grad(loss, [f, obs], allow_unused=True)
+        g_dx = 0.0 if g_flow is None else float(g_flow[0, 0, 1, 2, 0])
+        assert g_dx == pytest.approx(expected, rel=1e-3)
+        # occupancy: d(-log(W O))/d logit = -(1 - O) = -0.5 at the miss; d(-log(1 - O))/d logit = O = 0.5 at (1, 0)
+        assert float(g_obs[0, 0, 1, 2]) * 16 == pytest.approx(-0.5, rel=1e-3)
+        assert float(g_obs[0, 0, 1, 0]) * 16 == pytest.approx(0.5, rel=1e-3)
+
+
+def test_hope_loss_gradient_on_flow_is_the_flow_terms():
+    torch.manual_seed(0)
+    origin, occ, flow = _moving_box()
+    f = torch.randn(1, K, S, S, 2, requires_grad=True)
+    outputs = {
+        "observed_occupancy_logits": torch.randn(1, K, S, S),
+        "occluded_occupancy_logits": torch.randn(1, K, S, S),
+        "flow": f,
+        "kl": torch.tensor(0.0),
+    }
+    total, parts = hope_loss(outputs, _batch(origin, occ, flow), HopeConfig())
+    assert parts["traced"] > 0
+    (g_total,) = torch.autograd.grad(total, f)
+    (g_flow,) = torch.autograd.grad(flow_loss(f, flow, occ), f)
+    assert torch.allclose(g_total, g_flow, rtol=1e-6, atol=1e-12)

@@ -7,6 +7,7 @@ from dataclasses import dataclass, fields
 
 VARIANTS = ("swin", "3d")
 SPARSE_BACKENDS = ("auto", "dense", "spconv")
+LATENT_SAMPLES = ("present", "future")
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,9 @@ class HopeConfig:
     latent_channels: int = 16  # per-pixel latent map channels, per scale
     latent_global_channels: int = 32  # global latent vector
     latent_flow_scale: float = 0.1  # GT flow (px) is multiplied by this before entering the future distribution
+    # Distribution sampled in training: "present" (the report's "current distribution"; inference takes its mean)
+    # or "future" (FIERY; the decoder then learns to read the ground truth through the latents).
+    latent_sample: str = "present"
 
     # Decoder.
     decoder_channels: int = 128
@@ -85,6 +89,8 @@ class HopeConfig:
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ValueError(f"unknown variant {self.variant!r}; choose one of {VARIANTS}")
+        if self.latent_sample not in LATENT_SAMPLES:
+            raise ValueError(f"unknown latent_sample {self.latent_sample!r}; choose one of {LATENT_SAMPLES}")
         if self.sparse_backend not in SPARSE_BACKENDS:
             raise ValueError(f"unknown sparse_backend {self.sparse_backend!r}; choose one of {SPARSE_BACKENDS}")
         if len(self.sparse_channels) != 5:

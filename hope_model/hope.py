@@ -79,6 +79,7 @@ class HopeModel(nn.Module):
                 cfg.latent_channels,
                 cfg.latent_global_channels,
                 future_target_channels(NUM_WAYPOINTS),
+                cfg.latent_sample,
             )
         self.crop = CentralCrop(grid, reductions)
         if cfg.st_decoder:

@@ -1,8 +1,9 @@
 """Multi-scale latent Gaussians (FIERY-style present / future distributions), per pixel at each scale and global.
 
 Present distributions come from the features alone, future ones from the features plus the downsampled ground-truth
-future (observed and occluded occupancy, flow). Training samples the future distribution; otherwise the present mean
-is used. The KL(future || present) term sums over latent channels, averages over batch and pixels, then averages the
+future (observed and occluded occupancy, flow). Training samples the present distribution (report: "During training,
+we sample the latent code from the current distribution ... and take the mean of the distribution during inference"),
+or with sample_from="future" the future one (FIERY); otherwise the present mean is used. The KL(future || present) term sums over latent channels, averages over batch and pixels, then averages the
 per-scale terms and the global term equally (report eq. (kl) with lambda_n = 1).
 """
 
@@ -86,11 +87,32 @@ def _global_head(channels: int, cout: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(channels, channels), nn.SiLU(), _zero_init(nn.Linear(channels, cout)))
 
 
-class MultiScaleLatent(nn.Module):
-    """Fuse latent samples into L maps [B, C, H_l, W_l] (finest first): returns (P_1..P_L, kl scalar)."""
+SAMPLE_FROM = ("present", "future")
 
-    def __init__(self, channels: int, num_levels: int, latent_channels: int, global_channels: int, target_channels: int):
+
+class MultiScaleLatent(nn.Module):
+    """Fuse latent samples into L maps [B, C, H_l, W_l] (finest first): returns (P_1..P_L, kl scalar).
+
+    `sample_from` picks the distribution sampled in training. "future" (FIERY) lets the decoder read the ground truth
+    through the per-pixel future latents, which a KL of weight 1 (against occupancy 500) barely prices: the tiny
+    overfit reached observed AUC 0.98 with the future mean but 0.88 with the present mean that inference uses
+    (250 steps).
+    "present" trains the decoder on what inference gives it; the KL still pulls the present toward the future.
+    """
+
+    def __init__(
+        self,
+        channels: int,
+        num_levels: int,
+        latent_channels: int,
+        global_channels: int,
+        target_channels: int,
+        sample_from: str = "present",
+    ):
         super().__init__()
+        if sample_from not in SAMPLE_FROM:
+            raise ValueError(f"unknown sample_from {sample_from!r}; choose one of {SAMPLE_FROM}")
+        self.sample_from = sample_from
         lc, gc = latent_channels, global_channels
         self.present = nn.ModuleList(_head(channels, channels, 2 * lc) for _ in range(num_levels))
         self.future = nn.ModuleList(_head(channels + target_channels, channels, 2 * lc) for _ in range(num_levels))
@@ -103,14 +125,17 @@ class MultiScaleLatent(nn.Module):
         # targets are given, to measure how much of a fit travels through the latent (benchmarks/overfit.py).
         self.posterior_mean_at_eval = False
 
-    def _eval_mean(self, mu_future: torch.Tensor, mu_present: torch.Tensor) -> torch.Tensor:
-        return mu_future if self.posterior_mean_at_eval else mu_present
+    def _latent(self, future: tuple[torch.Tensor, torch.Tensor], present: tuple[torch.Tensor, torch.Tensor]):
+        """A sample of the `sample_from` distribution in training, else the present (or posterior) mean."""
+        if not self.training:
+            return future[0] if self.posterior_mean_at_eval else present[0]
+        mu, log_sigma = future if self.sample_from == "future" else present
+        return mu + torch.exp(log_sigma) * torch.randn_like(mu)
 
     def forward(self, xs: list[torch.Tensor], targets: torch.Tensor | None) -> tuple[list[torch.Tensor], torch.Tensor]:
         """xs: L maps [B, C, H_l, W_l]; targets: `future_targets` output or None (then no KL, present mean used)."""
         if self.training and targets is None:
             raise ValueError("training a model with latent=True needs the gt_vehicles_* tensors in the batch")
-        sample = self.training
         ys = downsampled_targets(targets, [x.shape[-2:] for x in xs]) if targets is not None else None
         kls, zs = [], []
         for i, x in enumerate(xs):
@@ -120,7 +145,7 @@ class MultiScaleLatent(nn.Module):
                 continue
             mu_f, ls_f = _split(self.future[i](torch.cat([x, ys[i]], 1)))
             kls.append(gaussian_kl(mu_f, ls_f, mu_p, ls_p).sum(1).mean())
-            zs.append(mu_f + torch.exp(ls_f) * torch.randn_like(mu_f) if sample else self._eval_mean(mu_f, mu_p))
+            zs.append(self._latent((mu_f, ls_f), (mu_p, ls_p)))
         top = xs[-1]
         mu_p, ls_p = _split(self.present_global(self.present_global_conv(top).mean((2, 3))))  # [B, gc]
         if ys is None:
@@ -128,7 +153,7 @@ class MultiScaleLatent(nn.Module):
         else:
             mu_f, ls_f = _split(self.future_global(self.future_global_conv(torch.cat([top, ys[-1]], 1)).mean((2, 3))))
             kls.append(gaussian_kl(mu_f, ls_f, mu_p, ls_p).sum(1).mean())
-            z_g = mu_f + torch.exp(ls_f) * torch.randn_like(mu_f) if sample else self._eval_mean(mu_f, mu_p)
+            z_g = self._latent((mu_f, ls_f), (mu_p, ls_p))
         out = []
         for x, z, fuse in zip(xs, zs, self.fuse):
             g = z_g[:, :, None, None].expand(-1, -1, *x.shape[-2:])  # [B, gc] -> [B, gc, H, W]

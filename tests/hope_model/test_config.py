@@ -24,6 +24,8 @@ def test_unknown_fields_and_values_raise():
         HopeConfig(variant="x")
     with pytest.raises(ValueError, match="sparse_backend"):
         HopeConfig(sparse_backend="cuda")
+    with pytest.raises(ValueError, match="latent_sample"):
+        HopeConfig(latent_sample="posterior")
     with pytest.raises(ValueError, match="divisible by decoder_groups"):
         HopeConfig(decoder_channels=24, decoder_groups=5)
 
@@ -34,6 +36,8 @@ def test_report_defaults():
     assert (cfg.observed_weight, cfg.occluded_weight, cfg.traced_ce_weight, cfg.traced_focal_weight) == (1, 1, 1, 1)
     assert cfg.tta_weight == 0.25 and cfg.swin_patch_size == 2 and cfg.swin_window_size == 16
     assert cfg.regnet == "regnetx_320" and cfg.swin == "swinv2_tiny_window16_256"
+    # "sample the latent code from the current distribution" in training; the traced loss leaves the flow alone
+    assert cfg.latent_sample == "present" and cfg.traced_flow_gradient is False
 
 
 def test_regnet_arch_lists_only_the_overridden_fields():

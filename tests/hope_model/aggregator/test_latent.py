@@ -94,7 +94,7 @@ def test_sampling_in_training_mean_in_eval_and_missing_targets():
     a, kl = lat(xs, y)
     b, _ = lat(xs, y)
     assert kl.ndim == 0 and float(kl) > 0
-    assert not torch.allclose(a[0], b[0])  # sampled from the future distribution
+    assert not torch.allclose(a[0], b[0])  # sampled
     with pytest.raises(ValueError, match="needs the gt_vehicles_"):
         lat(xs, None)
     lat.eval()
@@ -127,3 +127,23 @@ def test_posterior_mean_at_eval_uses_the_future_mean():
     assert not torch.allclose(future[0], present[0])
     assert all(torch.equal(u, v) for u, v in zip(future, again))  # the mean, not a sample
     assert all(torch.equal(u, v) for u, v in zip(no_targets, present))
+
+
+def test_training_samples_the_present_distribution_unless_asked_for_the_future():
+    """Regression: sampling the future distribution let the decoder read the ground truth through the latents (eval
+    AUC 0.88 with the present mean vs 0.98 with the future mean); by default training sees only the present one."""
+    xs, y = _levels(1), _targets(1, CHALLENGE)
+    other = torch.rand_like(y)
+    for sample_from, reads_targets in (("present", False), ("future", True)):
+        torch.manual_seed(0)
+        lat = MultiScaleLatent(8, 6, 3, 4, 32, sample_from=sample_from).train()
+        randomize_distribution_heads(lat)
+        torch.manual_seed(1)
+        a, kl_a = lat(xs, y)
+        torch.manual_seed(1)
+        b, kl_b = lat(xs, other)
+        assert float(kl_a) > 0 and float(kl_b) > 0 and float(kl_a) != pytest.approx(float(kl_b))  # KL sees them
+        same = all(torch.equal(u, v) for u, v in zip(a, b))
+        assert same != reads_targets, sample_from
+    with pytest.raises(ValueError, match="sample_from"):
+        MultiScaleLatent(8, 6, 3, 4, 32, sample_from="posterior")

@@ -2,6 +2,9 @@
 
     .venv/bin/python benchmarks/overfit.py [--variant swin] [--steps 300] [--lr 3e-3] [--threads 1] [--json out.json]
 
+Training is hope-train's recipe (report: AdamW, weight decay 0.01, cosine annealing): `hope_model.schedule.lr_at`
+from `lr` to 0 over `steps`, gradients clipped to norm 1 (`OptimConfig.grad_clip`), the default loss.
+
 Samples are real pipeline samples: `occflow_data.synth.generate_scenarios(4, seed)` rasterized by `rasterize_sample`
 at the challenge grid and collated by `collate_samples`, all four in every step (one batch, so BatchNorm's running
 statistics converge to that batch's statistics). Metrics are `occflow_data.metrics.compute_occupancy_flow_metrics`
@@ -26,6 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo's packa
 
 from hope_model import create_model  # noqa: E402
 from hope_model.losses import hope_loss  # noqa: E402
+from hope_model.schedule import LrSchedule, lr_at  # noqa: E402
+from hope_model.train import OptimConfig  # noqa: E402
 from occflow_data.metrics import compute_occupancy_flow_metrics  # noqa: E402
 from occflow_data.raster.sample import rasterize_sample  # noqa: E402
 from occflow_data.schema.grids import CHALLENGE  # noqa: E402
@@ -71,7 +76,7 @@ def run_overfit(
     log_every: int = 25,
     **overrides,
 ) -> dict:
-    """Train `tiny` on `num_scenes` scenes for `steps` AdamW steps (constant lr); returns metrics and timings.
+    """Train `tiny` on `num_scenes` scenes for `steps` AdamW steps (cosine from `lr`); returns metrics and timings.
 
     Returns:
         dict with variant, steps, seconds_per_step (median), history (step, loss parts, eval-mode observed AUC and
@@ -80,15 +85,20 @@ def run_overfit(
     torch.manual_seed(seed)
     batch = scene_batch(num_scenes, seed)
     model = create_model(variant, "tiny", "challenge", **overrides)
-    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.01)
+    optim = OptimConfig(lr=lr)
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=optim.weight_decay, betas=optim.betas)
+    schedule = LrSchedule(base_lr=lr, max_steps=steps)
     history, step_s = [], []
     final = final_post = {}
     for step in range(1, steps + 1):
         model.train()
         t0 = time.perf_counter()
+        for group in opt.param_groups:
+            group["lr"] = lr_at(step - 1, schedule)
         total, parts = hope_loss(model(batch), batch, model.cfg)
         opt.zero_grad(set_to_none=True)
         total.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), optim.grad_clip)
         opt.step()
         step_s.append(time.perf_counter() - t0)
         if step % log_every == 0 or step == steps:

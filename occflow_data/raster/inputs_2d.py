@@ -29,7 +29,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ScenarioValidationError
-from ..lazy_zeros import lazy_zeros
 from ..schema import channels as ch
 from ..schema.grids import NUM_HISTORY_STEPS, GridPreset
 from ..scenario import MapKind, ObjectType, Scenario
@@ -259,8 +258,8 @@ def render_input_layers(scenario: Scenario, grid: GridPreset, config: RasterConf
     """
     size = grid.input_size
     frame = agent_frame(scenario)
-    out = lazy_zeros((len(ch.INPUT_2D_CHANNELS), size, size), np.float32)
-    occ = lazy_zeros((3, NUM_HISTORY_STEPS, size, size), np.uint8)
+    out = np.zeros((len(ch.INPUT_2D_CHANNELS), size, size), np.float32)
+    occ = np.zeros((3, NUM_HISTORY_STEPS, size, size), np.uint8)
     groups = np.zeros((3, size, size), np.uint8)
     _draw_agents(scenario, grid, frame, out, occ)
     _draw_road(scenario, grid, config, frame, out, groups)

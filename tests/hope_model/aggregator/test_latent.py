@@ -93,7 +93,7 @@ def test_sampling_in_training_mean_in_eval_and_missing_targets():
     lat.train()
     a, kl = lat(xs, y)
     b, _ = lat(xs, y)
-    assert kl.ndim == 0 and float(kl) > 0
+    assert kl.ndim == 0 and kl.item() > 0
     assert not torch.allclose(a[0], b[0])  # sampled
     with pytest.raises(ValueError, match="needs the gt_vehicles_"):
         lat(xs, None)

@@ -100,7 +100,7 @@ def test_sampling_in_training_mean_in_eval_and_missing_targets():
     lat.eval()
     c, kl0 = lat(xs, None)
     d, kl1 = lat(xs, y)
-    assert float(kl0) == 0 and float(kl1) > 0
+    assert kl0.item() == 0 and kl1.item() > 0
     assert all(torch.equal(u, v) for u, v in zip(c, d))  # the present mean, targets or not
 
 

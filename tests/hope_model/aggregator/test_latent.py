@@ -59,7 +59,7 @@ def test_distributions_start_as_standard_normals_with_zero_kl():
     torch.manual_seed(0)
     lat = MultiScaleLatent(8, 6, 3, 4, 32).train()
     _, kl = lat(_levels(2), _targets(2, CHALLENGE))
-    assert float(kl) == 0.0
+    assert float(kl.detach()) == 0.0
     heads = [*lat.present, *lat.future]
     assert all(bool((h(torch.randn(1, h[0][0].in_channels, 4, 4)) == 0).all()) for h in heads)
 
@@ -80,9 +80,9 @@ def test_kl_is_zero_when_future_equals_present():
         lat.future_global.load_state_dict(lat.present_global.state_dict())
     zero = torch.zeros(2, 32, 256, 256)  # no future information: future == present at every pixel and scale
     _, kl = lat(_levels(2), zero)
-    assert abs(float(kl)) < 1e-6
+    assert abs(float(kl.detach())) < 1e-6
     _, kl = lat(_levels(2), _targets(2, CHALLENGE))  # with information the future one moves away
-    assert float(kl) > 1e-6
+    assert float(kl.detach()) > 1e-6
 
 
 def test_sampling_in_training_mean_in_eval_and_missing_targets():
@@ -93,14 +93,14 @@ def test_sampling_in_training_mean_in_eval_and_missing_targets():
     lat.train()
     a, kl = lat(xs, y)
     b, _ = lat(xs, y)
-    assert kl.ndim == 0 and kl.item() > 0
+    assert kl.ndim == 0 and kl.detach().item() > 0
     assert not torch.allclose(a[0], b[0])  # sampled
     with pytest.raises(ValueError, match="needs the gt_vehicles_"):
         lat(xs, None)
     lat.eval()
     c, kl0 = lat(xs, None)
     d, kl1 = lat(xs, y)
-    assert kl0.item() == 0 and kl1.item() > 0
+    assert kl0.detach().item() == 0 and kl1.detach().item() > 0
     assert all(torch.equal(u, v) for u, v in zip(c, d))  # the present mean, targets or not
 
 
@@ -142,7 +142,8 @@ def test_training_samples_the_present_distribution_unless_asked_for_the_future()
         a, kl_a = lat(xs, y)
         torch.manual_seed(1)
         b, kl_b = lat(xs, other)
-        assert float(kl_a) > 0 and float(kl_b) > 0 and float(kl_a) != pytest.approx(float(kl_b))  # KL sees them
+        ka, kb = float(kl_a.detach()), float(kl_b.detach())
+        assert ka > 0 and kb > 0 and ka != pytest.approx(kb)  # KL sees them
         same = all(torch.equal(u, v) for u, v in zip(a, b))
         assert same != reads_targets, sample_from
     with pytest.raises(ValueError, match="sample_from"):

@@ -95,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     _run(
         f"train a tiny HOPE-Swin for {args.steps} steps on the challenge-preset shards",
         [str(BIN / "hope-train"), "--shards", str(chal), "--val-shards", str(chal), "--variant", "swin",
-         "--preset", "tiny", "--max-steps", str(args.steps), "--out", str(run_dir), "--eval-every", str(args.steps)],
+         "--preset", "tiny", "--max-steps", str(args.steps), "--out", str(run_dir), "--eval-every", str(args.steps),
+         "--lr", "3e-3"],  # the tiny model's rate (benchmarks/overfit.py); the paper's 2.5e-4 barely moves it in 200 steps
         log,
     )
     sub = out / "submission"

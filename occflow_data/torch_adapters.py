@@ -136,11 +136,7 @@ def _pack_voxel_batch(values: list[PackedVoxels]) -> PackedVoxelBatch:
     for i, v in enumerate(values):
         if not np.array_equal(v.table.view(np.uint32), table.view(np.uint32)):
             raise ValueError(f"{PACKED_3D_KEY}: sample {i} has another feature table than sample 0")
-    shared = get_worker_info() is not None
-    n = sum(v.nnz for v in values)
-    index, codes = _zeros((n,), np.dtype(np.int32), shared), _zeros((n,), values[0].codes.dtype, shared)
-    np.concatenate([v.index for v in values], out=index.numpy())
-    np.concatenate([v.codes for v in values], out=codes.numpy())
+    index, codes = _concat([v.index for v in values]), _concat([v.codes for v in values])
     per_sample = lambda name: torch.tensor([getattr(v, name) for v in values], dtype=torch.int64)  # noqa: E731
     return PackedVoxelBatch(index, codes, torch.from_numpy(table.copy()), per_sample("nnz"), per_sample("plane"),
                             per_sample("width"))
@@ -151,14 +147,18 @@ def _pack_batch(key: str, values: list[PackedRaster]) -> PackedBatch:
     for i, v in enumerate(values):
         if v.shape != shape or v.dtype != dtype:
             raise ValueError(f"{key}: sample {i} is {v.dtype}{list(v.shape)}, sample 0 is {dtype}{list(shape)}")
-    shared = get_worker_info() is not None
-    n = sum(v.nnz for v in values)
-    index = _zeros((n,), values[0].index.dtype, shared)
-    vals = _zeros((n,), dtype, shared)
-    np.concatenate([v.index for v in values], out=index.numpy())
-    np.concatenate([v.values for v in values], out=vals.numpy())
     counts = torch.tensor([v.nnz for v in values], dtype=torch.int64)
-    return PackedBatch((len(values), *shape), index, vals, counts)
+    return PackedBatch((len(values), *shape), _concat([v.index for v in values]), _concat([v.values for v in values]),
+                       counts)
+
+
+def _concat(arrays: list[np.ndarray]) -> torch.Tensor:
+    """np.concatenate along axis 0 into a new tensor, born in shared memory inside a DataLoader worker (so handing
+    it to the main process copies nothing)."""
+    shape = (sum(len(a) for a in arrays), *arrays[0].shape[1:])
+    out = _zeros(shape, arrays[0].dtype, shared=get_worker_info() is not None)
+    np.concatenate(arrays, axis=0, out=out.numpy())
+    return out
 
 
 def collate_samples(samples: Sequence[dict]) -> dict:
@@ -193,10 +193,7 @@ def collate_samples(samples: Sequence[dict]) -> dict:
                 start += len(c)
             batch[key] = out
         elif key == SPARSE_FEATS:
-            feats = [np.asarray(v, np.float32) for v in values]
-            out = _zeros((sum(map(len, feats)), *feats[0].shape[1:]), np.dtype(np.float32), shared=in_worker)
-            np.concatenate(feats, axis=0, out=out.numpy())
-            batch[key] = out
+            batch[key] = _concat([np.asarray(v, np.float32) for v in values])
         elif isinstance(values[0], str):
             batch[key] = list(values)
         elif isinstance(values[0], PackedRaster):

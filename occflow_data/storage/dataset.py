@@ -111,7 +111,8 @@ class Dataset(Sequence):
         """Sample i, as self[i]; `out` maps raster keys (input_2d, gt_*) to all-zero arrays to decode into.
 
         Decoding into rows of one zeroed [B, ...] buffer per key gives a batch without the copy of a stack.
-        Raster keys in `packed` come as `PackedRaster`s (non-zero entries only), to be made dense where they are used.
+        Raster keys in `packed` come as `PackedRaster`s (non-zero entries only), to be made dense where they are used;
+        "input_3d" in `packed` gives the 3D input as `PackedVoxels` (see encoding.decode_sample).
         """
         n = len(self)
         if not -n <= i < n:

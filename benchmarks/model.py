@@ -76,43 +76,39 @@ def parameter_counts(model: torch.nn.Module) -> dict[str, int]:
     return counts
 
 
-@torch.no_grad()
-def time_forward(model: torch.nn.Module, batch: dict, device: torch.device, iters: int) -> float:
-    """Median seconds per sample of `iters` forwards after one warm-up."""
-    model = model.to(device).eval()
-    batch = {k: v.to(device) for k, v in batch.items()}
+def _median_s_per_sample(step, batch: dict, device: torch.device, iters: int) -> float:
+    """Median seconds per sample of `iters` calls of step(batch) after one warm-up (CUDA-synchronised)."""
     times = []
     for i in range(iters + 1):
         if device.type == "cuda":
             torch.cuda.synchronize()
         t0 = time.perf_counter()
-        model(batch)
+        step(batch)
         if device.type == "cuda":
             torch.cuda.synchronize()
         if i:
             times.append(time.perf_counter() - t0)
     times.sort()
     return times[len(times) // 2] / batch["input_2d"].shape[0]
+
+
+@torch.no_grad()
+def time_forward(model: torch.nn.Module, batch: dict, device: torch.device, iters: int) -> float:
+    """Median seconds per sample of `iters` forwards after one warm-up."""
+    model = model.to(device).eval()
+    return _median_s_per_sample(model, {k: v.to(device) for k, v in batch.items()}, device, iters)
 
 
 def time_train_step(model: torch.nn.Module, batch: dict, device: torch.device, iters: int) -> float:
     """Median seconds per sample of `iters` training steps (forward, hope_loss, backward) after one warm-up."""
     model = model.to(device).train()
-    batch = {k: v.to(device) for k, v in batch.items()}
-    times = []
-    for i in range(iters + 1):
-        if device.type == "cuda":
-            torch.cuda.synchronize()
-        t0 = time.perf_counter()
-        total, _ = hope_loss(model(batch), batch, model.cfg)
+
+    def step(b: dict) -> None:
+        total, _ = hope_loss(model(b), b, model.cfg)
         total.backward()
-        if device.type == "cuda":
-            torch.cuda.synchronize()
         model.zero_grad(set_to_none=True)
-        if i:
-            times.append(time.perf_counter() - t0)
-    times.sort()
-    return times[len(times) // 2] / batch["input_2d"].shape[0]
+
+    return _median_s_per_sample(step, {k: v.to(device) for k, v in batch.items()}, device, iters)
 
 
 def main() -> None:

@@ -4,7 +4,7 @@
    test_bad_records.py builds them): each read by `iter_scenarios` in a fresh process, reporting the CPU time, the
    peak resident memory of that process above its baseline after imports, and the reason given.
 2. The limit checks on the real records: `_count_problem` (the wire count done before parsing) per record.
-3. Input fingerprints (pipelines/rasterize.input_fingerprint: size, mtime_ns, SHA-256 of the first and last MiB)
+3. Input fingerprints (occflow_data/jobs/inputs.input_fingerprint: size, mtime_ns, SHA-256 of the first and last MiB)
    against hashing the whole file (SHA-256, CRC-32C), on a file of --file-mb MB.
 
 Usage:
@@ -108,7 +108,7 @@ def bench_checks() -> dict:
 def bench_fingerprint(tmp: Path, mb: int) -> dict:
     import google_crc32c
 
-    from pipelines.rasterize import input_fingerprint
+    from occflow_data.jobs.inputs import input_fingerprint
 
     path = tmp / "big.bin"
     block = os.urandom(1 << 20)

@@ -3,7 +3,7 @@
 A real WOMD file holds about 500 scenarios (~150 MB). This script writes WOMD files of each size asked
 (--records, default 50 and 500) by repeating the real sample records with distinct scenario ids (the Scenario
 record is 950 KB, so 500 of them make a 475 MB file, three times a real one), optionally their test-split cut,
-and runs the rasterize job's per-file task (`pipelines.rasterize.run_task`, what every local or Ray worker runs)
+and runs the rasterize job's per-file task (`occflow_data.jobs.task.run_task`, what every local or Ray worker runs)
 on each in a fresh process. That process reports its peak RSS (getrusage ru_maxrss), its RSS (/proc/self/status
 VmRSS) every 25 records, and its wall and CPU time.
 
@@ -60,7 +60,10 @@ def write_repeated(fmt: str, n: int, path: Path, test_split: bool) -> int:
 def worker(path: str, out_dir: str, grid: str, fmt: str) -> None:
     """Run one rasterize task in this process and print what it cost (JSON)."""
     from occflow_data.raster.config import RasterConfig
-    from pipelines.rasterize import RasterizeJobConfig, RasterizeTask, _dataset_meta, inputs_have_future, run_task
+    from occflow_data.jobs import RasterizeJobConfig
+    from occflow_data.jobs.driver import _dataset_meta
+    from occflow_data.jobs.inputs import inputs_have_future
+    from occflow_data.jobs.task import RasterizeTask, run_task
 
     config = RasterizeJobConfig(inputs=(path,), out=out_dir, format=fmt, grid=grid, progress=False)
     samples: dict[int, int] = {}

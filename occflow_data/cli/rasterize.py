@@ -5,9 +5,9 @@ from __future__ import annotations
 from typing import Any
 
 import click
-from pipelines.executors import EXECUTORS
 
 from ..errors import OccflowError
+from ..jobs.executors import EXECUTORS
 from ..schema import GRID_PRESETS
 from ..storage import FORMATS
 
@@ -53,8 +53,7 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
       occflow-data rasterize 'womd/training_20s.tfrecord-*' --out ds20 --window-stride 50
       occflow-data rasterize --config job.json --workers 4 --executor ray --address 10.0.0.1:6379
     """
-    from pipelines.rasterize import (EmptyDatasetError, JobConfigError, RasterizeJobConfig, rasterize_dataset,
-                                     raster_config_from_dict)
+    from ..jobs import EmptyDatasetError, JobConfigError, RasterizeJobConfig, raster_config_from_dict, rasterize_dataset
 
     quiet = quiet or bool((ctx.obj or {}).get("quiet"))
     flags: dict[str, Any] = {

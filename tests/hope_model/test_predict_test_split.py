@@ -17,7 +17,7 @@ from occflow_data.metrics.submission import archive_members, read_submission
 from occflow_data.readers.protos import occupancy_flow_submission_pb2 as pb
 from occflow_data.storage import read_manifest
 from occflow_data.synth import write_test_split_tfrecord
-from pipelines.rasterize import RasterizeJobConfig, rasterize_dataset
+from occflow_data.jobs import RasterizeJobConfig, rasterize_dataset
 
 METHOD = ["--account-name", "me@example.com", "--authors", "A. Author, B. Author", "--affiliation", "Lab",
           "--method-link", "https://example.com/hope", "--method-name", "hope-test"]

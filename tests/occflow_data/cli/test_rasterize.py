@@ -1,4 +1,4 @@
-"""occflow-data rasterize: flags, the JSON config file, errors and exit codes (the library is tested in tests/pipelines)."""
+"""occflow-data rasterize: flags, the JSON config file, errors and exit codes (the library is tested in tests/occflow_data/jobs)."""
 
 from __future__ import annotations
 

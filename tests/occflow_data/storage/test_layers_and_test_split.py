@@ -11,7 +11,7 @@ import numpy as np
 
 def test_the_data_toolkit_imports_without_torch():
     code = ("import sys, occflow_data, occflow_data.storage, occflow_data.raster, occflow_data.metrics, "
-            "occflow_data.readers, occflow_data.cli.main, pipelines.rasterize; "
+            "occflow_data.readers, occflow_data.cli.main, occflow_data.jobs; "
             "print(sorted(m for m in ('torch', 'torchvision', 'timm') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert out.stdout.strip() == "[]"

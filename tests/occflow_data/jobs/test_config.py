@@ -8,15 +8,9 @@ from pathlib import Path
 import pytest
 
 from occflow_data.raster.config import RasterConfig
-from pipelines.rasterize import (
-    JobConfigError,
-    RasterizeJobConfig,
-    _owned_by,
-    expand_inputs,
-    raster_config_from_dict,
-    shard_name,
-    task_name,
-)
+from occflow_data.jobs.config import JobConfigError, RasterizeJobConfig, raster_config_from_dict
+from occflow_data.jobs.inputs import expand_inputs, task_name
+from occflow_data.jobs.parts import _owned_by, shard_name
 
 
 def test_dict_round_trip_and_defaults():

@@ -19,7 +19,7 @@ from occflow_data.storage import open_dataset, read_dataset_metadata, read_manif
 from occflow_data.synth import (
     generate_long_scenario, generate_scenarios, write_scenario_tfrecord, write_test_split_tfrecord,
 )
-from pipelines.rasterize import JobConfigError, RasterizeJobConfig, rasterize_dataset
+from occflow_data.jobs import JobConfigError, RasterizeJobConfig, rasterize_dataset
 
 INPUT_KEYS = ["input_2d", "input_3d_coords", "input_3d_feats", "scenario_id", "sdc_pose"]
 
@@ -148,7 +148,7 @@ def long_file(tmp_path_factory) -> Path:
 
 
 def test_long_scenes_are_rejected_without_the_window_option(long_file, tmp_path):
-    from pipelines.rasterize import EmptyDatasetError
+    from occflow_data.jobs import EmptyDatasetError
 
     with pytest.raises(EmptyDatasetError, match="gave 2 rejected record"):  # nothing else to rasterize: no dataset
         run([long_file], tmp_path / "ds", grid="challenge")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from pipelines.executors import LocalExecutor, RayExecutor, make_executor
+from occflow_data.jobs.executors import LocalExecutor, RayExecutor, make_executor
 
 HERE = Path(__file__).resolve().parent
 

@@ -17,7 +17,8 @@ from occflow_data.readers.scenario_proto import scenario_to_proto
 from occflow_data.readers.tfrecord import TFRecordWriter, iter_records
 from occflow_data.storage import read_dataset_metadata, read_manifest, validate_dataset
 from occflow_data.synth import generate_scenarios, write_example_tfrecord, write_scenario_tfrecord
-from pipelines.rasterize import EmptyDatasetError, RasterizeJobConfig, rasterize_dataset, task_name
+from occflow_data.jobs import EmptyDatasetError, RasterizeJobConfig, rasterize_dataset
+from occflow_data.jobs.inputs import task_name
 
 
 def run(inputs, out: Path, **kw):

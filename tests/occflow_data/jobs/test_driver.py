@@ -15,7 +15,8 @@ from occflow_data.raster.sample import rasterize_sample
 from occflow_data.readers.womd import read_scenarios
 from occflow_data.schema import get_grid
 from occflow_data.storage import open_dataset, read_dataset_metadata, read_manifest, validate_dataset
-from pipelines.rasterize import JobConfigError, RasterizeJobConfig, rasterize_dataset, task_name
+from occflow_data.jobs import JobConfigError, RasterizeJobConfig, rasterize_dataset
+from occflow_data.jobs.inputs import task_name
 
 
 def run(inputs, out: Path, **kw):

@@ -6,7 +6,7 @@ import io
 import queue
 import time
 
-from pipelines.progress import JobProgress, QueueReporter
+from occflow_data.jobs.progress import JobProgress, QueueReporter
 
 
 def test_counts_from_messages_and_completions(monkeypatch):
@@ -33,7 +33,7 @@ def test_bar_shows_files_scenes_and_rate(monkeypatch):
     buf = io.StringIO()
     original = tqdm.tqdm
 
-    monkeypatch.setattr("pipelines.progress.tqdm", lambda **kw: original(file=buf, **kw))
+    monkeypatch.setattr("occflow_data.jobs.progress.tqdm", lambda **kw: original(file=buf, **kw))
     with JobProgress(total_files=2, progress_queue=None) as progress:
         progress.task_done("a", 4)
         progress.task_done("b", 2)

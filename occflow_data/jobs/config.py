@@ -1,0 +1,145 @@
+"""The rasterize job's configuration: RasterizeJobConfig (from flags, a JSON file, or resolved_config.json)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..raster.config import RasterConfig
+from ..schema import GRID_PRESETS, GT_CLASSES
+from .executors import EXECUTORS
+
+
+class JobConfigError(ValueError):
+    """The job cannot start as configured: missing inputs, bad options, or an output dir written differently."""
+
+
+@dataclass(frozen=True)
+class RasterizeJobConfig:
+    """Everything `rasterize_dataset` needs.
+
+    Fields:
+        inputs: input files or glob patterns (either WOMD record format, detected per file).
+        out: output dataset directory.
+        format: shard format, one of occflow_data.storage.FORMATS ("zarr", "webdataset").
+        grid: input grid preset name ("paper", "challenge").
+        workers: worker processes (local) or CPUs of a local Ray instance (ray without address).
+        executor: "local" or "ray".
+        address: Ray head "HOST:PORT" to connect to (ray executor only).
+        strict: stop at the first bad record instead of rejecting it and going on.
+        samples_per_shard: a task starts a new shard every this many samples.
+        raster: the rasterizer's options (ground-truth classes, line widths, ...).
+        progress: show a progress bar.
+        window_stride: 0 = reject scenes longer than 91 steps; N >= 1 = rasterize each as the 91-step windows
+            starting at steps 0, N, 2N, ... (occflow_data.scenario.steps.windows: window steps start..start+9 are
+            history, start+10 the current step, start+11..start+90 the future; sample id "<id>-w<start:03d>").
+    """
+
+    inputs: tuple[str, ...]
+    out: str
+    format: str = "zarr"
+    grid: str = "paper"
+    workers: int = 1
+    executor: str = "local"
+    address: str | None = None
+    strict: bool = False
+    samples_per_shard: int = 32
+    raster: RasterConfig = field(default_factory=RasterConfig)
+    progress: bool = True
+    window_stride: int = 0
+
+    def __post_init__(self) -> None:
+        from occflow_data.storage import FORMATS
+
+        object.__setattr__(self, "inputs", tuple(str(p) for p in self.inputs))
+        object.__setattr__(self, "out", str(self.out))
+        if not self.inputs:
+            raise JobConfigError("no INPUT files given")
+        if self.format not in FORMATS:
+            raise JobConfigError(f"unknown format {self.format!r}; choose one of {FORMATS}")
+        if self.grid not in GRID_PRESETS:
+            raise JobConfigError(f"unknown grid preset {self.grid!r}; choose one of {tuple(GRID_PRESETS)}")
+        if self.executor not in EXECUTORS:
+            raise JobConfigError(f"unknown executor {self.executor!r}; choose one of {EXECUTORS}")
+        if self.address is not None and self.executor != "ray":
+            raise JobConfigError(f"address {self.address!r} is only used by the ray executor (executor={self.executor!r})")
+        if not isinstance(self.workers, int) or self.workers < 1:
+            raise JobConfigError(f"workers must be an integer >= 1, got {self.workers!r}")
+        if not isinstance(self.samples_per_shard, int) or self.samples_per_shard < 1:
+            raise JobConfigError(f"samples_per_shard must be an integer >= 1, got {self.samples_per_shard!r}")
+        if not isinstance(self.window_stride, int) or isinstance(self.window_stride, bool) or self.window_stride < 0:
+            raise JobConfigError(f"window_stride must be an integer >= 0 (0: no windows), got {self.window_stride!r}")
+        if not isinstance(self.raster, RasterConfig):
+            raise JobConfigError(f"raster must be a RasterConfig, got {type(self.raster).__name__}")
+        bad = [c for c in self.raster.gt_classes if c not in GT_CLASSES]
+        if bad or not self.raster.gt_classes:
+            raise JobConfigError(f"unknown ground-truth classes {bad or '(none given)'}; choose from {GT_CLASSES}")
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "RasterizeJobConfig":
+        """Build from a JSON-like dict (as written to resolved_config.json); unknown keys are an error."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise JobConfigError(f"unknown job config keys {unknown}; valid keys are {sorted(names)}")
+        d = dict(d)
+        if "raster" in d:
+            d["raster"] = raster_config_from_dict(d["raster"])
+        if isinstance(d.get("inputs"), str):
+            d["inputs"] = (d["inputs"],)
+        try:
+            return cls(**d)
+        except TypeError as e:
+            raise JobConfigError(f"bad job config: {e}") from None
+
+    @classmethod
+    def from_json_file(cls, path: str | os.PathLike, **overrides: Any) -> "RasterizeJobConfig":
+        """Read a JSON config file; `overrides` (e.g. command-line flags that were given) replace its values."""
+        if not Path(path).is_file():  # a FIFO would block the read
+            raise JobConfigError(f"config file {path} is not a regular file")
+        try:
+            d = json.loads(Path(path).read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise JobConfigError(f"cannot read config file {path}: {e}") from None
+        if not isinstance(d, dict):
+            raise JobConfigError(f"config file {path} must hold a JSON object, got {type(d).__name__}")
+        return cls.from_dict({**d, **overrides})
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly form; from_dict(to_dict()) == self."""
+        d = dataclasses.asdict(self)
+        d["inputs"] = list(self.inputs)
+        d["raster"] = self.raster.to_metadata()
+        return d
+
+    def output_settings(self) -> dict[str, Any]:
+        """The options that decide the bytes written: a directory is only ever extended with the same ones."""
+        return {
+            "format": self.format,
+            "grid": self.grid,
+            "samples_per_shard": self.samples_per_shard,
+            "raster": self.raster.to_metadata(),
+            "window_stride": self.window_stride,
+        }
+
+
+def raster_config_from_dict(d: Mapping[str, Any] | RasterConfig) -> RasterConfig:
+    """RasterConfig from a JSON-like dict; unknown keys are an error."""
+    if isinstance(d, RasterConfig):
+        return d
+    if not isinstance(d, Mapping):
+        raise JobConfigError(f"raster config must be an object, got {type(d).__name__}")
+    names = {f.name for f in dataclasses.fields(RasterConfig)}
+    unknown = sorted(set(d) - names)
+    if unknown:
+        raise JobConfigError(f"unknown raster config keys {unknown}; valid keys are {sorted(names)}")
+    d = dict(d)
+    if "gt_classes" in d:
+        gt = d["gt_classes"]
+        d["gt_classes"] = tuple(gt.split(",")) if isinstance(gt, str) else tuple(gt)
+    return RasterConfig(**d)

@@ -1,0 +1,318 @@
+"""The rasterize driver: every input file of a job into one shard dataset, resumably, then the merged files.
+
+Output directory layout (one task per input file; a task owns its shards):
+
+    DIR/resolved_config.json          the job config this directory was written with (flags merged over --config)
+    DIR/shards/<task>-<k>.zarr|.tar   samples k*K .. k*K+K-1 of the task's input file (K = samples_per_shard)
+    DIR/_parts/<task>.json            the task record: its input's fingerprint (size, mtime_ns, SHA-256 of the first
+                                      and last MiB) and the scenario ids it holds, for duplicates across files
+    DIR/_parts/<task>.rejects.jsonl   the task's rejected records, written atomically when the task completes
+    DIR/_parts/<task>.parquet         the task's manifest rows, written atomically last: "this task is done"
+    DIR/rejects.jsonl, DIR/metadata.json, DIR/manifest.parquet   merged by the driver once every task is done
+
+A dataset holds samples of one kind: with ground truth (training, validation records) or inputs only (test-split
+records, which have no future); metadata.json's `has_ground_truth` and the manifest column of the same name say
+which. The driver reads the first record of every input file to tell, and refuses inputs that mix the two; a
+record of the other kind inside a file is rejected. Scenes longer than 91 steps (training_20s) are rejected unless
+`window_stride` cuts them into 91-step windows (occflow_data.scenario.steps).
+
+A rerun skips tasks whose part files and shards are present and whose input still has the recorded fingerprint;
+any other task is redone from scratch after removing what it left behind (temp files of a killed run, shards of an
+unfinished task; never a file it did not write). Shard encoding is deterministic, so a resumed run gives the same
+bytes as an uninterrupted one.
+
+Duplicate scenario ids: the first occurrence in (input file path, record) order is kept and every later one is
+rejected naming it, whatever the number of workers. A task rejects repeats within its file; a repeat of an id kept
+by an earlier file is found by the driver from the task records once every task is done, and the later file's task
+is redone with those records excluded (rare: it only happens when a scene is given twice).
+A job that ends with no sample at all writes no dataset (only rejects.jsonl) and fails.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fcntl
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from .. import errors
+from ..schema.ids import id_for_log
+from .config import JobConfigError, RasterizeJobConfig
+from .executors import make_executor
+from .inputs import expand_inputs, input_fingerprint, inputs_have_future, task_name
+from .parts import (LOCK, MANIFEST, METADATA, PARTS_DIR, REJECTS, RESOLVED_CONFIG, _recorded_exclusions, _remove,
+                    jsonl_bytes, read_jsonl, required_exclusions, task_is_complete, write_bytes_atomic)
+from .progress import JobProgress, QueueReporter
+from .task import RasterizeTask, run_task
+
+log = logging.getLogger(__name__)
+
+
+class EmptyDatasetError(errors.OccflowError):
+    """Every record of the job's inputs was rejected (or there were none): there is no dataset to write."""
+
+
+@dataclass(frozen=True)
+class JobResult:
+    """Summary of a rasterize_dataset run.
+
+    Fields:
+        out_dir: the dataset directory.
+        num_tasks: input files of the job; tasks_run / tasks_skipped: redone now / already complete.
+        num_scenes: records read in this run.
+        num_samples, num_rejects, num_shards: totals of the whole dataset.
+        seconds: wall time of this run.
+    """
+
+    out_dir: Path
+    num_tasks: int
+    tasks_run: int
+    tasks_skipped: int
+    num_scenes: int
+    num_samples: int
+    num_rejects: int
+    num_shards: int
+    seconds: float
+
+    @property
+    def scenes_per_second(self) -> float:
+        return self.num_scenes / self.seconds if self.seconds > 0 else 0.0
+
+
+def _check_output_dir(out_dir: Path, config: RasterizeJobConfig, task_names: set[str]) -> None:
+    """Refuse to extend a directory written with other output settings, by another tool, or from other inputs."""
+    resolved = out_dir / RESOLVED_CONFIG
+    if resolved.is_file():
+        try:
+            old = RasterizeJobConfig.from_dict(json.loads(resolved.read_text())["config"])
+        except (KeyError, ValueError, TypeError) as e:
+            raise JobConfigError(f"{resolved} is unreadable ({e}); use another --out or remove it") from None
+        new_s, old_s = config.output_settings(), old.output_settings()
+        diff = [f"{k}: {old_s[k]!r} there, {new_s[k]!r} now" for k in new_s if new_s[k] != old_s[k]]
+        if diff:
+            raise JobConfigError(
+                f"{out_dir} was rasterized with other settings ({'; '.join(diff)}); "
+                "use another --out directory or remove this one"
+            )
+    elif any(e.name != LOCK for e in out_dir.iterdir()):
+        raise JobConfigError(f"{out_dir} is not empty and holds no {RESOLVED_CONFIG}: not a rasterize output directory")
+    parts = out_dir / PARTS_DIR
+    if parts.is_dir():
+        stale = sorted(e[: -len(".parquet")] for e in os.listdir(parts)
+                       if e.endswith(".parquet") and not e.startswith(".") and e[: -len(".parquet")] not in task_names)
+        if stale:
+            raise JobConfigError(
+                f"{out_dir} holds outputs of input files not given in this run (tasks {stale[:5]}"
+                f"{' ...' if len(stale) > 5 else ''}); pass all of its inputs again, or use another --out"
+            )
+
+
+def _write_resolved_config(out_dir: Path, config: RasterizeJobConfig, inputs: list[Path]) -> None:
+    """DIR/resolved_config.json: the config (paths made absolute) and the input files with their task names."""
+    patterns = tuple(os.path.abspath(os.path.expanduser(p)) for p in config.inputs)
+    config = dataclasses.replace(config, inputs=patterns, out=str(out_dir))
+    doc = {
+        "config": config.to_dict(),
+        "inputs": [{"path": str(p), "task": task_name(p)} for p in inputs],
+    }
+    data = (json.dumps(doc, indent=2, sort_keys=True) + "\n").encode()
+    path = out_dir / RESOLVED_CONFIG
+    if not path.is_file() or path.read_bytes() != data:
+        write_bytes_atomic(path, data)
+
+
+def _dataset_meta(config: RasterizeJobConfig, ground_truth: bool = True) -> dict:
+    """The dataset metadata without counts (shards record it, so it must not depend on what else is in DIR)."""
+    from occflow_data.raster.sample import raster_metadata
+    from occflow_data.schema import get_grid
+    from occflow_data.storage import dataset_metadata
+
+    grid = get_grid(config.grid)
+    raster_meta = {k: v for k, v in raster_metadata(grid, config.raster, ground_truth).items()
+                   if k not in ("grid", "raster_config")}
+    meta = dataset_metadata(config.format, grid, config.raster.to_metadata(), **raster_meta)
+    meta.pop("counts", None)
+    return json.loads(json.dumps(meta))  # JSON types only, so it compares equal to what metadata.json reads back
+
+
+def _merge(out_dir: Path, names: list[str], dataset_meta: dict) -> tuple[int, int, int]:
+    """Merge the task parts into manifest.parquet, rejects.jsonl and metadata.json; rewrite only what changed."""
+    import pyarrow.parquet as pq
+
+    from occflow_data.storage import (
+        read_dataset_metadata,
+        read_manifest,
+        write_dataset_checksums,
+        write_dataset_metadata,
+        write_manifest,
+    )
+
+    rows: list[dict] = []
+    rejects: list[dict] = []
+    for name in names:
+        rows.extend(pq.read_table(out_dir / PARTS_DIR / f"{name}.parquet").to_pylist())
+        rejects.extend(read_jsonl(out_dir / PARTS_DIR / f"{name}.rejects.jsonl"))
+    rows.sort(key=lambda r: (Path(r["shard"]).name, r["index_in_shard"]))
+    first_seen: dict[str, dict] = {}
+    for r in rows:  # the tasks reject repeats (required_exclusions), so this is a bug if it ever happens
+        if (prev := first_seen.setdefault(r["scenario_id"], r)) is not r:
+            raise RuntimeError(f"scenario {id_for_log(r['scenario_id'])} is kept twice: {prev['source_file']} record "
+                               f"{prev['source_record']} and {r['source_file']} record {r['source_record']}")
+    num_shards = len({r["shard"] for r in rows})
+    meta = {
+        **dataset_meta,
+        "counts": {
+            "samples": len(rows),
+            "shards": num_shards,
+            "rejects": len(rejects),
+            "input_files": len(names),
+        },
+    }
+
+    data = jsonl_bytes(rejects)
+    rej_path = out_dir / REJECTS
+    if not rej_path.is_file() or rej_path.read_bytes() != data:
+        write_bytes_atomic(rej_path, data)
+    if not rows:  # nothing to describe: no dataset (the caller fails the job)
+        for final in (MANIFEST, METADATA):
+            (out_dir / final).unlink(missing_ok=True)
+        return 0, len(rejects), 0
+    try:
+        old_meta = read_dataset_metadata(out_dir)
+    except (errors.OccflowError, OSError, ValueError):
+        old_meta = None
+    if old_meta is None or any(old_meta.get(k) != v for k, v in meta.items()):
+        write_dataset_metadata(out_dir, meta)
+    try:
+        same = read_manifest(out_dir).to_pylist() == rows
+    except (errors.OccflowError, OSError, ValueError):
+        same = False
+    if not same:
+        write_manifest(out_dir, rows)
+    write_dataset_checksums(out_dir)  # last: every file of the directory as merged
+    return len(rows), len(rejects), num_shards
+
+
+def _reraise_failure(failure: dict) -> None:
+    cls = getattr(errors, failure.get("error", ""), None)
+    if not (isinstance(cls, type) and issubclass(cls, errors.OccflowError)):
+        cls = errors.OccflowError
+    raise cls(failure["reason"], failure.get("path"), failure.get("record"), failure.get("offset"))
+
+
+def rasterize_dataset(config: RasterizeJobConfig) -> JobResult:
+    """Rasterize every input file of `config` into the dataset directory `config.out` (idempotent, resumable).
+
+    Returns:
+        JobResult with the counts of this run and of the whole dataset.
+
+    Raises:
+        JobConfigError: missing inputs, an output directory written with other settings / inputs, or inputs that
+            mix files with a future and test-split files without one.
+        OccflowError (its subclass for the fault): in strict mode, the first bad record; complete shards and
+            part files stay, and a rerun redoes only the unfinished tasks.
+    """
+    t0 = time.monotonic()
+    inputs = expand_inputs(config.inputs)
+    names = [task_name(p) for p in inputs]
+    out_dir = Path(config.out).resolve()
+    if out_dir.is_dir() and not (out_dir / RESOLVED_CONFIG).is_file() and any(e.name != LOCK for e in out_dir.iterdir()):
+        raise JobConfigError(f"{out_dir} is not empty and holds no {RESOLVED_CONFIG}: not a rasterize output directory")
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    with open(out_dir / LOCK, "a") as lock:
+        try:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise JobConfigError(f"another rasterize run is writing {out_dir}") from None
+        _check_output_dir(out_dir, config, set(names))
+        _clean_merge_temps(out_dir)
+        return _run(config, out_dir, inputs, names, t0)
+
+
+def _clean_merge_temps(out_dir: Path) -> None:
+    """Remove temp files a killed run left beside the merged files (their finals are written by rename)."""
+    finals = (MANIFEST, METADATA, REJECTS, RESOLVED_CONFIG)
+    for entry in os.listdir(out_dir):
+        if any(entry.startswith(f".{final}.tmp-") for final in finals):
+            _remove(out_dir / entry)
+
+
+def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path], names: list[str], t0: float) -> JobResult:
+    ground_truth = inputs_have_future(inputs)  # before anything is written: a mix of kinds stops the job here
+    fingerprints = {n: input_fingerprint(p) for p, n in zip(inputs, names)}
+    todo = [(p, n) for p, n in zip(inputs, names) if not task_is_complete(out_dir, n, fingerprints[n])]
+    if todo or not (out_dir / RESOLVED_CONFIG).is_file():  # a rerun with nothing to do rewrites nothing
+        _write_resolved_config(out_dir, config, inputs)
+    log.info("%d input files, %d already done, %d to rasterize into %s",
+             len(inputs), len(inputs) - len(todo), len(todo), out_dir)
+    dataset_meta = _dataset_meta(config, ground_truth)
+    scenes, tasks_run = 0, len(todo)
+    exclude = required_exclusions(out_dir, inputs, names)  # from what is known now; checked again below
+    for attempt in range(3):
+        if todo:  # the merged files describe a finished dataset; while tasks run there is none
+            for final in (MANIFEST, METADATA, REJECTS):
+                (out_dir / final).unlink(missing_ok=True)
+            scenes += _run_tasks(config, out_dir, todo, exclude, dataset_meta, len(inputs))
+        missing = [n for n in names if not task_is_complete(out_dir, n)]
+        if missing:
+            raise RuntimeError(f"tasks {missing} finished without their part files or shards in {out_dir}")
+        exclude = required_exclusions(out_dir, inputs, names)
+        todo = [(p, n) for p, n in zip(inputs, names) if exclude[n] != _recorded_exclusions(out_dir, n)]
+        if not todo:
+            break
+        log.info("%d input files repeat scenario ids of earlier files; redoing them without those records", len(todo))
+    else:
+        raise RuntimeError(f"duplicate scenario ids across input files did not settle after 3 passes in {out_dir}")
+    num_samples, num_rejects, num_shards = _merge(out_dir, names, dataset_meta)
+    if num_samples == 0:
+        raise EmptyDatasetError(
+            f"no sample: the {len(inputs)} input file(s) gave {num_rejects} rejected record(s) and nothing to "
+            f"rasterize (reasons in {out_dir / REJECTS}); no dataset was written", str(out_dir))
+    return JobResult(out_dir, len(inputs), tasks_run, len(inputs) - tasks_run, scenes, num_samples, num_rejects,
+                     num_shards, time.monotonic() - t0)
+
+
+def _run_tasks(config: RasterizeJobConfig, out_dir: Path, todo: list[tuple[Path, str]], exclude: dict[str, tuple],
+               dataset_meta: dict, num_inputs: int) -> int:
+    """Run the tasks of `todo` on the configured executor; the number of scenes read (the first strict failure raises)."""
+    failure = None
+    executor = make_executor(config.executor, config.workers, config.address)
+    try:
+        queue = executor.progress_queue() if config.progress else None
+        tasks = [
+            RasterizeTask(
+                name=n, input_path=str(p), out_dir=str(out_dir), format=config.format, grid=config.grid,
+                raster=config.raster, samples_per_shard=config.samples_per_shard, strict=config.strict,
+                dataset_meta=dataset_meta, reporter=None if queue is None else QueueReporter(queue, n),
+                window_stride=config.window_stride,
+                exclude=exclude.get(n, ()),
+            )
+            for p, n in todo
+        ]
+        with JobProgress(num_inputs, num_inputs - len(todo), queue, enabled=config.progress) as progress:
+            results = executor.map(run_task, tasks)
+            try:
+                for res in results:
+                    progress.task_done(res.task, res.num_scenes)
+                    for rej in res.rejects:
+                        log.warning("rejected %s record %s: %s", rej.get("path"), rej.get("record"), rej.get("reason"))
+                    if res.failure is not None:
+                        failure = res.failure
+                        log.error("strict mode: stopping at %s record %s: %s",
+                                  failure.get("path"), failure.get("record"), failure.get("reason"))
+                        break
+                    log.info("%s: %d samples in %d shards, %d rejected, %.1f s",
+                             res.input_path, res.num_samples, len(res.shards), len(res.rejects), res.seconds)
+            finally:
+                results.close()  # cancels tasks not started yet; running ones finish and keep their parts
+            scenes = progress.scenes
+    finally:
+        executor.close()
+    if failure is not None:
+        _reraise_failure(failure)
+    return scenes

@@ -1,0 +1,90 @@
+"""RayExecutor: Ray tasks on a cluster or on a local instance (the optional `ray` extra, imported lazily)."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+
+def _apply(fn: Callable[[Any], Any], item: Any) -> Any:
+    """fn(item); the one function Ray remotes, so `fn` may be any picklable callable (builtins, partials)."""
+    return fn(item)
+
+
+def _import_ray():
+    try:
+        import ray
+    except ModuleNotFoundError as e:
+        raise RuntimeError(
+            "the ray executor needs Ray, which is not installed; install the optional extra: pip install 'occflow[ray]'"
+        ) from e
+    return ray
+
+
+class RayExecutor:
+    """Run `fn` as Ray tasks (one CPU each) on a cluster at `address`, or on a local instance started here.
+
+    Args:
+        address: "HOST:PORT" of a running Ray head (or "auto"); None starts a local instance for this executor.
+        num_cpus: CPUs of the local instance when `address` is None (ignored when connecting to a cluster).
+
+    A head with token authentication (Ray enables it when ~/.ray/auth_token exists) needs RAY_AUTH_MODE=token
+    (and RAY_AUTH_TOKEN_PATH if the token lives elsewhere) in this process's environment: Ray does not turn it
+    on by itself for an explicit address.
+    """
+
+    def __init__(self, address: str | None = None, num_cpus: int | None = None):
+        self.address = address
+        self.num_cpus = num_cpus
+        self._ray = _import_ray()
+        self._started_here = False
+
+    def _ensure_init(self) -> None:
+        ray = self._ray
+        if ray.is_initialized():
+            return
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
+        if self.address is None:
+            kwargs["num_cpus"] = self.num_cpus
+        else:
+            kwargs["address"] = self.address
+        log.info("connecting to Ray at %s", self.address or "a new local instance")
+        ray.init(**kwargs)
+        self._started_here = True
+
+    def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
+        """Yield fn(item) for every item in completion order; results should be small (they travel by object store)."""
+        items = list(items)
+        if not items:
+            return
+        self._ensure_init()
+        ray = self._ray
+        remote_apply = ray.remote(num_cpus=1, max_retries=0)(_apply)
+        fn_ref = ray.put(fn)
+        pending = [remote_apply.remote(fn_ref, item) for item in items]
+        try:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                yield ray.get(done[0])
+        finally:
+            for ref in pending:
+                ray.cancel(ref)
+
+    def progress_queue(self) -> None:
+        """None: with Ray, progress is counted per completed task (a queue actor would cost a worker)."""
+        return None
+
+    def close(self) -> None:
+        """Disconnect from (or stop) the Ray instance this executor initialized."""
+        if self._started_here and self._ray.is_initialized():
+            self._ray.shutdown()
+        self._started_here = False
+
+    def __enter__(self) -> "RayExecutor":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from occflow_data.scenario import MapElements, MapKind, ObjectType, RoadgraphType, Scenario, TrafficLights, Tracks
-from occflow_data.scenario.types import TrafficLightState
+from occflow_data.schema.womd import TrafficLightState
 
 NUM_STEPS = 91
 CURRENT = 10

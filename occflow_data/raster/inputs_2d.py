@@ -32,7 +32,7 @@ from ..errors import ScenarioValidationError
 from ..schema import channels as ch
 from ..schema.grids import NUM_HISTORY_STEPS, GridPreset
 from ..scenario import MapKind, ObjectType, Scenario
-from ..scenario.types import POLYGON_KINDS
+from ..schema.womd import POLYGON_KINDS
 from . import drawing
 from .config import RasterConfig
 from .frames import SdcFrame, rotate_vectors, world_to_sdc

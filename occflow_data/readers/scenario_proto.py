@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import RecordFormatError
 from ..scenario.scenario import MapElements, Scenario, SourceRef, TrafficLights, Tracks
-from ..scenario.types import MapKind, RoadgraphType
+from ..schema.womd import MapKind, RoadgraphType
 from .limits import LIMITS
 from .protos import map_pb2, scenario_pb2
 from .wire import (

@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import RecordFormatError
 from ..scenario.scenario import MapElements, Scenario, SourceRef, TrafficLights, Tracks
 from ..scenario.steps import HISTORY_ONLY_STEPS, history_only, is_history_only
-from ..scenario.types import MapKind, kind_of_roadgraph_type
+from ..schema.womd import MapKind, kind_of_roadgraph_type
 from .limits import LIMITS
 from .protos import example_pb2
 

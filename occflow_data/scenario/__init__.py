@@ -1,7 +1,7 @@
 """The canonical scenario model."""
 
 from .scenario import MapElements, Scenario, SourceRef, TrafficLights, Tracks
-from .types import MapKind, ObjectType, RoadgraphType, TrafficLightState, kind_of_roadgraph_type
+from ..schema.womd import MapKind, ObjectType, RoadgraphType, TrafficLightState, kind_of_roadgraph_type
 
 __all__ = [
     "MapElements",

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from .types import MapKind, ObjectType
+from ..schema.womd import MapKind, ObjectType
 
 
 def _check(name: str, arr: np.ndarray, dtype, shape: tuple) -> None:

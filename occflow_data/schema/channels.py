@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..scenario.types import RoadgraphType, TrafficLightState
+from .womd import RoadgraphType, TrafficLightState
 
 HISTORY = range(11)
 

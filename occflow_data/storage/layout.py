@@ -52,7 +52,11 @@ def sample_has_ground_truth(sample) -> bool:
 
 
 def sample_counts(sample) -> dict[str, int]:
-    """The manifest's num_agents (agents drawn at the current step) and num_voxels of a sample (-1: unknown)."""
+    """The manifest's num_agents and num_voxels of a sample (-1: unknown).
+
+    num_agents is what the rasterizer reports (a CompactSample's agents.num_current: agents drawn at the current
+    step); a SPEC dict does not carry it, so its writer passes it in the sample's extra columns or it stays -1.
+    """
     from ..raster.compact import CompactSample
 
     if isinstance(sample, CompactSample):
@@ -65,25 +69,7 @@ def sample_counts(sample) -> dict[str, int]:
             voxels = int(np.bitwise_count(np.bitwise_or.reduce(occ, axis=0) | road).sum(dtype=np.int64))
         return {"num_agents": int(sample.agents.num_current), "num_voxels": voxels}
     coords = sample.get("input_3d_coords")
-    return {"num_agents": count_agents(sample), "num_voxels": -1 if coords is None else int(len(coords))}
-
-
-def count_agents(sample: dict) -> int:
-    """Distinct agent footprints at the current step of a dense input_2d (distinct non-zero attribute tuples), or -1."""
-    from ..schema import channels as ch
-
-    x = sample.get("input_2d")
-    if not isinstance(x, np.ndarray) or x.ndim != 3 or x.shape[0] != len(ch.INPUT_2D_CHANNELS):
-        return -1
-    t = ch.HISTORY[-1]
-    rows = [ch.VEHICLE_OCCUPANCY.start + t, ch.PED_CYCLIST_OCCUPANCY.start + t, ch.Z.start + t,
-            ch.VELOCITY_X.start + t, ch.VELOCITY_Y.start + t, ch.SPEED.start + t, ch.WIDTH, ch.HEIGHT, ch.LENGTH]
-    u = x[rows].view(np.uint32).reshape(len(rows), -1)
-    occupied = (u[0] | u[1]) != 0
-    if not occupied.any():
-        return 0
-    tuples = np.ascontiguousarray(u[:, occupied].T).view(np.dtype((np.void, 4 * len(rows))))
-    return int(len(np.unique(tuples)))
+    return {"num_agents": -1, "num_voxels": -1 if coords is None else int(len(coords))}
 
 
 def encode_values(sample, size: int | None = None) -> dict[str, object]:

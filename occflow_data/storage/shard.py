@@ -69,7 +69,8 @@ def write_shard(
         fmt: "zarr" or "webdataset"; `path` must end in shard_suffix(fmt).
         items: (sample, extra) pairs; a sample is a SPEC §5 dict or a raster.compact.CompactSample (encoded
             from its compact layers, never made dense); extra holds what the caller knows (source_file,
-            source_record, source_offset, optionally num_agents, any other manifest columns).
+            source_record, source_offset, any other manifest columns; for a SPEC dict the num_agents its
+            rasterizer drew, else the manifest says -1).
         dataset_meta: the dataset's metadata (recorded in the shard's attributes; its grid fixes the 3D grid).
         shard_name: the manifest's `shard` value; default "<parent dir name>/<file name>" (e.g. "shards/t-0.zarr").
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..scenario.types import ObjectType
+from ..schema.womd import ObjectType
 from .road_network import CROSS_HALF, CROSS_X, Lane
 
 NUM_STEPS = 91

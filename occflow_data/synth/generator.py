@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..scenario.scenario import MapElements, Scenario, TrafficLights, Tracks
-from ..scenario.types import ObjectType, TrafficLightState
+from ..schema.womd import ObjectType, TrafficLightState
 from .agents import (
     CURRENT_STEP,
     NUM_STEPS,

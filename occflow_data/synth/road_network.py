@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..scenario.types import MapKind, RoadgraphType
+from ..schema.womd import MapKind, RoadgraphType
 
 SPACING = 0.5
 LANE_WIDTH = 3.7

@@ -27,6 +27,9 @@ def _fill(img: np.ndarray, poly_px: np.ndarray, value: float) -> None:
     cv2.fillPoly(img, [np.round(poly_px * 16).astype(np.int32)], value, lineType=cv2.LINE_8, shift=4)
 
 
+DRAWN_AGENTS: dict[str, int] = {}  # scenario id -> agents a builder drew (what a rasterizer reports with its sample)
+
+
 def realistic_sample(
     grid: GridPreset, seed: int = 0, num_agents: int = 40, gt_classes: tuple[str, ...] = ("vehicles",)
 ) -> dict:
@@ -118,6 +121,7 @@ def realistic_sample(
         "input_3d_feats": feats,
     }
     sample.update(realistic_ground_truth(seed, gt_classes))
+    DRAWN_AGENTS[sample["scenario_id"]] = num_agents  # every agent is inside the grid at the current step
     return sample
 
 
@@ -188,6 +192,7 @@ def tiny_edge_sample(grid: GridPreset) -> dict:
     for f in ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy"):
         out[gt_key("vehicles", f)] = np.zeros((8, 256, 256), np.float32)
     out[gt_key("vehicles", "flow")] = np.zeros((8, 256, 256, 2), np.float32)
+    DRAWN_AGENTS[out["scenario_id"]] = 0
     return out
 
 
@@ -199,6 +204,9 @@ def write_dataset(root, fmt: str, samples: list[dict], per_shard: int = 2, grid:
     from occflow_data.storage import write_dataset as _write_dataset
 
     sources = [{"source_file": "synthetic.tfrecord", "source_record": i, "source_offset": 100 * i} for i in range(len(samples))]
+    for src, s in zip(sources, samples):
+        if isinstance(s, dict) and s.get("scenario_id") in DRAWN_AGENTS:  # a compact sample reports its own
+            src["num_agents"] = DRAWN_AGENTS[s["scenario_id"]]
     return _write_dataset(Path(root), fmt, samples, grid or CHALLENGE, {"gt_classes": ["vehicles"]}, per_shard, "t", sources)
 
 

@@ -1,4 +1,4 @@
-"""WOMD type ids as enums (SPEC §1)."""
+"""WOMD type ids as enums (SPEC §1): the numbers of the dataset's protos, below the schema tables that use them."""
 
 from __future__ import annotations
 

@@ -10,7 +10,6 @@ is none), so a script that asks for workers needs the usual `if __name__ == "__m
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import threading
 from collections.abc import Iterable, Iterator, Mapping
@@ -22,10 +21,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import OccflowError, ShardError
+from ..parallel import SharedArrayRing, SharedArrays, chunked, worker_context
 from ..schema.ids import first_repeat, id_for_log
 from ..schema.sample import gt_key
 from .occupancy_flow import METRIC_NAMES, PRED_KEYS, TRUE_KEYS, compute_per_scenario_metrics, mean_metrics
-from .shared_arrays import SharedArrays, SharedArrayRing
 from .submission import EncodedPrediction, SubmissionPredictions, empty_prediction
 
 if TYPE_CHECKING:
@@ -208,22 +207,10 @@ def _run_chunk(jobs: list[_Job]) -> list[dict[str, float] | None] | _Failure:
         return _Failure(type(e), str(e))
 
 
-def _chunks(items: Iterable, size: int) -> Iterator[list]:
-    chunk: list = []
-    for it in items:
-        chunk.append(it)
-        if len(chunk) == size:
-            yield chunk
-            chunk = []
-    if chunk:
-        yield chunk
-
-
 def _run_parallel(jobs: Iterable[_Job], workers: int, chunk: int,
                   dataset: Dataset | None) -> Iterator[tuple[str, dict | None]]:
     """(scenario_id, row) of every job, in job order, computed by `workers` processes (at most 2 tasks each queued)."""
-    methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    ctx = worker_context()
     initargs = (None, None) if dataset is None else (str(dataset.root), dataset.columns)
     pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=initargs)
     in_flight = 2 * workers
@@ -251,7 +238,7 @@ def _run_parallel(jobs: Iterable[_Job], workers: int, chunk: int,
             yield from ((job.scenario_id, row) for job, row in zip(part, rows))
 
     try:
-        for i, part in enumerate(_chunks(jobs, chunk)):
+        for i, part in enumerate(chunked(jobs, chunk)):
             while len(pending) >= in_flight:
                 yield from collect()
             refs = []

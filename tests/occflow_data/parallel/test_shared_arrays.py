@@ -8,7 +8,7 @@ from multiprocessing import shared_memory
 import numpy as np
 import pytest
 
-from occflow_data.metrics.shared_arrays import SharedArrayRing
+from occflow_data.parallel import SharedArrayRing
 
 
 def test_put_open_release_close():

@@ -88,7 +88,7 @@ def inner_parts(repeats: int) -> dict[str, float]:
 
     from occflow_data.raster.compact import rasterize_compact
     from occflow_data.raster.config import RasterConfig
-    from occflow_data.raster.scratch import reuse_freed_memory
+    from occflow_data.scratch import reuse_freed_memory
     from occflow_data.readers.womd import read_scenarios
     from occflow_data.schema import PAPER
     from occflow_data.storage import dataset_metadata, write_shard

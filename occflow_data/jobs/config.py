@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..dataclass_dicts import check_known_keys, dataclass_from_dict
 from ..raster.config import RasterConfig
 from ..schema import GRID_PRESETS, GT_CLASSES
 from .executors import EXECUTORS
@@ -83,19 +84,13 @@ class RasterizeJobConfig:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "RasterizeJobConfig":
         """Build from a JSON-like dict (as written to resolved_config.json); unknown keys are an error."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise JobConfigError(f"unknown job config keys {unknown}; valid keys are {sorted(names)}")
+        check_known_keys(cls, d, "job config", JobConfigError)
         d = dict(d)
         if "raster" in d:
             d["raster"] = raster_config_from_dict(d["raster"])
         if isinstance(d.get("inputs"), str):
             d["inputs"] = (d["inputs"],)
-        try:
-            return cls(**d)
-        except TypeError as e:
-            raise JobConfigError(f"bad job config: {e}") from None
+        return dataclass_from_dict(cls, d, "job config", JobConfigError)
 
     @classmethod
     def from_json_file(cls, path: str | os.PathLike, **overrides: Any) -> "RasterizeJobConfig":
@@ -134,10 +129,7 @@ def raster_config_from_dict(d: Mapping[str, Any] | RasterConfig) -> RasterConfig
         return d
     if not isinstance(d, Mapping):
         raise JobConfigError(f"raster config must be an object, got {type(d).__name__}")
-    names = {f.name for f in dataclasses.fields(RasterConfig)}
-    unknown = sorted(set(d) - names)
-    if unknown:
-        raise JobConfigError(f"unknown raster config keys {unknown}; valid keys are {sorted(names)}")
+    check_known_keys(RasterConfig, d, "raster config", JobConfigError)
     d = dict(d)
     if "gt_classes" in d:
         gt = d["gt_classes"]

@@ -40,12 +40,18 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import errors
+from ..atomic import write_bytes_atomic
 from ..schema.ids import id_for_log
+from ..storage.names import LOCK_NAME as LOCK
+from ..storage.names import MANIFEST_NAME as MANIFEST
+from ..storage.names import METADATA_NAME as METADATA
+from ..storage.names import PARTS_DIR
+from ..storage.names import REJECTS_NAME as REJECTS
+from ..storage.names import RESOLVED_CONFIG_NAME as RESOLVED_CONFIG
 from .config import JobConfigError, RasterizeJobConfig
 from .executors import make_executor
 from .inputs import expand_inputs, input_fingerprint, inputs_have_future, task_name
-from .parts import (LOCK, MANIFEST, METADATA, PARTS_DIR, REJECTS, RESOLVED_CONFIG, _recorded_exclusions, _remove,
-                    jsonl_bytes, read_jsonl, required_exclusions, task_is_complete, write_bytes_atomic)
+from .parts import _recorded_exclusions, _remove, jsonl_bytes, read_jsonl, required_exclusions, task_is_complete
 from .progress import JobProgress, QueueReporter
 from .task import RasterizeTask, run_task
 

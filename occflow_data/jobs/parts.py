@@ -16,17 +16,11 @@ import re
 import shutil
 from pathlib import Path
 
+from ..storage.names import PARTS_DIR, SHARDS_DIR
+
 log = logging.getLogger(__name__)
 
-RESOLVED_CONFIG = "resolved_config.json"
-SHARDS_DIR = "shards"
-PARTS_DIR = "_parts"
-REJECTS = "rejects.jsonl"
-MANIFEST = "manifest.parquet"
-METADATA = "metadata.json"
-LOCK = ".rasterize.lock"
 SHARD_INDEX_DIGITS = 5
-_TMP_MARK = ".tmp-"
 _PART_SUFFIXES = (".parquet", ".rejects.jsonl", ".json")
 _SHARD_SUFFIXES = (".zarr", ".tar")
 
@@ -36,31 +30,6 @@ def shard_name(task: str, k: int, fmt: str) -> str:
     from occflow_data.storage import shard_suffix
 
     return f"{task}-{k:0{SHARD_INDEX_DIGITS}d}{shard_suffix(fmt)}"
-
-
-def _tmp_path(final: Path) -> Path:
-    return final.with_name(f".{final.name}{_TMP_MARK}{os.getpid()}")
-
-
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    """Write `data` to a temp name beside `path`, fsync, and rename it to `path`."""
-    tmp = _tmp_path(path)
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException as e:  # a full or read-only disk: leave nothing half-written behind
-        tmp.unlink(missing_ok=True)
-        if isinstance(e, OSError):
-            raise _naming(e, path) from e
-        raise
-
-
-def _naming(e: OSError, path: Path) -> OSError:
-    """`e` with `path` as its file name if it has none (a failed write names no file)."""
-    return e if e.filename is not None or e.errno is None else OSError(e.errno, f"{e.strerror} (writing)", str(path))
 
 
 def jsonl_bytes(rows: list[dict]) -> bytes:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import json
 import time
 from collections.abc import Iterator
@@ -14,8 +13,8 @@ from .. import errors
 from ..raster.config import RasterConfig
 from ..schema.ids import id_for_log
 from .inputs import input_fingerprint
-from .parts import (PARTS_DIR, SHARDS_DIR, _naming, _task_record_path, clean_task_outputs, jsonl_bytes, shard_name,
-                    write_bytes_atomic)
+from ..atomic import write_bytes_atomic
+from .parts import PARTS_DIR, SHARDS_DIR, _task_record_path, clean_task_outputs, jsonl_bytes, shard_name
 from .progress import QueueReporter
 
 
@@ -112,11 +111,12 @@ def _check_kind(scenario, with_gt: bool) -> None:
 def run_task(task: RasterizeTask) -> TaskResult:
     """Rasterize one input file into its shards, then write its part files (atomically, the manifest part last)."""
     from occflow_data.raster.compact import rasterize_compact
-    from occflow_data.raster.scratch import reuse_freed_memory
+    from occflow_data.scratch import reuse_freed_memory
     from occflow_data.readers.womd import iter_scenarios
     from occflow_data.scenario.validate import validate_scenario
     from occflow_data.schema import get_grid
-    from occflow_data.storage import write_manifest, write_shard
+    from occflow_data.storage import write_manifest
+    from occflow_data.storage.shard import write_shards
 
     reuse_freed_memory()  # per-sample temporaries reuse freed memory instead of fresh pages (PERF)
     t0 = time.monotonic()
@@ -200,18 +200,10 @@ def run_task(task: RasterizeTask) -> TaskResult:
 
     rows: list[dict] = []
     shards: list[str] = []
-    stream = samples()
     try:
-        for k in itertools.count():
-            first = next(stream, None)
-            if first is None:
-                break
-            chunk = itertools.chain([first], itertools.islice(stream, task.samples_per_shard - 1))
-            name = shard_name(task.name, k, task.format)
-            try:
-                rows.extend(write_shard(task.format, shards_dir / name, chunk, task.dataset_meta))
-            except OSError as e:  # reading the input names its file (readers), so this is the write
-                raise _naming(e, shards_dir / name) from e
+        for name, shard_rows in write_shards(task.format, shards_dir, samples(), task.dataset_meta,
+                                             task.samples_per_shard, lambda k: shard_name(task.name, k, task.format)):
+            rows.extend(shard_rows)
             shards.append(name)
     except errors.OccflowError as err:
         if not task.strict:  # bad input was rejected above, so this is a fault of the output side: fail the job

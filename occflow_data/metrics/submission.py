@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from google.protobuf.message import DecodeError
 
+from ..atomic import atomic_open, replace_durably, temp_path
 from ..errors import OccflowError
 from ..readers.protos import occupancy_flow_submission_pb2 as pb
 from ..readers.wire import skip_fields_below
@@ -262,7 +263,7 @@ def write_submission_files(
     out_dir.mkdir(parents=True, exist_ok=True)
     head, tail = _info_bytes(info)
     paths = [out_dir / submission_file_name(s, num_shards) for s in range(num_shards)]
-    tmps = [p.with_name(f".{p.name}.tmp-{os.getpid()}") for p in paths]
+    tmps = [temp_path(p) for p in paths]
     try:
         for tmp in tmps:
             tmp.write_bytes(head)
@@ -284,7 +285,9 @@ def write_submission_files(
         for tmp, path in zip(tmps, paths):
             with open(tmp, "ab") as f:
                 f.write(tail)
-            os.replace(tmp, path)
+                f.flush()
+                os.fsync(f.fileno())
+            replace_durably(tmp, path)
     finally:
         for tmp in tmps:
             tmp.unlink(missing_ok=True)
@@ -303,19 +306,14 @@ def write_submission_archive(files: Iterable[Path], archive: Path) -> Path:
     """
     archive = Path(archive)
     archive.parent.mkdir(parents=True, exist_ok=True)
-    tmp = archive.with_name(f".{archive.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as raw, gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0) as gz, \
-                tarfile.open(fileobj=gz, mode="w", format=tarfile.USTAR_FORMAT) as tar:
-            for f in files:
-                f = Path(f)
-                info = tarfile.TarInfo(f.name)
-                info.size, info.mode, info.mtime = f.stat().st_size, 0o644, 0
-                with open(f, "rb") as src:
-                    tar.addfile(info, src)
-        os.replace(tmp, archive)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with atomic_open(archive) as raw, gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0) as gz, \
+            tarfile.open(fileobj=gz, mode="w", format=tarfile.USTAR_FORMAT) as tar:
+        for f in files:
+            f = Path(f)
+            info = tarfile.TarInfo(f.name)
+            info.size, info.mode, info.mtime = f.stat().st_size, 0o644, 0
+            with open(f, "rb") as src:
+                tar.addfile(info, src)
     return archive
 
 

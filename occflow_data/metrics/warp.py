@@ -20,10 +20,10 @@ formula everywhere:
 
 from __future__ import annotations
 
-import threading
-
 import cv2
 import numpy as np
+
+from ..scratch import thread_cached
 
 _PAD = 2  # one zero border from the metric code, one from tensorflow_graphics' BorderType.ZERO
 _QUAD = np.ones((2, 2), np.uint8)
@@ -48,18 +48,9 @@ class _WarpScratch:
         self.touched = np.empty((h, w), np.uint8)
 
 
-_local = threading.local()
-
-
 def warp_scratch(h: int, w: int) -> _WarpScratch:
     """This thread's scratch planes for an [h, w] grid (made once)."""
-    cache = getattr(_local, "scratch", None)
-    if cache is None:
-        cache = _local.scratch = {}
-    s = cache.get((h, w))
-    if s is None:
-        s = cache[(h, w)] = _WarpScratch(h, w)
-    return s
+    return thread_cached(("warp_scratch", h, w), lambda: _WarpScratch(h, w))
 
 
 def _axis_floor(index: np.ndarray, offset: np.ndarray, size_padded: int, coord: np.ndarray,

@@ -12,13 +12,13 @@ waypoints that the skip rule leaves out are not computed (their values are 0): t
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
+from ..scratch import thread_cached
 from .auc import (HISTOGRAM_BINS, NUM_THRESHOLDS, buckets_from_histograms, label_offsets, plane_histogram,
                   pr_auc_from_buckets)
 from .registry import MetricResult
@@ -48,18 +48,9 @@ class _Scratch:
         self.mask, self.mask2 = np.empty((h, w), bool), np.empty((h, w), bool)
 
 
-_local = threading.local()
-
-
 def waypoint_scratch(h: int, w: int) -> _Scratch:
     """This thread's scratch planes for an [h, w] grid (made once)."""
-    cache = getattr(_local, "scratch", None)
-    if cache is None:
-        cache = _local.scratch = {}
-    s = cache.get((h, w))
-    if s is None:
-        s = cache[(h, w)] = _Scratch(h, w)
-    return s
+    return thread_cached(("waypoint_scratch", h, w), lambda: _Scratch(h, w))
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from .config import RasterConfig
 from .ground_truth import ground_truth_with_fractions
 from .inputs_2d import AGENT_CLASSES, InputLayers, LaneSegments, agent_boxes, agent_frame, draw_road, lane_segments, road_geometry
 from .inputs_3d import input_3d_from_layers
-from .scratch import scratch
+from ..scratch import scratch
 
 NUM_ROAD_MASKS = ch.LANE_DIR_COS - ch.ROAD_ALL  # channels 69..95
 _generation = threading.local()

@@ -15,6 +15,7 @@ from typing import BinaryIO, Callable, Iterator
 
 import google_crc32c
 
+from ..atomic import replace_durably, temp_path
 from ..errors import CorruptRecordError, OccflowError, RecordFormatError
 from .limits import LIMITS
 
@@ -168,7 +169,7 @@ class TFRecordWriter:
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
-        self._tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
+        self._tmp = temp_path(self.path)
         self._file: BinaryIO | None = open(self._tmp, "wb")
         self.num_records = 0
 
@@ -200,7 +201,7 @@ class TFRecordWriter:
             raise OSError(e.errno, f"{e.strerror} (writing)", str(self.path)) from e
         self._file.close()
         self._file = None
-        os.replace(self._tmp, self.path)
+        replace_durably(self._tmp, self.path)
 
     def abort(self) -> None:
         """Discard everything written; `path` is left untouched."""

@@ -7,6 +7,9 @@ from pathlib import Path
 
 import google_crc32c
 
+from ..atomic import write_text_atomic
+from .names import CHECKSUMS_NAME, SHARDS_DIR
+
 _READ_CHUNK = 1 << 22
 
 
@@ -43,9 +46,6 @@ def shard_files(path: Path) -> list[list]:
     return [[p.relative_to(path.parent).as_posix(), *file_crc32c(p)] for p in files]
 
 
-CHECKSUMS_NAME = "checksums.json"
-
-
 def directory_files(root: Path) -> list[str]:
     """Every file of a dataset directory that checksums.json covers: all but itself, hidden (temporary, lock)
     files and shards/ (each shard's files are in the manifest's shard_files), relative, '/', sorted."""
@@ -53,7 +53,7 @@ def directory_files(root: Path) -> list[str]:
     out = []
     for p in sorted(root.rglob("*")):
         rel = p.relative_to(root).as_posix()
-        if rel == CHECKSUMS_NAME or rel.split("/", 1)[0] == "shards" or any(s.startswith(".") for s in rel.split("/")):
+        if rel == CHECKSUMS_NAME or rel.split("/", 1)[0] == SHARDS_DIR or any(s.startswith(".") for s in rel.split("/")):
             continue
         if p.is_file() or p.is_symlink():
             out.append(rel)
@@ -70,8 +70,6 @@ def write_dataset_checksums(root: Path) -> Path:
     """Write root/checksums.json: [path, size, CRC-32C] of every file directory_files lists, and the CRC-32C of
     that list itself (so a flipped byte in any of them, or in checksums.json, is found by validate)."""
     import json
-    import os
-    import uuid
 
     root = Path(root)
     files = [[rel, *file_crc32c(root / rel)] for rel in directory_files(root)]
@@ -80,10 +78,7 @@ def write_dataset_checksums(root: Path) -> Path:
     path = root / CHECKSUMS_NAME
     if path.is_file() and path.read_text() == text:
         return path  # unchanged: not rewritten
-    tmp = root / f".{CHECKSUMS_NAME}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}"
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(path, text)
 
 
 def check_dataset_checksums(root: Path) -> list[str]:

@@ -18,6 +18,7 @@ from .encoding import INPUT_3D
 from .layout import decode_members, members_for
 from .manifest import read_manifest
 from .metadata import check_schema_version, grid_from_metadata, gt_classes_from_metadata, read_dataset_metadata
+from .names import MANIFEST_NAME, METADATA_NAME
 from .shard import FORMATS
 
 ChannelSpec = str | int | slice | Iterable
@@ -103,11 +104,11 @@ class Dataset(Sequence):
             raise ShardError("not a dataset directory" if self.root.exists() else "no such dataset directory",
                              self.root)
         self.metadata = read_dataset_metadata(self.root)
-        check_schema_version(self.metadata, self.root / "metadata.json")
+        check_schema_version(self.metadata, self.root / METADATA_NAME)
         self.format = self.metadata.get("format")
         if self.format not in FORMATS:
-            raise ShardError(f"metadata format {self.format!r} is not one of {FORMATS}", self.root / "metadata.json")
-        with _as_shard_error(self.root / "manifest.parquet", "unreadable manifest"):
+            raise ShardError(f"metadata format {self.format!r} is not one of {FORMATS}", self.root / METADATA_NAME)
+        with _as_shard_error(self.root / MANIFEST_NAME, "unreadable manifest"):
             self._index_manifest(read_manifest(self.root))
         self.columns = None if columns is None else list(columns)
         wanted = members_for(self.member_names, self.columns)

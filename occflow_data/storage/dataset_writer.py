@@ -13,8 +13,9 @@ from ..schema.grids import GridPreset
 from .checksums import write_dataset_checksums
 from .layout import sample_has_ground_truth as has_ground_truth
 from .manifest import write_manifest
+from .names import SHARDS_DIR
 from .metadata import dataset_metadata, write_dataset_metadata
-from .shard import shard_suffix, write_shard
+from .shard import shard_suffix, write_shards
 
 
 def write_dataset(
@@ -53,9 +54,9 @@ def write_dataset(
     meta = dataset_metadata(fmt, grid, raster_meta, counts={"samples": len(samples)},
                             has_ground_truth=with_gt != {False})
     rows = []
-    for k in range(0, len(samples), per_shard):
-        items = list(zip(samples[k : k + per_shard], sources[k : k + per_shard]))
-        rows += write_shard(fmt, root / "shards" / f"{shard_prefix}-{k // per_shard}{shard_suffix(fmt)}", items, meta)
+    for _, shard_rows in write_shards(fmt, root / SHARDS_DIR, zip(samples, sources), meta, per_shard,
+                                      lambda k: f"{shard_prefix}-{k}{shard_suffix(fmt)}"):
+        rows += shard_rows
     write_manifest(root, rows)
     write_dataset_metadata(root, meta)
     write_dataset_checksums(root)

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-import os
-import uuid
 from collections.abc import Iterable
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ..atomic import atomic_path
 from ..errors import ShardError
+from .names import MANIFEST_NAME
 
-MANIFEST_NAME = "manifest.parquet"
 
 # Columns every row has; callers may add more (kept, types inferred).
 MANIFEST_COLUMNS = pa.schema(
@@ -54,17 +53,12 @@ def rows_to_table(rows: Iterable[dict] | pa.Table) -> pa.Table:
 
 
 def write_manifest(out_dir: Path, rows: Iterable[dict] | pa.Table, filename: str = MANIFEST_NAME) -> Path:
-    """Write `out_dir/filename` atomically (temporary name, then os.replace); returns its path."""
+    """Write `out_dir/filename` atomically (occflow_data.atomic); returns its path."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / filename
-    tmp = out_dir / f".{filename}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}"
-    try:
+    with atomic_path(path) as tmp:
         pq.write_table(rows_to_table(rows), tmp, write_page_checksum=True)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 

@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import json
-import os
-import uuid
 from pathlib import Path
 
 from .._version import __version__
+from ..atomic import write_text_atomic
 from ..errors import NoGroundTruthError, SchemaMismatchError, ShardError
 from ..schema import GT_CLASSES, SCHEMA_VERSION, GridPreset, get_grid
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
 from .encoding import encoding_metadata
+from .names import METADATA_NAME, SHARDS_DIR
 
-METADATA_NAME = "metadata.json"
 
 
 def dataset_metadata(fmt: str, grid: GridPreset, raster_config: dict | None = None, counts: dict | None = None,
@@ -47,17 +46,10 @@ def write_dataset_metadata(out_dir: Path, meta: dict) -> Path:
     if doc["format"] == "zarr":  # the directory and shards/ as zarr groups: zarr.open_group(out_dir) lists the shards
         from .zarr_shard import write_group_json
 
-        write_group_json(out_dir, {"occflow_dataset": {"schema_version": doc["schema_version"], "doc": "metadata.json"}})
-        write_group_json(out_dir / "shards")
+        write_group_json(out_dir, {"occflow_dataset": {"schema_version": doc["schema_version"], "doc": METADATA_NAME}})
+        write_group_json(out_dir / SHARDS_DIR)
     path = out_dir / METADATA_NAME
-    tmp = out_dir / f".{METADATA_NAME}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}"
-    try:
-        tmp.write_text(json.dumps(doc, indent=1, sort_keys=True, allow_nan=False))
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    return write_text_atomic(path, json.dumps(doc, indent=1, sort_keys=True, allow_nan=False))
 
 
 def read_dataset_metadata(directory: Path) -> dict:

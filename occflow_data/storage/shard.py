@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
-import os
 import shutil
 import uuid
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
+from ..atomic import replace_durably, temp_path, with_path
 from .checksums import crc32c_concat, shard_files
 from .encoding import encoding_metadata
 from .layout import decode_members, encode_values, sample_counts, sample_has_ground_truth, tar_members, zarr_members
@@ -45,14 +46,38 @@ def _remove(path: Path) -> None:
 
 
 def _replace(tmp: Path, path: Path) -> None:
-    """Move a finished shard into place; an older shard of the same name is moved aside first, then removed."""
+    """Move a finished (fsynced) shard into place; an older shard directory of the same name is moved aside first,
+    then removed."""
     if path.exists() and path.is_dir():
         old = path.with_name(f".{path.name}.old-{uuid.uuid4().hex[:8]}")
-        os.replace(path, old)
-        os.replace(tmp, path)
+        replace_durably(path, old)
+        replace_durably(tmp, path)
         _remove(old)
     else:
-        os.replace(tmp, path)
+        replace_durably(tmp, path)
+
+
+def write_shards(fmt: str, shards_dir: Path, items: Iterable[tuple[object, dict]], dataset_meta: dict,
+                 per_shard: int, name_of: Callable[[int], str]) -> Iterator[tuple[str, list[dict]]]:
+    """Write `items` as consecutive shards of `per_shard` samples, shard k named `name_of(k)` in `shards_dir`,
+    streaming (one shard's samples at a time); yields (name, manifest rows) as each shard is complete.
+
+    An OSError names the shard it was writing.
+    """
+    if per_shard < 1:
+        raise ValueError(f"per_shard must be >= 1, got {per_shard}")
+    stream = iter(items)
+    for k in itertools.count():
+        first = next(stream, None)
+        if first is None:
+            return
+        name = name_of(k)
+        chunk = itertools.chain([first], itertools.islice(stream, per_shard - 1))
+        try:
+            rows = write_shard(fmt, Path(shards_dir) / name, chunk, dataset_meta)
+        except OSError as e:  # the items' own reads name their files, so this is the write
+            raise with_path(e, Path(shards_dir) / name) from e
+        yield name, rows
 
 
 def _grid_size(dataset_meta: dict) -> int | None:
@@ -81,7 +106,7 @@ def write_shard(
     if not path.name.endswith(shard_suffix(fmt)):
         raise ValueError(f"{path}: a {fmt} shard must be named *{shard_suffix(fmt)}")
     shard_name = shard_name or f"{path.parent.name}/{path.name}"
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+    tmp = temp_path(path)
     attrs = {"format": fmt, "encoding": encoding_metadata(), "dataset": dataset_meta}
     size = _grid_size(dataset_meta)
     rows: list[dict] = []

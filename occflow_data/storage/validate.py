@@ -14,6 +14,7 @@ from ..schema import check_sample
 from .checksums import check_dataset_checksums, crc32c_concat, shard_files
 from .dataset import Dataset, confined
 from .metadata import grid_from_metadata, gt_classes_from_metadata, has_ground_truth_from_metadata
+from .names import SHARDS_DIR
 from .shard import _SUFFIX, iter_shard_members
 
 _REQUIRED = ("scenario_id", "shard", "index_in_shard", "checksum", "member_names", "member_files", "member_offsets",
@@ -81,7 +82,7 @@ def _check_manifest(ds: Dataset, report: ValidationReport) -> bool:
 
 def _check_disk(root: Path, shards: list[str], report: ValidationReport) -> None:
     listed = set(shards)
-    dirs = {str(Path(s).parent) for s in shards} | {"shards"}
+    dirs = {str(Path(s).parent) for s in shards} | {SHARDS_DIR}
     for d in sorted(dirs):
         for p in sorted((root / d).glob("*")) if (root / d).is_dir() else []:
             rel = p.relative_to(root).as_posix()

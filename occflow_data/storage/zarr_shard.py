@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import write_bytes_atomic, write_text_atomic
 from ..errors import ShardError
 from ..schema import channels as ch
 from .blob import read_header
@@ -91,7 +92,7 @@ def _array_json(key: str, shape: list[int], dtype: str, inner: list[dict], fill,
 
 def _write_json(path: Path, doc: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(doc, indent=1, allow_nan=False))
+    write_text_atomic(path, json.dumps(doc, indent=1, allow_nan=False))
 
 
 def vlen_utf8(items: list[str]) -> bytes:
@@ -190,7 +191,7 @@ class ZarrShardWriter:
                         _array_json("channel", [len(names)], "string", [{"name": "vlen-utf8"}], "", {}, sharded=False)
                         | {"dimension_names": ["channel"]})
             (self.path / "channel" / "c").mkdir(parents=True)
-            (self.path / "channel" / "c" / "0").write_bytes(vlen_utf8(names))
+            write_bytes_atomic(self.path / "channel" / "c" / "0", vlen_utf8(names))
         write_group_json(self.path, {ATTRS_KEY: {**self._attrs, "count": self.count,
                                                  "members": self.member_names or []}})
 

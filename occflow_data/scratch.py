@@ -6,8 +6,12 @@ from __future__ import annotations
 import ctypes
 import platform
 import threading
+from collections.abc import Callable, Hashable
+from typing import TypeVar
 
 import numpy as np
+
+T = TypeVar("T")
 
 _local = threading.local()
 # glibc mallopt parameters (malloc.h).
@@ -26,6 +30,18 @@ def scratch(name: str, shape: tuple[int, ...], dtype: np.dtype | type) -> np.nda
     if buf is None or buf.shape != tuple(shape) or buf.dtype != dtype:
         buf = buffers[name] = np.empty(shape, dtype)
     return buf
+
+
+def thread_cached(key: Hashable, make: Callable[[], T]) -> T:
+    """This thread's object `key`, made by `make()` on the thread's first request (scratch planes of a grid size).
+
+    The same rule as `scratch`: one user at a time per thread; nothing keeps a reference past its call.
+    """
+    objects = _local.__dict__.setdefault("objects", {})
+    obj = objects.get(key)
+    if obj is None:
+        obj = objects[key] = make()
+    return obj
 
 
 def reuse_freed_memory(mmap_threshold: int = 32 << 20, trim_threshold: int = 1 << 30) -> bool:

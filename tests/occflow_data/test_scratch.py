@@ -10,11 +10,11 @@ import threading
 import numpy as np
 import pytest
 
-from occflow_data.raster.scratch import scratch
+from occflow_data.scratch import scratch
 
 _FAULTS_AFTER_REUSE = """
 import resource, numpy as np
-from occflow_data.raster.scratch import reuse_freed_memory
+from occflow_data.scratch import reuse_freed_memory
 assert reuse_freed_memory()
 faults = []
 for _ in range(4):

@@ -1,0 +1,15 @@
+"""The names of a dataset directory's entries, defined once (docs/ENCODING.md, "Dataset directory").
+
+    DIR/metadata.json, DIR/manifest.parquet, DIR/checksums.json   the dataset's description, index and checksums
+    DIR/shards/                                                    the shards (zarr groups or tar files)
+    DIR/resolved_config.json, DIR/rejects.jsonl, DIR/_parts/       what `occflow-data rasterize` keeps beside them
+"""
+
+METADATA_NAME = "metadata.json"
+MANIFEST_NAME = "manifest.parquet"
+CHECKSUMS_NAME = "checksums.json"
+SHARDS_DIR = "shards"
+PARTS_DIR = "_parts"
+REJECTS_NAME = "rejects.jsonl"
+RESOLVED_CONFIG_NAME = "resolved_config.json"
+LOCK_NAME = ".rasterize.lock"

@@ -2,11 +2,11 @@
 
 numpy asks for transparent huge pages on every allocation of 4 MiB or more (madvise(MADV_HUGEPAGE)). When the
 host's free memory is fragmented, a huge-page fault stalls in page compaction, and it zeroes 2 MiB for any write
-into it: decoding paper-preset batches (231 MB of float32 per input_2d, a few per cent of it non-zero) ran 2-3x
-slower that way on the development VM at times. A private anonymous mapping without the hint costs only the 4 KiB
-pages actually written, and reads of untouched pages map the kernel's shared zero page. Where huge pages are
-plentiful they are ~10-25% faster for dense writes, which is why the rasterizer, whose 2D drawing writes much
-more of the raster, keeps np.zeros (docs/BENCHMARKS.md). Used by the shard decoder and the torch adapters.
+into it, which makes decoding big, mostly empty batches (a paper-preset input_2d, a few per cent of it non-zero)
+much slower at times. A private anonymous mapping without the hint costs only the 4 KiB pages actually written,
+and reads of untouched pages map the kernel's shared zero page. Where huge pages are plentiful they are faster for
+dense writes, which is why the rasterizer, whose 2D drawing writes much more of the raster, keeps np.zeros
+(measurements: docs/BENCHMARKS.md, "Huge pages"). Used by the shard decoder and the torch adapters.
 """
 
 from __future__ import annotations

@@ -49,7 +49,7 @@ def reuse_freed_memory(mmap_threshold: int = 32 << 20, trim_threshold: int = 1 <
 
     By default glibc serves large blocks with fresh mmaps and trims the heap after frees, so every sample's
     temporaries and outputs of a few MB come as new pages that fault in 4 KiB at a time, zeroed by the kernel
-    (~5 ms per paper-preset sample in the rasterizer). With blocks below `mmap_threshold` taken from the heap and
+    (its cost per paper-preset sample: docs/BENCHMARKS.md). With blocks below `mmap_threshold` taken from the heap and
     up to `trim_threshold` bytes of free heap kept, they reuse the previous sample's memory. The process keeps its
     peak heap resident; blocks above the threshold (the 231 MB input_2d) are unaffected. Meant for worker
     processes that rasterize or decode many samples.

@@ -8,6 +8,12 @@ import click
 
 from .._version import __version__
 from .errors import Group, debug_option
+from .evaluate import evaluate
+from .inspect import inspect_group
+from .rasterize import rasterize
+from .read import read
+from .synth import synth
+from .validate import validate
 
 
 @click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -36,25 +42,5 @@ def cli(ctx: click.Context, verbose: int, quiet: bool) -> None:
     ctx.obj["quiet"] = quiet
 
 
-def _register() -> None:
-    """Attach each command module's command to the group (modules are optional while under construction)."""
-    import importlib
-
-    for mod_name, attr in (
-        ("synth", "synth"),
-        ("read", "read"),
-        ("rasterize", "rasterize"),
-        ("inspect", "inspect_group"),
-        ("validate", "validate"),
-        ("evaluate", "evaluate"),
-    ):
-        try:
-            mod = importlib.import_module(f"{__package__}.{mod_name}")
-        except ModuleNotFoundError as e:
-            if e.name != f"{__package__}.{mod_name}":
-                raise
-            continue
-        cli.add_command(getattr(mod, attr))
-
-
-_register()
+for _command in (synth, read, rasterize, inspect_group, validate, evaluate):
+    cli.add_command(_command)

@@ -1,0 +1,37 @@
+"""Torch views of rasterized datasets: a map-style dataset, a rank- and worker-split batch stream, and the collate.
+
+The only occflow_data module that imports torch. Both views read through `occflow_data.storage` (zarr or
+webdataset shards, random access through the manifest's member offsets) and open the dataset lazily inside each
+process, so they can be handed to DataLoader workers (they pickle as a path plus options).
+
+Batch layout (`collate_samples`): dense keys are stacked along a new batch axis; `input_3d_coords` of the B samples
+are concatenated into int32 [N, 4] = (batch, t, row, col) with `input_3d_feats` float32 [N, 6] in the same order;
+`scenario_id` becomes a list of str. Raster keys read `packed` (the `packed=` option of the views) come as
+`PackedBatch`: only their non-zero entries, a few per cent of the dense bytes (a paper-preset input_2d is 231 MB of
+float32); with "input_3d" packed, key "input_3d" is a `PackedVoxelBatch` (5 bytes per voxel instead of 40) in place
+of input_3d_coords/input_3d_feats. DataLoader workers hand these over cheaply and `to_device` makes them the
+SPEC arrays on the device that uses them.
+"""
+
+from ..storage.sampling import StreamPlan, plan_epoch, shard_sizes
+from .collate import collate_samples
+from .datasets import ShardDataset
+from .device import to_device
+from .packed import PackedBatch, PackedVoxelBatch
+from .stream import ShardBatchStream, read_batch
+from .tensors import SPARSE_COORDS, SPARSE_FEATS
+
+__all__ = [
+    "SPARSE_COORDS",
+    "SPARSE_FEATS",
+    "PackedBatch",
+    "PackedVoxelBatch",
+    "ShardBatchStream",
+    "ShardDataset",
+    "StreamPlan",
+    "collate_samples",
+    "plan_epoch",
+    "read_batch",
+    "shard_sizes",
+    "to_device",
+]

@@ -1,0 +1,106 @@
+"""ShardBatchStream and read_batch: batches of a rank's sampling plan, decoded straight into batch tensors."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import IterableDataset, get_worker_info
+
+from ..storage.sampling import plan_epoch, shard_sizes
+from .collate import collate_samples
+from .datasets import _LazyStore
+from .tensors import _zeros
+
+
+class ShardBatchStream(IterableDataset):
+    """Iterable of collated batches for one rank and epoch, resumable at a batch index.
+
+    Split by rank with `plan_epoch` (shard-order shuffle identical on every rank, equal batch counts) and by
+    DataLoader worker at batch granularity: worker w of k yields batches start+w, start+w+k, ... Because the
+    DataLoader takes batches from its workers round-robin, the loader yields batches start, start+1, ... of the
+    plan in order for any k, so resuming at `start_batch` reproduces the uninterrupted order exactly.
+    Use with `DataLoader(stream, batch_size=None, num_workers=k)`. Raster keys in `packed` (e.g. "input_2d") come
+    as `PackedBatch`es, made dense by `to_device`. `channels` / `zero_others` select input_2d channels as
+    storage.open_dataset does (only those channel groups are read and decoded).
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        *,
+        batch_size: int,
+        rank: int = 0,
+        world_size: int = 1,
+        seed: int = 0,
+        epoch: int = 0,
+        start_batch: int = 0,
+        shuffle: bool = True,
+        equalize: str = "drop",
+        drop_last: bool = True,
+        columns: Sequence[str] | None = None,
+        packed: Sequence[str] = (),
+        channels=None,
+        zero_others: bool = False,
+    ):
+        self.root = Path(root)
+        self._store = _LazyStore(self.root, columns, channels, zero_others)
+        self.packed = tuple(packed)
+        self.shard_sizes = shard_sizes(self._store.get())
+        self.plan = plan_epoch(
+            self.shard_sizes,
+            epoch=epoch,
+            rank=rank,
+            world_size=world_size,
+            batch_size=batch_size,
+            seed=seed,
+            shuffle=shuffle,
+            equalize=equalize,
+            drop_last=drop_last,
+        )
+        if not 0 <= start_batch <= self.plan.num_batches:
+            raise ValueError(f"start_batch {start_batch} outside [0, {self.plan.num_batches}]")
+        self.start_batch = start_batch
+
+    def __len__(self) -> int:
+        return self.plan.num_batches - self.start_batch
+
+    def __iter__(self) -> Iterator[dict]:
+        info = get_worker_info()
+        worker, workers = (0, 1) if info is None else (info.id, info.num_workers)
+        ds = self._store.get()
+        for b in range(self.start_batch + worker, self.plan.num_batches, workers):
+            batch = read_batch(ds, self.plan.batch(b), packed=self.packed)
+            batch["_batch_index"] = b
+            yield batch
+
+
+def read_batch(dataset, indices: Sequence[int], packed: Sequence[str] = ()) -> dict:
+    """collate_samples of dataset samples `indices`, the raster keys (input_2d, gt_*) decoded straight into the batch.
+
+    Each raster key gets one zero-filled [B, ...] tensor (in shared memory inside a DataLoader worker, so handing
+    the batch to the main process copies nothing) and every sample decodes into its row: no stacking copy.
+    Raster keys in `packed` are not made dense: they come as one `PackedBatch` each.
+    """
+    from ..schema.sample import sample_keys
+    from ..storage.metadata import grid_from_metadata, gt_classes_from_metadata
+
+    meta = dataset.metadata
+    wanted = None if dataset.columns is None else set(dataset.columns)
+    in_worker = get_worker_info() is not None
+    tensors: dict[str, torch.Tensor] = {}
+    for key, spec in sample_keys(grid_from_metadata(meta), gt_classes_from_metadata(meta)).items():
+        raster = key == "input_2d" or key.startswith("gt_")
+        if raster and key not in packed and f"{key}.ofb" in dataset.member_names and (wanted is None or key in wanted):
+            shape = spec.shape
+            channels = getattr(dataset, "channels", None)
+            if key == "input_2d" and channels is not None and not getattr(dataset, "zero_others", False):
+                shape = (len(channels), *shape[1:])
+            tensors[key] = _zeros((len(indices), *shape), np.dtype(spec.dtype), shared=in_worker)
+    rows = {k: t.numpy() for k, t in tensors.items()}
+    samples = [dataset.get(i, out={k: r[j] for k, r in rows.items()}, packed=packed) for j, i in enumerate(indices)]
+    batch = collate_samples([{k: v for k, v in s.items() if k not in tensors} for s in samples])
+    batch.update(tensors)
+    return batch

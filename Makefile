@@ -21,6 +21,7 @@ demo: install
 	$(BIN)/python -m pipelines.demo --out $(DEMO_OUT)
 
 test: install-test
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
 
 clean:

@@ -79,7 +79,7 @@ def bench_crafted(tmp: Path) -> list[dict]:
             w.write(data)
         out = subprocess.run([sys.executable, "-c", _CHILD, str(path)], capture_output=True, text=True, check=True,
                              cwd=REPO)
-        n, cpu, mb, reason = eval(out.stdout.strip().splitlines()[-1])  # noqa: S307 - our own child's repr
+        n, cpu, mb, reason = eval(out.stdout.strip().splitlines()[-1])
         rows.append({"record": name, "format": fmt, "bytes": len(data), "scenarios": n, "cpu_s": round(cpu, 3),
                      "peak_mb_above_baseline": round(mb, 1), "reason": reason})
     return rows
@@ -99,7 +99,10 @@ def bench_checks() -> dict:
     from occflow_data.readers.womd import _count_problem
 
     out = {}
-    for fmt, name in (("scenario", "motion_data_one_scenario.tfrecord"), ("tf_example", "motion_data_one_example.tfrecord")):
+    for fmt, name in (
+        ("scenario", "motion_data_one_scenario.tfrecord"),
+        ("tf_example", "motion_data_one_example.tfrecord"),
+    ):
         data = next(iter_records(WOMD / name)).data
         out[fmt] = round(_min_time(lambda: _count_problem(data, fmt)) * 1e3, 3)
     return out

@@ -116,8 +116,12 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--grid", default="paper", choices=["paper", "challenge"])
     p.add_argument("--samples", type=int, default=24, help="synthetic scenes in the dataset")
-    p.add_argument("--records", nargs="+", metavar="FILE",
-                   help="use the scenes of these WOMD record files instead of synthetic ones (e.g. ../shared/data/womd/*)")
+    p.add_argument(
+        "--records",
+        nargs="+",
+        metavar="FILE",
+        help="use the scenes of these WOMD record files instead of synthetic ones (e.g. ../shared/data/womd/*)",
+    )
     p.add_argument("--per-shard", type=int, default=8)
     p.add_argument("--repeat", type=int, default=4,
                    help="write the scenes this many times, so an epoch (and its worker start-up) spans more samples")

@@ -24,10 +24,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo's packages, also from a bare checkout
 
-from occflow_data.schema.grids import get_grid  # noqa: E402
-from hope_model import create_model, list_models  # noqa: E402
-from hope_model.losses import hope_loss  # noqa: E402
-from occflow_data.schema.grids import NUM_WAYPOINTS, OUTPUT_SIZE  # noqa: E402
+from occflow_data.schema.grids import get_grid
+from hope_model import create_model, list_models
+from hope_model.losses import hope_loss
+from occflow_data.schema.grids import NUM_WAYPOINTS, OUTPUT_SIZE
 
 PARTS = ("regnet", "swin", "sparse3d", "fusion", "bifpn", "latent", "fpn3d", "refiner", "heads")
 

@@ -27,15 +27,15 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo's packages, also from a bare checkout
 
-from hope_model import create_model  # noqa: E402
-from hope_model.losses import hope_loss  # noqa: E402
-from hope_model.schedule import LrSchedule, lr_at  # noqa: E402
-from hope_model.train import OptimConfig  # noqa: E402
-from occflow_data.metrics import compute_occupancy_flow_metrics  # noqa: E402
-from occflow_data.raster.sample import rasterize_sample  # noqa: E402
-from occflow_data.schema.grids import CHALLENGE  # noqa: E402
-from occflow_data.synth import generate_scenarios  # noqa: E402
-from occflow_data.torch_adapters import collate_samples  # noqa: E402
+from hope_model import create_model
+from hope_model.losses import hope_loss
+from hope_model.schedule import LrSchedule, lr_at
+from hope_model.train import OptimConfig
+from occflow_data.metrics import compute_occupancy_flow_metrics
+from occflow_data.raster.sample import rasterize_sample
+from occflow_data.schema.grids import CHALLENGE
+from occflow_data.synth import generate_scenarios
+from occflow_data.torch_adapters import collate_samples
 
 GT_PREFIX = "gt_vehicles_"
 
@@ -135,7 +135,9 @@ def main() -> None:
     ap.add_argument("--lr", type=float, default=3e-3)
     ap.add_argument("--scenes", type=int, default=4)
     ap.add_argument("--log-every", type=int, default=25)
-    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=JSON", help="HopeConfig overrides, e.g. latent=false")
+    ap.add_argument(
+        "--set", nargs="*", default=[], metavar="FIELD=JSON", help="HopeConfig overrides, e.g. latent=false"
+    )
     ap.add_argument("--threads", type=int, help="torch threads (default: torch's); 1 is steadier on a loaded machine")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()

@@ -77,10 +77,24 @@ def official_gt_ms(repeats: int) -> dict[str, float] | None:
         return None
     with tempfile.TemporaryDirectory() as tmp:
         proc = subprocess.run(
-            [str(OFFICIAL_PYTHON), str(OFFICIAL_SCRIPT), "--womd-dir", str(WOMD_DIR), "--out", tmp, "--repeats", str(repeats)],
+            [
+                str(OFFICIAL_PYTHON),
+                str(OFFICIAL_SCRIPT),
+                "--womd-dir",
+                str(WOMD_DIR),
+                "--out",
+                tmp,
+                "--repeats",
+                str(repeats),
+            ],
             capture_output=True,
             text=True,
-            env={**os.environ, "CUDA_VISIBLE_DEVICES": "", "TF_NUM_INTRAOP_THREADS": "1", "TF_NUM_INTEROP_THREADS": "1"},
+            env={
+                **os.environ,
+                "CUDA_VISIBLE_DEVICES": "",
+                "TF_NUM_INTRAOP_THREADS": "1",
+                "TF_NUM_INTEROP_THREADS": "1",
+            },
         )
     if proc.returncode != 0:
         print(f"official GT run failed:\n{proc.stderr[-2000:]}", file=sys.stderr)

@@ -95,7 +95,9 @@ def measure(name: str, samples: list, grid, repeats: int) -> dict:
                 "dense_ms": _read_ms(root, repeats),
                 "packed_ms": _read_ms(root, repeats, packed=PACKED),
                 "occupancy_dense_ms": _read_ms(root, repeats, columns=["input_2d"], channels="occupancy"),
-                "occupancy_packed_ms": _read_ms(root, repeats, packed=PACKED, columns=["input_2d"], channels="occupancy"),
+                "occupancy_packed_ms": _read_ms(
+                    root, repeats, packed=PACKED, columns=["input_2d"], channels="occupancy"
+                ),
                 "all_2d_dense_ms": _read_ms(root, repeats, columns=["input_2d"]),
             }
         out[fmt] = r

@@ -28,7 +28,10 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 WOMD = REPO / ".." / "shared" / "data" / "womd"
-SOURCES = {"scenario": WOMD / "motion_data_one_scenario.tfrecord", "tf_example": WOMD / "motion_data_one_example.tfrecord"}
+SOURCES = {
+    "scenario": WOMD / "motion_data_one_scenario.tfrecord",
+    "tf_example": WOMD / "motion_data_one_example.tfrecord",
+}
 
 
 def write_repeated(fmt: str, n: int, path: Path, test_split: bool) -> int:
@@ -117,9 +120,16 @@ def main() -> None:
                     [sys.executable, __file__, "--grid", args.grid, "--shard-format", args.shard_format,
                      "--worker", str(path), str(Path(tmp) / f"out-{fmt}-{n}")],
                     capture_output=True, text=True, check=True, cwd=REPO)
-                row = {"format": fmt, "records": n, "file_mb": round(size / 1e6, 1), "test_split": args.test_split,
-                       "grid": args.grid, "load_before": load, "load_after": Path("/proc/loadavg").read_text().split()[:3],
-                       **json.loads(proc.stdout.strip().splitlines()[-1])}
+                row = {
+                    "format": fmt,
+                    "records": n,
+                    "file_mb": round(size / 1e6, 1),
+                    "test_split": args.test_split,
+                    "grid": args.grid,
+                    "load_before": load,
+                    "load_after": Path("/proc/loadavg").read_text().split()[:3],
+                    **json.loads(proc.stdout.strip().splitlines()[-1]),
+                }
                 rows.append(row)
                 print(f"{fmt:10s} {n:4d} records {row['file_mb']:7.1f} MB: peak RSS {row['peak_rss_mb']:7.1f} MB "
                       f"(before {row['rss_before_mb']} MB), {row['samples']} samples, {row['seconds']} s wall, "

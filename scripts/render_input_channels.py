@@ -23,7 +23,9 @@ from occflow_data.schema.channels import CHANNEL_GROUPS
 
 SIGNED = {"z", "velocity_x", "velocity_y", "lane_direction"}
 MAGNITUDE = {"speed", "box_size"}
-DEFAULT_SCENE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "womd" / "motion_data_one_scenario.tfrecord"
+DEFAULT_SCENE = (
+    Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "womd" / "motion_data_one_scenario.tfrecord"
+)
 
 
 def colorize(channel: np.ndarray, group: str, scale: float) -> np.ndarray:
@@ -51,7 +53,9 @@ def contact_sheet(x: np.ndarray, group: str, sl: slice, crop: tuple[int, int], t
         lo, hi = crop
         cv2.rectangle(img, (lo, lo), (hi - 1, hi - 1), (90, 90, 90), 1)
         img = cv2.resize(img, (tile, tile), interpolation=cv2.INTER_AREA)
-        cv2.putText(img, f"{c}: {INPUT_2D_CHANNELS[c]}", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 255, 0), 1, cv2.LINE_AA)
+        cv2.putText(
+            img, f"{c}: {INPUT_2D_CHANNELS[c]}", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 255, 0), 1, cv2.LINE_AA
+        )
         tiles.append(img)
     if group in SIGNED | MAGNITUDE:
         cv2.putText(tiles[0], f"|max| = {scale:.2f}", (6, tile - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 255, 0), 1)

@@ -85,7 +85,9 @@ def make_scenario(
         pts = [np.asarray(e.points, np.float64) for e in elements]
         pts = [np.concatenate([p, np.zeros((len(p), 1))], 1) if p.shape[1] == 2 else p for p in pts]
         m = MapElements(
-            ids=np.array([e.element_id if e.element_id is not None else 1000 + i for i, e in enumerate(elements)], np.int64),
+            ids=np.array(
+                [e.element_id if e.element_id is not None else 1000 + i for i, e in enumerate(elements)], np.int64
+            ),
             kinds=np.array([int(e.kind) for e in elements], np.int8),
             types=np.array([int(e.rtype) for e in elements], np.int16),
             offsets=np.concatenate([[0], np.cumsum([len(p) for p in pts])]).astype(np.int64),

@@ -113,7 +113,7 @@ class OneLineErrors:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except SystemExit:
             raise
-        except BaseException as exc:  # noqa: BLE001 - the surface: nothing gets past as a traceback
+        except BaseException as exc:
             err = tool_error(exc, self.user_errors)
             if debug_requested(args):
                 traceback.print_exception(exc, file=sys.stderr)

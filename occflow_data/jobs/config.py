@@ -68,7 +68,9 @@ class RasterizeJobConfig:
         if self.executor not in EXECUTORS:
             raise JobConfigError(f"unknown executor {self.executor!r}; choose one of {EXECUTORS}")
         if self.address is not None and self.executor != "ray":
-            raise JobConfigError(f"address {self.address!r} is only used by the ray executor (executor={self.executor!r})")
+            raise JobConfigError(
+                f"address {self.address!r} is only used by the ray executor (executor={self.executor!r})"
+            )
         if not isinstance(self.workers, int) or self.workers < 1:
             raise JobConfigError(f"workers must be an integer >= 1, got {self.workers!r}")
         if not isinstance(self.samples_per_shard, int) or self.samples_per_shard < 1:
@@ -82,7 +84,7 @@ class RasterizeJobConfig:
             raise JobConfigError(f"unknown ground-truth classes {bad or '(none given)'}; choose from {GT_CLASSES}")
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "RasterizeJobConfig":
+    def from_dict(cls, d: Mapping[str, Any]) -> RasterizeJobConfig:
         """Build from a JSON-like dict (as written to resolved_config.json); unknown keys are an error."""
         check_known_keys(cls, d, "job config", JobConfigError)
         d = dict(d)
@@ -93,7 +95,7 @@ class RasterizeJobConfig:
         return dataclass_from_dict(cls, d, "job config", JobConfigError)
 
     @classmethod
-    def from_json_file(cls, path: str | os.PathLike, **overrides: Any) -> "RasterizeJobConfig":
+    def from_json_file(cls, path: str | os.PathLike, **overrides: Any) -> RasterizeJobConfig:
         """Read a JSON config file; `overrides` (e.g. command-line flags that were given) replace its values."""
         if not Path(path).is_file():  # a FIFO would block the read
             raise JobConfigError(f"config file {path} is not a regular file")

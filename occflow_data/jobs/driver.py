@@ -226,7 +226,11 @@ def rasterize_dataset(config: RasterizeJobConfig) -> JobResult:
     inputs = expand_inputs(config.inputs)
     names = [task_name(p) for p in inputs]
     out_dir = Path(config.out).resolve()
-    if out_dir.is_dir() and not (out_dir / RESOLVED_CONFIG).is_file() and any(e.name != LOCK for e in out_dir.iterdir()):
+    if (
+        out_dir.is_dir()
+        and not (out_dir / RESOLVED_CONFIG).is_file()
+        and any(e.name != LOCK for e in out_dir.iterdir())
+    ):
         raise JobConfigError(f"{out_dir} is not empty and holds no {RESOLVED_CONFIG}: not a rasterize output directory")
     out_dir.mkdir(parents=True, exist_ok=True)
 
@@ -259,7 +263,7 @@ def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path], names: l
     dataset_meta = _dataset_meta(config, ground_truth)
     scenes, tasks_run = 0, len(todo)
     exclude = required_exclusions(out_dir, inputs, names)  # from what is known now; checked again below
-    for attempt in range(3):
+    for _attempt in range(3):
         if todo:  # the merged files describe a finished dataset; while tasks run there is none
             for final in (MANIFEST, METADATA, REJECTS):
                 (out_dir / final).unlink(missing_ok=True)
@@ -285,7 +289,8 @@ def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path], names: l
 
 def _run_tasks(config: RasterizeJobConfig, out_dir: Path, todo: list[tuple[Path, str]], exclude: dict[str, tuple],
                dataset_meta: dict, num_inputs: int) -> int:
-    """Run the tasks of `todo` on the configured executor; the number of scenes read (the first strict failure raises)."""
+    """Run the tasks of `todo` on the configured executor; the number of scenes read (the first strict failure
+    raises)."""
     failure = None
     executor = make_executor(config.executor, config.workers, config.address)
     try:

@@ -91,7 +91,7 @@ class JobProgress:
             self._log_redirect.__exit__(None, None, None)
             self._log_redirect = None
 
-    def __enter__(self) -> "JobProgress":
+    def __enter__(self) -> JobProgress:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -176,7 +176,9 @@ def run_task(task: RasterizeTask) -> TaskResult:
                     raise dup
             except errors.OccflowError as err:
                 if err.path is None:  # name the file and record even if the raiser did not
-                    err = type(err)(err.reason, task.input_path, src.record if src else None, src.offset if src else None)
+                    err = type(err)(
+                        err.reason, task.input_path, src.record if src else None, src.offset if src else None
+                    )
                 if task.strict:
                     raise err
                 rejects.append(_reject_row(err, task.name, task.input_path, scenario.scenario_id))

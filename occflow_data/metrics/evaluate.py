@@ -356,7 +356,7 @@ def evaluate_dataset(
     Raises:
         NoGroundTruthError: the dataset has no ground truth (rasterized from test-split records).
     """
-    from .. import open_dataset
+    from ..storage import open_dataset
     from ..storage.metadata import require_ground_truth
     from .submission import read_submission
 

@@ -185,8 +185,8 @@ def read_scenario_ids(path: Path) -> list[str]:
     whitespace stripped, blank lines ignored.
 
     Raises:
-        ScenarioIdsError: naming the file and line: not a regular file, bytes that are not UTF-8, an id schema.ids refuses (control
-            characters, too long), an id listed twice.
+        ScenarioIdsError: naming the file and line: not a regular file, bytes that are not UTF-8, an id schema.ids
+            refuses (control characters, too long), an id listed twice.
     """
     path = Path(path)
     try:
@@ -240,7 +240,8 @@ def write_submission_files(
     num_shards: int,
     scenario_ids: Iterable[str] | None = None,
 ) -> list[Path]:
-    """Write `num_shards` submission files; scenario i (in iteration order, after filtering) goes to shard i % num_shards.
+    """Write `num_shards` submission files; scenario i (in iteration order, after filtering) goes to shard
+    i % num_shards.
 
     Scenarios are streamed to the files as they come (memory does not grow with their number): each file is the
     serialized ChallengeSubmission, its method fields around its scenario_predictions, byte for byte what

@@ -163,7 +163,12 @@ def _draw_agents(boxes: AgentBoxes, out: np.ndarray, occ: np.ndarray) -> None:
             of_class = boxes.classes[order] == c
             if of_class.any():
                 drawing.fill_boxes([out[_OCC_CHANNELS[c] + t], occ[c, t]], fixed[of_class], 1.0)
-        attr_imgs = [out[ch.Z.start + t], out[ch.VELOCITY_X.start + t], out[ch.VELOCITY_Y.start + t], out[ch.SPEED.start + t]]
+        attr_imgs = [
+            out[ch.Z.start + t],
+            out[ch.VELOCITY_X.start + t],
+            out[ch.VELOCITY_Y.start + t],
+            out[ch.SPEED.start + t],
+        ]
         drawing.fill_boxes(attr_imgs, fixed, boxes.values[order, t])
     fixed = boxes.fixed[boxes.size_order, boxes.size_at]
     drawing.fill_boxes([out[ch.WIDTH], out[ch.HEIGHT], out[ch.LENGTH]], fixed, boxes.sizes)
@@ -208,7 +213,9 @@ def _map_geometry(scenario: Scenario, grid: GridPreset, frame: SdcFrame, margin_
         elements = nonempty
     fixed = drawing.to_fixed(px)
     shapes = [fixed[m.offsets[e] : m.offsets[e + 1]] for e in elements.tolist()]
-    return _MapGeometry(elements, shapes, m.kinds[elements], m.types[elements], m.ids[elements], np.stack([x, y], -1), px)
+    return _MapGeometry(
+        elements, shapes, m.kinds[elements], m.types[elements], m.ids[elements], np.stack([x, y], -1), px
+    )
 
 
 def _draw_map_elements(img: np.ndarray, geom: _MapGeometry, select: np.ndarray, thickness: int, disc_px: float) -> None:
@@ -228,7 +235,9 @@ def _draw_map_elements(img: np.ndarray, geom: _MapGeometry, select: np.ndarray, 
         drawing.fill_discs(img, np.concatenate(discs), disc_px, 1.0)
 
 
-def road_geometry(scenario: Scenario, grid: GridPreset, config: RasterConfig, frame: SdcFrame) -> tuple[_MapGeometry, int, float]:
+def road_geometry(
+    scenario: Scenario, grid: GridPreset, config: RasterConfig, frame: SdcFrame
+) -> tuple[_MapGeometry, int, float]:
     """The in-view map elements, the line thickness and the stop-sign disc radius (pixels) of the road drawing."""
     ppm = grid.pixels_per_meter
     thickness = drawing.line_thickness_px(config.line_width_m, ppm)
@@ -282,7 +291,9 @@ class LaneSegments:
     sin: np.ndarray
 
 
-def lane_segments(scenario: Scenario, geom: _MapGeometry, thickness: int, size: int, ids: np.ndarray | None = None) -> LaneSegments | None:
+def lane_segments(
+    scenario: Scenario, geom: _MapGeometry, thickness: int, size: int, ids: np.ndarray | None = None
+) -> LaneSegments | None:
     """Draw the lane-direction segment ids (into `ids`, zeroed here, when given and of the needed dtype); None when
     no lane segment reaches the raster."""
     m = scenario.map
@@ -313,7 +324,9 @@ def lane_segments(scenario: Scenario, geom: _MapGeometry, thickness: int, size: 
     return LaneSegments(ids, cos, sin)
 
 
-def _draw_road(scenario: Scenario, grid: GridPreset, config: RasterConfig, frame: SdcFrame, out: np.ndarray, groups: np.ndarray) -> None:
+def _draw_road(
+    scenario: Scenario, grid: GridPreset, config: RasterConfig, frame: SdcFrame, out: np.ndarray, groups: np.ndarray
+) -> None:
     geom, thickness, disc_px = road_geometry(scenario, grid, config, frame)
     draw_road(scenario, geom, thickness, disc_px, list(out[ch.ROAD_ALL : ch.LANE_DIR_COS]), groups)
     lane = lane_segments(scenario, geom, thickness, grid.input_size)

@@ -6,7 +6,6 @@ same inputs, no gt_* keys.
 
 from __future__ import annotations
 
-import numpy as np
 
 from .._version import __version__
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
@@ -60,11 +59,14 @@ def raster_metadata(grid: GridPreset, config: RasterConfig, ground_truth: bool =
         "input_3d_features": list(INPUT_3D_FEATURES),
         "input_3d_coords": ["t", "row", "col"],
         "has_ground_truth": bool(ground_truth),
-        "keys": {k: {"dtype": s.dtype, "shape": [d if d is not None else -1 for d in s.shape]} for k, s in keys.items()},
+        "keys": {
+            k: {"dtype": s.dtype, "shape": [d if d is not None else -1 for d in s.shape]} for k, s in keys.items()
+        },
         "conventions": {
             "axes": "input_2d [channel, row, col]; row down, col right; the SDC faces up (-row)",
             "history_channel_t": "scenario step current_time_index - 10 + t (t = 10 is the current step)",
-            "agents": "VEHICLE -> vehicle channels; PEDESTRIAN, CYCLIST -> pedestrian+cyclist channels; UNSET, OTHER not drawn",
+            "agents": "VEHICLE -> vehicle channels; PEDESTRIAN, CYCLIST -> pedestrian+cyclist channels; "
+            "UNSET, OTHER not drawn",
             "overlap": "attribute channels: the agent nearest the SDC wins a pixel; equal distance: higher track index",
             "units": "z relative to the SDC's current z (m); velocity in the SDC frame (m/s); sizes (m); unclipped",
         },

@@ -288,7 +288,9 @@ def scenario_to_example(s: Scenario) -> example_pb2.Example:
         raise ValueError(f"tf.Example needs 91 (or 11) steps with current index 10, got {t_total} and "
                          f"{s.current_time_index}")
     if s.traffic_lights.num_slots > NUM_TL_SLOTS:
-        raise ValueError(f"{s.traffic_lights.num_slots} traffic-light slots do not fit the {NUM_TL_SLOTS} of tf.Example")
+        raise ValueError(
+            f"{s.traffic_lights.num_slots} traffic-light slots do not fit the {NUM_TL_SLOTS} of tf.Example"
+        )
     ex = example_pb2.Example()
     ex.features.feature["scenario/id"].bytes_list.value.append(s.scenario_id.encode())
     a = tr.num_objects

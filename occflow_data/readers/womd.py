@@ -8,7 +8,8 @@ Example:
 from __future__ import annotations
 
 import os
-from typing import Callable, Iterator, Literal
+from typing import Literal
+from collections.abc import Callable, Iterator
 
 from google.protobuf.message import DecodeError
 

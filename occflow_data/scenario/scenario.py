@@ -76,7 +76,7 @@ class Tracks:
         """Boolean [A] mask of tracks whose type is one of `types`."""
         return np.isin(self.object_types, np.asarray([int(t) for t in types], dtype=np.int8))
 
-    def select(self, index: np.ndarray) -> "Tracks":
+    def select(self, index: np.ndarray) -> Tracks:
         """A new Tracks holding only the agents picked by `index` (mask or indices)."""
         return Tracks(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
 
@@ -130,7 +130,7 @@ class MapElements:
         return self.points[self.offsets[e] : self.offsets[e + 1]]
 
     @staticmethod
-    def empty() -> "MapElements":
+    def empty() -> MapElements:
         return MapElements(
             ids=np.zeros(0, np.int64),
             kinds=np.zeros(0, np.int8),
@@ -173,7 +173,7 @@ class TrafficLights:
         _check("traffic_lights.stop_points", self.stop_points, np.float64, (num_steps, l, 3))
 
     @staticmethod
-    def empty(num_steps: int) -> "TrafficLights":
+    def empty(num_steps: int) -> TrafficLights:
         return TrafficLights(
             lane_ids=np.zeros((num_steps, 0), np.int64),
             states=np.zeros((num_steps, 0), np.int8),

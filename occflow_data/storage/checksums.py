@@ -53,7 +53,11 @@ def directory_files(root: Path) -> list[str]:
     out = []
     for p in sorted(root.rglob("*")):
         rel = p.relative_to(root).as_posix()
-        if rel == CHECKSUMS_NAME or rel.split("/", 1)[0] == SHARDS_DIR or any(s.startswith(".") for s in rel.split("/")):
+        if (
+            rel == CHECKSUMS_NAME
+            or rel.split("/", 1)[0] == SHARDS_DIR
+            or any(s.startswith(".") for s in rel.split("/"))
+        ):
             continue
         if p.is_file() or p.is_symlink():
             out.append(rel)

@@ -230,7 +230,7 @@ def _as_shard_error(path: Path, what: str) -> Iterator[None]:
         raise
     except MemoryError:
         raise ShardError(f"{what}: it needs more memory than there is (damaged?)", path) from None
-    except Exception as e:  # noqa: BLE001 - any failure to read these files is a fault of the files
+    except Exception as e:
         reason = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
         raise ShardError(f"{what}: {' '.join(reason.split())[:300]}", path) from e
 

@@ -82,7 +82,9 @@ def iter_tar_members(path: Path) -> Iterator[tuple[int, dict[str, memoryview], d
                     raise ShardError(f"tar member {info.name!r} is not a regular file", path, offset=info.offset)
                 k, sep, name = info.name.partition(".")
                 if not sep or not k or "/" in info.name or "\\" in info.name:
-                    raise ShardError(f"tar member {info.name!r} is not named '<key>.<member>'", path, offset=info.offset)
+                    raise ShardError(
+                        f"tar member {info.name!r} is not named '<key>.<member>'", path, offset=info.offset
+                    )
                 if info.size > MAX_MEMBER_BYTES:
                     raise ShardError(f"tar member {info.name!r} declares {info.size} bytes", path, offset=info.offset)
                 if k != key:

@@ -32,7 +32,10 @@ from .layout import ZARR_POSE_EXT, ZARR_STRING_EXT
 ATTRS_KEY = "occflow_shard"
 CODEC_NAME = "occflow"
 MAX_UINT64 = (1 << 64) - 1
-_GT_DIMS = {3: ("sample", "waypoint", "out_row", "out_col"), 4: ("sample", "waypoint", "out_row", "out_col", "flow_axis")}
+_GT_DIMS = {
+    3: ("sample", "waypoint", "out_row", "out_col"),
+    4: ("sample", "waypoint", "out_row", "out_col", "flow_axis"),
+}
 
 
 def chunk_file(key: str, ndim: int) -> str:
@@ -76,7 +79,9 @@ def array_attributes(key: str, meta: dict) -> dict:
     return base
 
 
-def _array_json(key: str, shape: list[int], dtype: str, inner: list[dict], fill, attrs: dict, sharded: bool = True) -> dict:
+def _array_json(
+    key: str, shape: list[int], dtype: str, inner: list[dict], fill, attrs: dict, sharded: bool = True
+) -> dict:
     ndim = len(shape)
     chunk = [1, *shape[1:]]
     codecs = ([{"name": "sharding_indexed", "configuration": {
@@ -182,7 +187,10 @@ class ZarrShardWriter:
             elif dtype == "float64" and key == "sdc_pose":
                 inner, fill = [{"name": "bytes", "configuration": {"endian": "little"}}], 0.0
             else:
-                inner, fill = [{"name": CODEC_NAME, "configuration": {"version": 2}}], 0 if dtype.startswith(("u", "i")) else 0.0
+                inner, fill = (
+                    [{"name": CODEC_NAME, "configuration": {"version": 2}}],
+                    0 if dtype.startswith(("u", "i")) else 0.0,
+                )
             _write_json(self.path / key / "zarr.json",
                         _array_json(key, [self.count, *shape], dtype, inner, fill, array_attributes(key, meta)))
         if "input_2d" in self._files:  # the coordinate of the channel dimension
@@ -228,7 +236,11 @@ def iter_zarr_members(path: Path):
     except ValueError as e:
         raise ShardError(f"zarr.json is not JSON: {e}", path) from None
     attrs = (doc.get("attributes") or {}).get(ATTRS_KEY)
-    if not isinstance(attrs, dict) or not isinstance(attrs.get("count"), int) or not isinstance(attrs.get("members"), list):
+    if (
+        not isinstance(attrs, dict)
+        or not isinstance(attrs.get("count"), int)
+        or not isinstance(attrs.get("members"), list)
+    ):
         raise ShardError(f"not an occflow shard group (no {ATTRS_KEY!r} attribute with count and members)", path)
     count, names = attrs["count"], attrs["members"]
     files = {}
@@ -249,7 +261,7 @@ def iter_zarr_members(path: Path):
     try:
         for i in range(count):
             members, offsets = {}, {}
-            for name, (f, index) in files.items():
+            for name, (_f, index) in files.items():
                 off, n = (int(v) for v in index[i])
                 h = handles[name]
                 h.seek(off)

@@ -136,7 +136,9 @@ def build_road_network(rng: np.random.Generator, first_id: int = 100) -> RoadNet
         features.append(MapFeatureSpec(next(ids), kind, rg_type, pts, controlled))
 
     gap0, gap1 = CROSS_X - CROSS_HALF + 2.0, CROSS_X + CROSS_HALF - 2.0  # markings stop at the junction box
-    centre = int(rng.choice([RoadgraphType.ROAD_LINE_SOLID_DOUBLE_YELLOW, RoadgraphType.ROAD_LINE_PASSING_DOUBLE_YELLOW]))
+    centre = int(
+        rng.choice([RoadgraphType.ROAD_LINE_SOLID_DOUBLE_YELLOW, RoadgraphType.ROAD_LINE_PASSING_DOUBLE_YELLOW])
+    )
     for x0, x1 in ((-L, gap0), (gap1, L)):
         add(MapKind.ROAD_LINE, centre, _line(x0, x1, 0.0))
         add(MapKind.ROAD_LINE, RoadgraphType.ROAD_LINE_BROKEN_SINGLE_WHITE, _line(x0, x1, -w))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from typing import Iterable
+from collections.abc import Iterable
 
 from ..readers.scenario_proto import scenario_to_proto
 from ..readers.tf_example import scenario_to_example

@@ -31,10 +31,10 @@ from pathlib import Path
 
 os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
 
-import numpy as np  # noqa: E402
-import tensorflow as tf  # noqa: E402
-from waymo_open_dataset.protos import occupancy_flow_metrics_pb2, scenario_pb2  # noqa: E402
-from waymo_open_dataset.utils import occupancy_flow_data, occupancy_flow_grids  # noqa: E402
+import numpy as np
+import tensorflow as tf
+from waymo_open_dataset.protos import occupancy_flow_metrics_pb2, scenario_pb2
+from waymo_open_dataset.utils import occupancy_flow_data, occupancy_flow_grids
 
 SCENARIO_FILE = "motion_data_one_scenario.tfrecord"
 EXAMPLE_FILE = "motion_data_one_example.tfrecord"

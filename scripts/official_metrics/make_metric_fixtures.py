@@ -5,8 +5,8 @@ waymo-open-dataset-tf-2-11-0==1.6.1, tensorflow-graphics 2021.12.3, tensorflow-a
 project. It rebuilds every scene of tests/fixtures/metrics/scenes.py (integer-hash generators, bit-identical across
 numpy versions), scores each one alone (batch of 1) with
 `waymo_open_dataset.utils.occupancy_flow_metrics.compute_occupancy_flow_metrics`, records the per-waypoint values of
-the same module's private helpers (same skip rules) and a digest of its `_flow_warp` output, and scores the POOLED_BATCHES as one batch to document how the
-official code aggregates a batch.
+the same module's private helpers (same skip rules) and a digest of its `_flow_warp` output, and scores the
+POOLED_BATCHES as one batch to document how the official code aggregates a batch.
 
     /work/venvs/waymo-metrics/bin/python scripts/official_metrics/make_metric_fixtures.py \
         --out tests/fixtures/metrics/official_metrics.json

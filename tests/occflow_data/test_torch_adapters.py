@@ -34,13 +34,21 @@ def datasets(tmp_path_factory) -> dict[str, Path]:
 
 
 def test_collate_builds_batch_first_sparse_coords():
-    a = {"scenario_id": "a", "input_2d": np.ones((98, 4, 4), np.float32),
-         "input_3d_coords": np.array([[0, 1, 2], [3, 0, 0]], np.int32), "input_3d_feats": np.eye(6, dtype=np.float32)[:2]}
+    a = {
+        "scenario_id": "a",
+        "input_2d": np.ones((98, 4, 4), np.float32),
+        "input_3d_coords": np.array([[0, 1, 2], [3, 0, 0]], np.int32),
+        "input_3d_feats": np.eye(6, dtype=np.float32)[:2],
+    }
     b = {"scenario_id": "b", "input_2d": np.zeros((98, 4, 4), np.float32),
          "input_3d_coords": np.array([[10, 3, 3]], np.int32), "input_3d_feats": np.full((1, 6), 7, np.float32)}
     batch = collate_samples([a, b])
     assert batch["scenario_id"] == ["a", "b"]
-    assert batch["input_2d"].shape == (2, 98, 4, 4) and batch["input_2d"][0].sum() == 98 * 16 and batch["input_2d"][1].sum() == 0
+    assert (
+        batch["input_2d"].shape == (2, 98, 4, 4)
+        and batch["input_2d"][0].sum() == 98 * 16
+        and batch["input_2d"][1].sum() == 0
+    )
     assert batch["input_3d_coords"].dtype == torch.int32
     assert batch["input_3d_coords"].tolist() == [[0, 0, 1, 2], [0, 3, 0, 0], [1, 10, 3, 3]]
     assert batch["input_3d_feats"].tolist() == [[1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [7] * 6]
@@ -221,9 +229,9 @@ def test_a_batch_mixing_packed_and_plain_3d_inputs_collates_plain(datasets):
     got = collate_samples([a, b])
     ref = collate_samples([ds[2], b])
     assert "input_3d" not in got
-    assert torch.equal(got["input_3d_coords"], ref["input_3d_coords"]) and torch.equal(got["input_3d_feats"], ref["input_3d_feats"])
-
-
+    assert torch.equal(got["input_3d_coords"], ref["input_3d_coords"]) and torch.equal(
+        got["input_3d_feats"], ref["input_3d_feats"]
+    )
 
 
 @pytest.mark.parametrize("fmt", ["zarr", "webdataset"])

@@ -57,7 +57,7 @@ class LocalExecutor:
             self._manager.shutdown()
             self._manager = None
 
-    def __enter__(self) -> "LocalExecutor":
+    def __enter__(self) -> LocalExecutor:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -83,7 +83,7 @@ class RayExecutor:
             self._ray.shutdown()
         self._started_here = False
 
-    def __enter__(self) -> "RayExecutor":
+    def __enter__(self) -> RayExecutor:
         return self
 
     def __exit__(self, *exc) -> None:

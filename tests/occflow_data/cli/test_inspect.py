@@ -35,7 +35,9 @@ def test_inspect_dataset_and_shard_with_render(tmp_path):
     wheel = img[18 + 3 * 160 + 80, 8 * 160 + 150]
     assert wheel.max() > 150  # the legend's +dx side is bright
 
-    res = CliRunner().invoke(cli, ["inspect", "shard", str(ds / "shards" / "t-1.tar"), "--render", str(tmp_path / "e.png")])
+    res = CliRunner().invoke(
+        cli, ["inspect", "shard", str(ds / "shards" / "t-1.tar"), "--render", str(tmp_path / "e.png")]
+    )
     assert res.exit_code == 0, res.output
     assert "shard: 1 samples" in res.output and (tmp_path / "e.png").is_file()
     res = CliRunner().invoke(cli, ["inspect", "shard", str(ds), "--render", str(tmp_path / "x.png"), "--index", "9"])

@@ -1,4 +1,4 @@
-"""occflow-data rasterize: flags, the JSON config file, errors and exit codes (the library is tested in tests/occflow_data/jobs)."""
+"""occflow-data rasterize: flags, the JSON config file, errors and exit codes (the library: tests/occflow_data/jobs)."""
 
 from __future__ import annotations
 
@@ -84,7 +84,11 @@ def test_strict_exits_non_zero_naming_file_and_record(synth_tfrecord: Path, tmp_
     [
         (("rasterize", "--out", "x"), 2, "give INPUT files"),
         (("rasterize", "a.tfrecord"), 2, "give --out DIR"),
-        (("rasterize", "does-not-exist.tfrecord", "--out", "x"), 1, "input file does-not-exist.tfrecord does not exist"),
+        (
+            ("rasterize", "does-not-exist.tfrecord", "--out", "x"),
+            1,
+            "input file does-not-exist.tfrecord does not exist",
+        ),
         (("rasterize", "nothing-*.tfrecord", "--out", "x"), 1, "input pattern 'nothing-*.tfrecord' matches no file"),
         (("rasterize", "a", "--out", "x", "--format", "hdf5"), 2, "Invalid value for '--format'"),
         (("rasterize", "a", "--out", "x", "--workers", "0"), 2, "Invalid value for '--workers'"),

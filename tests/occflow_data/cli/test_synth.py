@@ -91,7 +91,9 @@ def test_synth_writes_test_split_records_of_both_formats(tmp_path: Path):
         assert [s.num_steps for s in scenes] == [11, 11]
         for s, w in zip(scenes, want):
             np.testing.assert_array_equal(s.tracks.valid, w.tracks.valid)
-            np.testing.assert_array_equal(s.tracks.x, w.tracks.x.astype(np.float32 if fmt != "scenario" else np.float64))
+            np.testing.assert_array_equal(
+                s.tracks.x, w.tracks.x.astype(np.float32 if fmt != "scenario" else np.float64)
+            )
             np.testing.assert_array_equal(s.traffic_lights.states[s.traffic_lights.valid],
                                           w.traffic_lights.states[w.traffic_lights.valid])
 

@@ -1,4 +1,5 @@
-"""Task functions for executor tests; a top-level module so spawned workers can import it (tests add this dir to sys.path)."""
+"""Task functions for executor tests; a top-level module so spawned workers can import it (tests add this dir to
+sys.path)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""rasterize_dataset end to end on real parts: WOMD files (synthetic and the real samples) -> shards on disk -> read back."""
+"""rasterize_dataset end to end on real parts: WOMD files (synthetic and the real samples) -> shards on disk ->
+read back."""
 
 from __future__ import annotations
 
@@ -20,7 +21,9 @@ from occflow_data.jobs.inputs import task_name
 
 
 def run(inputs, out: Path, **kw):
-    return rasterize_dataset(RasterizeJobConfig(inputs=tuple(str(p) for p in inputs), out=str(out), progress=False, **kw))
+    return rasterize_dataset(
+        RasterizeJobConfig(inputs=tuple(str(p) for p in inputs), out=str(out), progress=False, **kw)
+    )
 
 
 def assert_valid(out: Path) -> None:

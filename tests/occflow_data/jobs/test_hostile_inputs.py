@@ -23,7 +23,9 @@ from occflow_data.jobs.inputs import task_name
 
 def run(inputs, out: Path, **kw):
     kw = {"format": "webdataset", "grid": "challenge", **kw}
-    return rasterize_dataset(RasterizeJobConfig(inputs=tuple(str(p) for p in inputs), out=str(out), progress=False, **kw))
+    return rasterize_dataset(
+        RasterizeJobConfig(inputs=tuple(str(p) for p in inputs), out=str(out), progress=False, **kw)
+    )
 
 
 def rejects(out: Path) -> list[dict]:

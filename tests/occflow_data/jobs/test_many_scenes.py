@@ -1,4 +1,5 @@
-"""The acceptance run: 64 synthetic scenes in 4 files plus the real sample files, 2 worker processes, validate passes."""
+"""The acceptance run: 64 synthetic scenes in 4 files plus the real sample files, 2 worker processes, validate
+passes."""
 
 from __future__ import annotations
 

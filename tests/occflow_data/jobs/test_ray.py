@@ -43,10 +43,21 @@ def ray_head(ray_env):
     temp, env = ray_env
     port = free_port()
     argv = [
-        str(Path(sys.executable).parent / "ray"), "start", "--head", "--block", "--node-ip-address=127.0.0.1",
-        f"--port={port}", "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats", f"--temp-dir={temp}",
-        f"--ray-client-server-port={free_port()}", f"--dashboard-port={free_port()}", f"--dashboard-agent-listen-port={free_port()}",
-        f"--dashboard-agent-grpc-port={free_port()}", f"--metrics-export-port={free_port()}",
+        str(Path(sys.executable).parent / "ray"),
+        "start",
+        "--head",
+        "--block",
+        "--node-ip-address=127.0.0.1",
+        f"--port={port}",
+        "--num-cpus=2",
+        "--include-dashboard=false",
+        "--disable-usage-stats",
+        f"--temp-dir={temp}",
+        f"--ray-client-server-port={free_port()}",
+        f"--dashboard-port={free_port()}",
+        f"--dashboard-agent-listen-port={free_port()}",
+        f"--dashboard-agent-grpc-port={free_port()}",
+        f"--metrics-export-port={free_port()}",
         f"--runtime-env-agent-port={free_port()}",
     ]
     log_path = Path(temp) / "head.log"
@@ -75,7 +86,9 @@ def ray_head(ray_env):
 def test_ray_executor_gives_the_local_dataset(ray_head: str, ray_env, synth_inputs, tmp_path: Path, dataset_digest):
     files = [str(f) for f in synth_inputs.files[1:]]  # 2 small files
     common = ["--format", "zarr", "--grid", "challenge", "--samples-per-shard", "1"]
-    subprocess.run([*CLI, "-q", "rasterize", *files, "--out", str(tmp_path / "local"), *common], check=True, timeout=300)
+    subprocess.run(
+        [*CLI, "-q", "rasterize", *files, "--out", str(tmp_path / "local"), *common], check=True, timeout=300
+    )
     proc = subprocess.run(
         [*CLI, "-v", "rasterize", *files, "--out", str(tmp_path / "ray"), *common, "--executor", "ray",
          "--address", ray_head, "--workers", "2", "--quiet"],

@@ -1,4 +1,5 @@
-"""kill -9 of a running `occflow-data rasterize`, then a rerun: the dataset equals an uninterrupted run's, byte for byte."""
+"""kill -9 of a running `occflow-data rasterize`, then a rerun: the dataset equals an uninterrupted run's, byte
+for byte."""
 
 from __future__ import annotations
 

@@ -17,7 +17,7 @@ from occflow_data.readers.scenario_proto import scenario_to_proto
 from occflow_data.readers.tfrecord import TFRecordWriter
 from occflow_data.storage import open_dataset, read_dataset_metadata, read_manifest, validate_dataset
 from occflow_data.synth import (
-    generate_long_scenario, generate_scenarios, write_scenario_tfrecord, write_test_split_tfrecord,
+    generate_long_scenario, write_test_split_tfrecord,
 )
 from occflow_data.jobs import JobConfigError, RasterizeJobConfig, rasterize_dataset
 

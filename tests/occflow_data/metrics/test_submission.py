@@ -73,7 +73,9 @@ def test_round_trip_shards_filter_and_dequantize(tmp_path: Path):
     m = msgs[0]
     assert (m.account_name, m.unique_method_name, list(m.authors), m.num_model_parameters) == \
         ("me@example.com", "occflow-test", ["A. Author", "B. Author"], "1.5M")
-    assert m.uses_public_model_pretraining and not m.uses_lidar_data and list(m.public_model_names) == ["timm/regnetx_320"]
+    assert (
+        m.uses_public_model_pretraining and not m.uses_lidar_data and list(m.public_model_names) == ["timm/regnetx_320"]
+    )
     wp = m.scenario_predictions[1].waypoints[6]
     raw = np.frombuffer(zlib.decompress(wp.all_vehicles_flow), np.int8).reshape(256, 256, 2)
     np.testing.assert_array_equal(raw, quantize_flow(preds[3].flow[6]))
@@ -87,8 +89,12 @@ def test_round_trip_shards_filter_and_dequantize(tmp_path: Path):
     for p in (preds[0], preds[4]):
         arr = got[p.scenario_id]
         assert arr["observed_occupancy"].dtype == np.float32 and arr["flow"].dtype == np.float32
-        np.testing.assert_array_equal(arr["observed_occupancy"], quantize_occupancy(p.observed_occupancy) / np.float32(255))
-        np.testing.assert_array_equal(arr["occluded_occupancy"], quantize_occupancy(p.occluded_occupancy) / np.float32(255))
+        np.testing.assert_array_equal(
+            arr["observed_occupancy"], quantize_occupancy(p.observed_occupancy) / np.float32(255)
+        )
+        np.testing.assert_array_equal(
+            arr["occluded_occupancy"], quantize_occupancy(p.occluded_occupancy) / np.float32(255)
+        )
         np.testing.assert_array_equal(arr["flow"], quantize_flow(p.flow).astype(np.float32))
         assert np.abs(arr["observed_occupancy"] - p.observed_occupancy).max() <= 0.5 / 255 + 1e-7
     assert sorted(read_submission([paths[1]], scenario_ids=["sid1", "sid4", "x"])) == ["sid1", "sid4"]
@@ -108,7 +114,9 @@ def test_writer_rejects_bad_arguments(tmp_path: Path):
     with pytest.raises(ValueError, match=r"flow must have shape \(8, 256, 256, 2\)"):
         ScenarioPredictionArrays("a", np.zeros((8, 256, 256)), np.zeros((8, 256, 256)), np.zeros((8, 256, 256)))
     with pytest.raises(ValueError, match="non-finite"):
-        ScenarioPredictionArrays("a", np.full((8, 256, 256), np.nan), np.zeros((8, 256, 256)), np.zeros((8, 256, 256, 2)))
+        ScenarioPredictionArrays(
+            "a", np.full((8, 256, 256), np.nan), np.zeros((8, 256, 256)), np.zeros((8, 256, 256, 2))
+        )
     with pytest.raises(ValueError, match="SubmissionInfo.account_name must be a non-empty string"):
         SubmissionInfo("", "m", ("a",), "x", "d", "l", False, False, False, "1")
     with pytest.raises(ValueError, match="authors"):

@@ -65,7 +65,9 @@ def test_bit_identical_to_the_official_warp(official, built_scenes):
     for name, (true, pred) in built_scenes.items():
         got = warp_flow_origin(true["flow_origin_occupancy"], pred["flow"])
         assert got.dtype == np.float32
-        assert hashlib.sha256(np.ascontiguousarray(got).tobytes()).hexdigest() == official["cases"][name]["warp_sha256"], name
+        assert (
+            hashlib.sha256(np.ascontiguousarray(got).tobytes()).hexdigest() == official["cases"][name]["warp_sha256"]
+        ), name
 
 
 def _integral_flow(rng: np.random.Generator, h: int, w: int) -> np.ndarray:

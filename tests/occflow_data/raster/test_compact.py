@@ -25,7 +25,10 @@ def scenes(womd_dir):
     from occflow_data.readers.womd import read_scenarios
     from occflow_data.synth import generate_scenarios
 
-    real = [read_scenarios(womd_dir / f)[0] for f in ("motion_data_one_scenario.tfrecord", "motion_data_one_example.tfrecord")]
+    real = [
+        read_scenarios(womd_dir / f)[0]
+        for f in ("motion_data_one_scenario.tfrecord", "motion_data_one_example.tfrecord")
+    ]
     return real + generate_scenarios(3, seed=5)
 
 

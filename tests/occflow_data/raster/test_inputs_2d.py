@@ -211,7 +211,12 @@ def test_polygons_discs_and_road_groups():
     cw = x[ch.ROAD_TYPES.start + ch.ROAD_TYPE_CHANNELS.index(RoadgraphType.CROSSWALK)]
     # x in [9, 11] -> rows 192 - 3.2 * [9, 11] = [156.8, 163.2]; y in [-3, 3] -> cols [118.4, 137.6]
     r0, r1, c0, c1 = block(cw)
-    assert (r0, r1) in ((157, 163), (156, 163), (157, 164)) and (c0, c1) in ((118, 138), (119, 137), (118, 137), (119, 138))
+    assert (r0, r1) in ((157, 163), (156, 163), (157, 164)) and (c0, c1) in (
+        (118, 138),
+        (119, 137),
+        (118, 137),
+        (119, 138),
+    )
     ss = x[ch.ROAD_TYPES.start + ch.ROAD_TYPE_CHANNELS.index(RoadgraphType.STOP_SIGN)] > 0
     rows, cols = np.nonzero(ss)
     assert abs(rows.mean() - (192 - 64)) < 0.5 and abs(cols.mean() - (128 - 16)) < 0.5
@@ -256,7 +261,9 @@ def test_real_scene(scenario_file):
     assert (x[ch.SPEED] >= 0).all() and (x[ch.LENGTH] >= 0).all()
     # speed is |v| wherever an agent is drawn
     occ = (x[ch.VEHICLE_OCCUPANCY] > 0) | (x[ch.PED_CYCLIST_OCCUPANCY] > 0)
-    np.testing.assert_allclose(np.hypot(x[ch.VELOCITY_X], x[ch.VELOCITY_Y])[occ], x[ch.SPEED][occ], rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(
+        np.hypot(x[ch.VELOCITY_X], x[ch.VELOCITY_Y])[occ], x[ch.SPEED][occ], rtol=1e-4, atol=1e-4
+    )
     assert not x[ch.Z][~occ].any()
     # map: lanes drawn, unit lane directions on them, lights at the current step
     lane = x[ch.LANE_DIR_COS] ** 2 + x[ch.LANE_DIR_SIN] ** 2

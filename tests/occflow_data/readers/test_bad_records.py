@@ -181,13 +181,23 @@ def _short_xyz(ex):
 CRAFTED = {  # name -> (mutation, error type or None when the scene is fine, reason fragment)
     "all roadgraph samples invalid": (_all_roadgraph_invalid, None, ""),
     "empty state lists": (_empty_states, ScenarioValidationError, "no agents: the scenario has no tracks"),
-    "NaN where the valid flags belong": (_nan_valid_flags, RecordFormatError,
-                                         "'state/past/valid' is a float_list, expected a int64_list"),
-    "ints where coordinates belong": (_int_coordinates, RecordFormatError,
-                                      "'state/current/x' is a int64_list, expected a float_list"),
+    "NaN where the valid flags belong": (
+        _nan_valid_flags,
+        RecordFormatError,
+        "'state/past/valid' is a float_list, expected a int64_list",
+    ),
+    "ints where coordinates belong": (
+        _int_coordinates,
+        RecordFormatError,
+        "'state/current/x' is a int64_list, expected a float_list",
+    ),
     "a 1e30 m box": (_huge_box, ScenarioValidationError, "implausible (outside [0, 100]) length in a valid state"),
     "NaN track id": (_nan_ids, RecordFormatError, "'state/id' holds non-finite values"),
-    "a scenario id that is not UTF-8": (_binary_id, RecordFormatError, "'scenario/id' b'\\xff\\xfe\\x00id' is not UTF-8"),
+    "a scenario id that is not UTF-8": (
+        _binary_id,
+        RecordFormatError,
+        "'scenario/id' b'\\xff\\xfe\\x00id' is not UTF-8",
+    ),
     "a path as scenario id": (_path_id, None, ""),
     "a control character in the id": (_control_char_id, ScenarioValidationError, "holds the control or unassigned"),
     "roadgraph sizes disagree": (_short_xyz, RecordFormatError, "roadgraph_samples sizes disagree"),

@@ -67,7 +67,12 @@ def test_roadgraph_type_table():
     edge = [roadgraph_type_of_feature(MapKind.ROAD_EDGE, k) for k in range(3)]
     fixed = [roadgraph_type_of_feature(k, 0) for k in (MapKind.STOP_SIGN, MapKind.CROSSWALK, MapKind.SPEED_BUMP,
                                                        MapKind.DRIVEWAY, MapKind.UNKNOWN)]
-    assert (lane, line, edge, fixed) == ([0, 1, 2, 3], [0, 6, 7, 8, 9, 10, 11, 12, 13], [0, 15, 16], [17, 18, 19, 20, 0])
+    assert (lane, line, edge, fixed) == (
+        [0, 1, 2, 3],
+        [0, 6, 7, 8, 9, 10, 11, 12, 13],
+        [0, 15, 16],
+        [17, 18, 19, 20, 0],
+    )
 
 
 def test_tracks(proto: scenario_pb2.Scenario):

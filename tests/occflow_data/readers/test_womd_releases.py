@@ -83,8 +83,11 @@ def _sensor_fields(rng: np.random.Generator, frames: int, laser_bytes: int) -> t
     lidar, camera = [], []
     for _ in range(frames):
         lasers = b"".join(
-            _ld(1, _varint(1 << 3) + _varint(name) + _ld(2, _ld(1, rng.bytes(laser_bytes // 5)) + _ld(4, rng.bytes(64))))
-            for name in range(1, 6))
+            _ld(
+                1, _varint(1 << 3) + _varint(name) + _ld(2, _ld(1, rng.bytes(laser_bytes // 5)) + _ld(4, rng.bytes(64)))
+            )
+            for name in range(1, 6)
+        )
         pose = _ld(3, _ld(1, np.arange(16, dtype="<f8").tobytes()))
         lidar.append(_ld(12, lasers + pose))
     for _ in range(frames):

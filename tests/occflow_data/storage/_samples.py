@@ -37,7 +37,6 @@ def realistic_sample(
     rng = np.random.default_rng(seed)
     size = grid.input_size
     ppm = grid.pixels_per_meter
-    half = size / 2.0
     x2d = np.zeros((98, size, size), np.float32)
 
     # Road: a few straight and curved lanes with lines and edges, crosswalk polygons, traffic lights.
@@ -71,7 +70,7 @@ def realistic_sample(
         if k % 4 == 0:
             light = ch.TRAFFIC_LIGHTS.start + int(rng.integers(0, 9))
             cv2.polylines(x2d[light], [pts_i[90:110]], False, 1.0, thick)
-    for k in range(3):
+    for _ in range(3):
         poly = _box(*rng.uniform(0.2 * size, 0.8 * size, 2), rng.uniform(0, np.pi), 4 * ppm, 12 * ppm)
         _fill(x2d[ch.ROAD_TYPES.start + 14], poly, 1.0)
         m = np.zeros((size, size), np.uint8)
@@ -203,11 +202,15 @@ def write_dataset(root, fmt: str, samples: list[dict], per_shard: int = 2, grid:
     from occflow_data.schema import CHALLENGE
     from occflow_data.storage import write_dataset as _write_dataset
 
-    sources = [{"source_file": "synthetic.tfrecord", "source_record": i, "source_offset": 100 * i} for i in range(len(samples))]
+    sources = [
+        {"source_file": "synthetic.tfrecord", "source_record": i, "source_offset": 100 * i} for i in range(len(samples))
+    ]
     for src, s in zip(sources, samples):
         if isinstance(s, dict) and s.get("scenario_id") in DRAWN_AGENTS:  # a compact sample reports its own
             src["num_agents"] = DRAWN_AGENTS[s["scenario_id"]]
-    return _write_dataset(Path(root), fmt, samples, grid or CHALLENGE, {"gt_classes": ["vehicles"]}, per_shard, "t", sources)
+    return _write_dataset(
+        Path(root), fmt, samples, grid or CHALLENGE, {"gt_classes": ["vehicles"]}, per_shard, "t", sources
+    )
 
 
 def assert_same_sample(expected: dict, got: dict) -> None:

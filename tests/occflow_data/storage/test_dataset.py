@@ -26,7 +26,9 @@ def test_top_level_open_dataset_and_columns(dataset_dir, challenge_samples):
     ds = open_dataset_top(dataset_dir, columns=["gt_vehicles_observed_occupancy", "scenario_id"])
     got = ds[3]
     assert sorted(got) == ["gt_vehicles_observed_occupancy", "scenario_id"]
-    np.testing.assert_array_equal(got["gt_vehicles_observed_occupancy"], challenge_samples[3]["gt_vehicles_observed_occupancy"])
+    np.testing.assert_array_equal(
+        got["gt_vehicles_observed_occupancy"], challenge_samples[3]["gt_vehicles_observed_occupancy"]
+    )
     assert [s["scenario_id"] for s in ds] == [s["scenario_id"] for s in challenge_samples]
     with pytest.raises(ValueError, match="unknown columns"):
         open_dataset(dataset_dir, columns=["input_2d_typo"])

@@ -85,7 +85,10 @@ def test_3d_road_stored_once_when_repeated():
     [
         lambda c, f: (c[::-1].copy(), f[::-1].copy()),  # not sorted
         lambda c, f: (c, np.where(np.arange(5)[:, None] == 2, 0, f).astype(np.float32)),  # road missing at t=1
-        lambda c, f: (np.concatenate([c, [[2, 0, 0]]]).astype(np.int32), np.concatenate([f, np.zeros((1, 6))]).astype(np.float32)),  # all-zero voxel
+        lambda c, f: (
+            np.concatenate([c, [[2, 0, 0]]]).astype(np.int32),
+            np.concatenate([f, np.zeros((1, 6))]).astype(np.float32),
+        ),  # all-zero voxel
         lambda c, f: (c, f * np.float32(0.5)),  # not binary
         lambda c, f: (np.concatenate([c, c[:1]]).astype(np.int32), np.concatenate([f, f[:1]])),  # duplicate voxel
     ],
@@ -163,10 +166,14 @@ def test_voxel_planes_of_another_size_are_refused_before_inflating():
     np.testing.assert_array_equal(got["input_3d_coords"], coords)
     np.testing.assert_array_equal(got["input_3d_feats"], feats)
     # a header claiming a bigger grid than its frames hold: refused from the frame's declared size
-    bad = pack_blob({**{k: v for k, v in header.items() if k != "parts"}, "h": 400, "w": 400}, [bytes(p) for p in parts])
+    bad = pack_blob(
+        {**{k: v for k, v in header.items() if k != "parts"}, "h": 400, "w": 400}, [bytes(p) for p in parts]
+    )
     with pytest.raises(ShardError, match="declares .* bytes, expected"):
         decode_sample({INPUT_3D_MEMBER: bad})
     # a frame that declares more than the grid needs: refused before decompressing
-    big = pack_blob({k: v for k, v in header.items() if k != "parts"}, [compress(np.zeros(1 << 20, np.uint8)), bytes(parts[1])])
+    big = pack_blob(
+        {k: v for k, v in header.items() if k != "parts"}, [compress(np.zeros(1 << 20, np.uint8)), bytes(parts[1])]
+    )
     with pytest.raises(ShardError, match="part 0 declares 1048576 bytes, expected 6"):  # 6 planes of 1 byte
         decode_sample({INPUT_3D_MEMBER: big})

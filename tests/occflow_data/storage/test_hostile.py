@@ -81,7 +81,9 @@ def test_symlinks_out_of_the_dataset_are_refused(dataset_dir, tmp_path, fmt):
     with pytest.raises(ShardError, match="outside the dataset directory"):
         open_dataset(dataset_dir)
     report = validate_dataset(dataset_dir)
-    assert not report.ok and any("symlink" in f.reason or "outside" in f.reason for f in report.faults), report.summary()
+    assert not report.ok and any("symlink" in f.reason or "outside" in f.reason for f in report.faults), (
+        report.summary()
+    )
 
 
 @pytest.mark.parametrize("name", ["manifest.parquet", "metadata.json", "checksums.json", "zarr.json"])

@@ -34,8 +34,9 @@ def test_plain_zarr_reads_the_exact_arrays_without_importing_occflow(tmp_path, b
         ok_flow = g["gt_vehicles_flow"][1].tobytes() == np.load({str(tmp_path / "expected_flow.npy")!r}).tobytes()
         a = g["input_2d"]
         ds = zarr.open_group({str(root)!r}, mode="r")
-        print(json.dumps({{"ok_occ": ok_occ, "ok_flow": ok_flow, "shape": list(a.shape), "dims": list(a.metadata.dimension_names),
-                          "channels": a.attrs["channels"], "ids": list(g["scenario_id"][:]), "pose": g["sdc_pose"][1].tolist(),
+        print(json.dumps({{"ok_occ": ok_occ, "ok_flow": ok_flow, "shape": list(a.shape),
+                          "dims": list(a.metadata.dimension_names), "channels": a.attrs["channels"],
+                          "ids": list(g["scenario_id"][:]), "pose": g["sdc_pose"][1].tolist(),
                           "shards": sorted(ds["shards"].group_keys()), "codes": list(g["input_3d"].shape)}}))
     """)
     assert got["ok_occ"] and got["ok_flow"]
@@ -93,8 +94,10 @@ def test_plain_webdataset_decodes_with_the_exported_handler(tmp_path, builders, 
         out = []
         for s in wds.WebDataset({urls!r}, shardshuffle=False).decode(occflow_decoder):
             out.append({{"key": s["__key__"], "id": s["scenario_id.json"], "pose": s["sdc_pose.npy"].tolist(),
-                        "x": [str(s["input_2d.ofb"].dtype), list(s["input_2d.ofb"].shape), float(s["input_2d.ofb"].sum())],
-                        "n3d": len(s["input_3d.ofb"]["input_3d_coords"]), "flow": float(np.abs(s["gt_vehicles_flow.ofb"]).sum())}})
+                        "x": [str(s["input_2d.ofb"].dtype), list(s["input_2d.ofb"].shape),
+                              float(s["input_2d.ofb"].sum())],
+                        "n3d": len(s["input_3d.ofb"]["input_3d_coords"]),
+                        "flow": float(np.abs(s["gt_vehicles_flow.ofb"]).sum())}})
         print(json.dumps(out))
     """)
     assert [g["key"] for g in got] == [s["scenario_id"] for s in challenge_samples]  # unique keys: the scenario ids

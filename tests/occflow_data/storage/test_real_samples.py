@@ -11,7 +11,10 @@ from occflow_data.schema import PAPER
 def real_scenes(womd_dir):
     from occflow_data.readers.womd import read_scenarios
 
-    return [read_scenarios(womd_dir / f)[0] for f in ("motion_data_one_scenario.tfrecord", "motion_data_one_example.tfrecord")]
+    return [
+        read_scenarios(womd_dir / f)[0]
+        for f in ("motion_data_one_scenario.tfrecord", "motion_data_one_example.tfrecord")
+    ]
 
 
 @pytest.mark.parametrize("source", ["compact", "dense"])
@@ -21,7 +24,9 @@ def test_real_samples_roundtrip_and_validate(tmp_path, real_scenes, builders, fm
 
     compact = [rasterize_compact(s, PAPER) for s in real_scenes]
     dense = [c.to_dense() for c in compact]
-    root = builders.write_dataset(tmp_path / "ds", fmt, compact if source == "compact" else dense, per_shard=2, grid=PAPER)
+    root = builders.write_dataset(
+        tmp_path / "ds", fmt, compact if source == "compact" else dense, per_shard=2, grid=PAPER
+    )
     ds = open_dataset(root)
     assert [s["scenario_id"] for s in ds] == ["637f20cafde22ff8", "a3bb37c25ce56418"]
     for expected, got in zip(dense, ds, strict=True):

@@ -21,7 +21,6 @@ def test_clean_dataset_passes(dataset_dir):
 def test_one_flipped_byte_anywhere_is_caught(dataset_dir, fmt, where):
     rows = read_manifest(dataset_dir).to_pylist()
     r = rows[1]  # shard t-0, sample 1
-    shard = dataset_dir / r["shard"]
     target = dataset_dir / r["member_files"][2]  # the tar, or the zarr shard file of input_2d
     size = target.stat().st_size
     offset = {

@@ -1,0 +1,184 @@
+"""The intended layering, as data, checked over the real import graph (every import statement, parsed with ast,
+including the ones inside functions): no import from a lower layer to a higher one, no import circle between
+modules, torch only in the torch adapters, hope_model never reading WOMD files.
+
+A unit is a package or top-level module of occflow_data (occflow_data.storage, occflow_data.errors, ...),
+hope_model, or pipelines (the demo). A unit may import its own modules and units of lower layers only; units of
+one layer are independent of each other.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("occflow_data", "hope_model", "pipelines")
+
+# Lowest first. The data flows up: WOMD files -> readers -> Scenario -> raster -> storage -> torch -> the model.
+LAYERS: tuple[tuple[str, ...], ...] = (
+    # mechanisms with no knowledge of the data
+    ("occflow_data._version", "occflow_data.errors", "occflow_data.atomic", "occflow_data.dataclass_dicts",
+     "occflow_data.scratch", "occflow_data.lazy_zeros", "occflow_data.parallel"),
+    ("occflow_data.schema",),  # grid presets, channel tables, the sample schema, WOMD type ids
+    ("occflow_data.scenario",),  # the canonical scene
+    ("occflow_data.readers", "occflow_data.raster"),  # WOMD records -> scenes; scenes -> samples (pure functions)
+    ("occflow_data.synth",),  # synthetic scenes written as WOMD records
+    ("occflow_data.storage",),  # shards, manifest, metadata, reading back, the sampling plan
+    ("occflow_data.metrics", "occflow_data.torch_adapters", "occflow_data.jobs"),  # users of the stored samples
+    ("occflow_data.viz",),  # pictures of samples and predictions
+    ("occflow_data.cli",),  # occflow-data: thin commands over everything below
+    ("occflow_data",),  # the package's own façade (occflow_data/__init__.py)
+    ("hope_model",),
+    ("pipelines",),  # the demo: runs the command-line tools
+)
+# Circles known and being removed on another branch (issue 15: the metrics registry, MetricResult and the waypoint
+# scores); listed so that any new circle fails, and so is this list once the circle is gone (then delete it here).
+KNOWN_CIRCLES = [
+    ["occflow_data.metrics.occupancy_flow", "occflow_data.metrics.registry", "occflow_data.metrics.waypoint_scores"],
+]
+TORCH_MODULES = ("torch", "torchvision", "timm")
+TORCH_ALLOWED = ("occflow_data.torch_adapters", "hope_model")
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))}
+
+
+def _imports(name: str, path: Path, known: set[str]) -> set[str]:
+    """Every module `path` imports, resolved to absolute names (`from pkg import mod` counts as pkg.mod)."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            subs = {f"{target}.{a.name}" for a in node.names} & known
+            out.update(subs or {target})
+    return out
+
+
+def _unit(module: str) -> str:
+    parts = module.split(".")
+    return ".".join(parts[:2]) if parts[0] == "occflow_data" and len(parts) > 1 else parts[0]
+
+
+@pytest.fixture(scope="module")
+def graph() -> dict[str, set[str]]:
+    """module -> the project modules it imports."""
+    mods = _modules()
+    known = set(mods)
+    out = {}
+    for name, path in mods.items():
+        targets = set()
+        for t in _imports(name, path, known):
+            while t and t not in known:  # `import a.b.c` of a package path: its deepest project module
+                t = t.rpartition(".")[0]
+            if t and t != name:
+                targets.add(t)
+        out[name] = targets
+    return out
+
+
+def _layer_of() -> dict[str, int]:
+    return {unit: i for i, layer in enumerate(LAYERS) for unit in layer}
+
+
+def test_every_unit_has_a_layer(graph):
+    layer = _layer_of()
+    missing = sorted({_unit(m) for m in graph} - set(layer))
+    assert not missing, f"units without a layer in LAYERS: {missing}"
+
+
+def test_no_import_goes_up_or_sideways(graph):
+    layer = _layer_of()
+    bad = []
+    for mod, targets in graph.items():
+        for t in targets:
+            a, b = _unit(mod), _unit(t)
+            if a != b and layer[b] >= layer[a]:
+                bad.append(f"{mod} imports {t} ({a} is layer {layer[a]}, {b} layer {layer[b]})")
+    assert not bad, "imports against the layering:\n" + "\n".join(sorted(bad))
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one node (Tarjan, iterative)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    out: list[list[str]] = []
+    counter = 0
+    for start in sorted(graph):
+        if start in index:
+            continue
+        work = [(start, iter(sorted(graph[start])))]
+        index[start] = low[start] = counter
+        counter += 1
+        stack.append(start)
+        on_stack.add(start)
+        while work:
+            node, it = work[-1]
+            nxt = next(it, None)
+            if nxt is None:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[node])
+                if low[node] == index[node]:
+                    comp = []
+                    while True:
+                        w = stack.pop()
+                        on_stack.discard(w)
+                        comp.append(w)
+                        if w == node:
+                            break
+                    if len(comp) > 1:
+                        out.append(sorted(comp))
+                continue
+            if nxt not in index:
+                index[nxt] = low[nxt] = counter
+                counter += 1
+                stack.append(nxt)
+                on_stack.add(nxt)
+                work.append((nxt, iter(sorted(graph.get(nxt, ())))))
+            elif nxt in on_stack:
+                low[node] = min(low[node], index[nxt])
+    return out
+
+
+def test_no_import_circle_between_modules(graph):
+    # A package's __init__ re-exporting its modules is not a circle in the ideas, so edges into an __init__ from
+    # inside its own package are left out (a module importing its package's façade would otherwise close one).
+    inner = {m: {t for t in ts if not m.startswith(t + ".")} for m, ts in graph.items()}
+    assert _cycles(inner) == KNOWN_CIRCLES
+
+
+def test_cycle_finder_finds_a_circle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_torch_only_in_the_torch_adapters_and_the_model():
+    mods = _modules()
+    known = set(mods)
+    bad = [f"{name} imports {t}" for name, path in mods.items() for t in _imports(name, path, known)
+           if t.split(".")[0] in TORCH_MODULES and not name.startswith(TORCH_ALLOWED)]
+    assert not bad, bad
+
+
+def test_the_model_never_reads_womd_files(graph):
+    bad = [f"{m} imports {t}" for m, ts in graph.items() if m.startswith("hope_model")
+           for t in ts if _unit(t) == "occflow_data.readers"]
+    assert not bad, bad

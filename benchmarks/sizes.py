@@ -14,9 +14,9 @@ checked bit for bit. The load average is printed.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -42,10 +42,10 @@ def real_samples(grid) -> list:
 
 
 def synthetic_samples(grid, n: int) -> list[dict]:
-    spec = importlib.util.spec_from_file_location("b", ROOT / "tests" / "occflow_data" / "storage" / "_samples.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return [mod.realistic_sample(grid, seed=i, num_agents=60) for i in range(n)]
+    sys.path.insert(0, str(ROOT / "tests"))  # the tests' sample builders (occflow_testing)
+    from occflow_testing.samples import realistic_sample
+
+    return [realistic_sample(grid, seed=i, num_agents=60) for i in range(n)]
 
 
 def _dense(sample) -> dict:

@@ -2,7 +2,7 @@
 
 Runs ONLY in the throwaway venv of scripts/official_metrics/README.md (TensorFlow 2.13, Keras 2.13,
 waymo-open-dataset-tf-2-11-0==1.6.1, tensorflow-graphics 2021.12.3, tensorflow-addons 0.21.0); never imported by the
-project. It rebuilds every scene of tests/fixtures/metrics/scenes.py (integer-hash generators, bit-identical across
+project. It rebuilds every scene of tests/occflow_testing/metric_scenes.py (integer-hash generators, identical across
 numpy versions), scores each one alone (batch of 1) with
 `waymo_open_dataset.utils.occupancy_flow_metrics.compute_occupancy_flow_metrics`, records the per-waypoint values of
 the same module's private helpers (same skip rules) and a digest of its `_flow_warp` output, and scores the
@@ -27,8 +27,8 @@ from waymo_open_dataset.protos import occupancy_flow_metrics_pb2
 from waymo_open_dataset.utils import occupancy_flow_grids, occupancy_flow_metrics
 
 REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO / "tests" / "fixtures" / "metrics"))
-import scenes  # noqa: E402
+sys.path.insert(0, str(REPO / "tests"))
+from occflow_testing import metric_scenes as scenes  # noqa: E402
 
 NAMES = (
     "vehicles_observed_auc",

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import torch
 
@@ -15,9 +13,8 @@ from hope_model.checkpoint import load_checkpoint
 
 
 def test_torchrun_two_cpu_ranks(tmp_path):
-    spec = importlib.util.spec_from_file_location("occflow_train_data", Path(__file__).with_name("_train_data.py"))
-    h = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(h)
+    from occflow_testing import train_data as h
+
     shards = h.write_dataset(tmp_path / "train", h.rasterized_samples(5, seed=41), "webdataset", per_shard=2)
     val = h.write_dataset(tmp_path / "val", h.rasterized_samples(2, seed=42), "zarr", per_shard=2)
     run = tmp_path / "run"

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -26,10 +25,9 @@ CASES = ["blobs_0", "empty_waypoints", "flow_outside", "bucket_edges", "all_empt
 
 @pytest.fixture(scope="module")
 def scenes():
-    spec = importlib.util.spec_from_file_location("occflow_metric_scenes", FIXTURES / "scenes.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from occflow_testing import metric_scenes
+
+    return metric_scenes
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +87,9 @@ def test_auc_and_warp_on_other_shapes():
     pred = torch.rand(3, 5, 9, 11, generator=g)
     np.testing.assert_allclose(pr_auc_torch(true, pred).numpy(), pr_auc(true.numpy(), pred.numpy()), atol=2.5e-7)
     flow = (torch.rand(3, 5, 9, 11, 2, generator=g) - 0.5) * 30
-    np.testing.assert_array_equal(warp_flow_origin_torch(pred, flow).numpy(), warp_flow_origin(pred.numpy(), flow.numpy()))
+    # two kernels (torch ops vs numpy/cv2) of one formula: equal to float32 rounding, not guaranteed bit for bit
+    np.testing.assert_allclose(warp_flow_origin_torch(pred, flow).numpy(), warp_flow_origin(pred.numpy(), flow.numpy()),
+                               rtol=0, atol=1e-6)
 
 
 def test_bad_shapes_raise():

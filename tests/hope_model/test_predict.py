@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,14 +20,10 @@ from occflow_data.metrics.submission import read_submission
 from occflow_data.storage import open_dataset
 from occflow_data.torch_adapters import collate_samples
 
-_HELPER = Path(__file__).with_name("_train_data.py")
-
-
 def _helper():
-    spec = importlib.util.spec_from_file_location("occflow_train_data", _HELPER)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from occflow_testing import train_data
+
+    return train_data
 
 
 @pytest.fixture(scope="module")

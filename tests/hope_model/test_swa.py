@@ -41,17 +41,14 @@ def test_swapped_weights_restores_the_model():
 
 def test_swa_phase_of_a_real_run_averages_greedily(tmp_path):
     """hope-train --swa-epochs 1: snapshots after the main phase join the average only if validation holds."""
-    import importlib.util
     import json
     import shutil
-    from pathlib import Path
 
     from hope_model.checkpoint import load_checkpoint
     from hope_model.train import config_from_dict, train
 
-    spec = importlib.util.spec_from_file_location("occflow_train_data", Path(__file__).with_name("_train_data.py"))
-    h = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(h)
+    from occflow_testing import train_data as h
+
     shards = h.write_dataset(tmp_path / "train", h.rasterized_samples(2, seed=31), "zarr", per_shard=2)
     val = h.write_dataset(tmp_path / "val", h.rasterized_samples(2, seed=32), "webdataset", per_shard=1)
     run = tmp_path / "run"

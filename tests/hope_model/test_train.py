@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -16,14 +15,10 @@ from hope_model.train import TrainConfig, config_from_dict, train, weights_sha25
 from occflow_data.errors import SchemaMismatchError
 from occflow_data.storage import read_dataset_metadata, write_dataset_metadata
 
-_HELPER = Path(__file__).with_name("_train_data.py")
-
-
 def _helper():
-    spec = importlib.util.spec_from_file_location("occflow_train_data", _HELPER)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from occflow_testing import train_data
+
+    return train_data
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import pickle
 from pathlib import Path
 
@@ -14,14 +13,10 @@ from torch.utils.data import DataLoader, DistributedSampler
 from occflow_data.storage import open_dataset
 from occflow_data.torch_adapters import ShardBatchStream, ShardDataset, collate_samples, plan_epoch
 
-_HELPER = Path(__file__).resolve().parents[1] / "hope_model" / "_train_data.py"
-
-
 def _helper():
-    spec = importlib.util.spec_from_file_location("occflow_train_data", _HELPER)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from occflow_testing import train_data
+
+    return train_data
 
 
 @pytest.fixture(scope="module")

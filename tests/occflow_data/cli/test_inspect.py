@@ -1,5 +1,3 @@
-import importlib.util
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -10,11 +8,9 @@ from occflow_data.schema import CHALLENGE
 
 
 def _builders():
-    path = Path(__file__).resolve().parents[1] / "storage" / "_samples.py"
-    spec = importlib.util.spec_from_file_location("occflow_storage_samples", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from occflow_testing import samples
+
+    return samples
 
 
 def test_inspect_dataset_and_shard_with_render(tmp_path):

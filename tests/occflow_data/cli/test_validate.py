@@ -1,6 +1,4 @@
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -10,11 +8,9 @@ from occflow_data.schema import CHALLENGE
 
 
 def _builders():
-    path = Path(__file__).resolve().parents[1] / "storage" / "_samples.py"
-    spec = importlib.util.spec_from_file_location("occflow_storage_samples", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from occflow_testing import samples
+
+    return samples
 
 
 @pytest.fixture(params=["zarr", "webdataset"])

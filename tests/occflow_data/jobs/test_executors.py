@@ -14,12 +14,11 @@ HERE = Path(__file__).resolve().parent
 
 
 @pytest.fixture
-def workers_module(monkeypatch: pytest.MonkeyPatch):
-    """The `_workers` helpers as a top-level module; spawned children inherit sys.path, so they can import it."""
-    monkeypatch.syspath_prepend(str(HERE))
-    import _workers
+def workers_module():
+    """occflow_testing.workers: importable in spawned children too (they inherit sys.path, tests/ included)."""
+    from occflow_testing import workers
 
-    return _workers
+    return workers
 
 
 def test_inline_runs_in_this_process_in_order(workers_module):

@@ -1,28 +1,20 @@
-"""Fixtures of the metric tests: the seeded scenes of tests/fixtures/metrics/scenes.py and the official values."""
+"""Fixtures of the metric tests: the seeded scenes of occflow_testing.metric_scenes and the official values."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 from types import ModuleType
 
 import pytest
+from occflow_testing import metric_scenes
 
 FIXTURES = Path(__file__).resolve().parents[2] / "fixtures" / "metrics"
 
 
-def load_scenes() -> ModuleType:
-    """The scene builders module (tests/fixtures/metrics is not a package)."""
-    spec = importlib.util.spec_from_file_location("occflow_metric_scenes", FIXTURES / "scenes.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.fixture(scope="session")
 def scenes() -> ModuleType:
-    return load_scenes()
+    return metric_scenes
 
 
 @pytest.fixture(scope="session")

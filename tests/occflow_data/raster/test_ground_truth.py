@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -21,11 +19,8 @@ from occflow_data.raster.ground_truth import (
 from occflow_data.raster.reference_trig import eigen_sincos_f32, glibc_sincos_f32
 from occflow_data.scenario import ObjectType
 from occflow_data.schema import GT_CLASSES, GT_FIELDS, gt_key
+from occflow_testing import gt_builders as B
 
-# The builders sit beside this file; tests are imported by path (--import-mode=importlib), so load them by path too.
-_spec = importlib.util.spec_from_file_location("occflow_tests_gt_builders", Path(__file__).with_name("_gt_builders.py"))
-B = sys.modules.setdefault(_spec.name, importlib.util.module_from_spec(_spec))
-_spec.loader.exec_module(B)
 
 FIXTURES = Path(__file__).resolve().parents[2] / "fixtures" / "gt"
 ALL_CLASSES = ("vehicles", "pedestrians", "cyclists")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from builders import (
+from occflow_testing.builders import (
     Agent,
     Light,
     crosswalk,
@@ -229,7 +229,7 @@ def test_polygons_discs_and_road_groups():
 
 
 def test_untyped_elements_only_in_road_all():
-    from builders import MapElement
+    from occflow_testing.builders import MapElement
 
     unknown_edge = MapElement(MapKind.ROAD_EDGE, RoadgraphType.UNKNOWN, np.array([[0.0, 8.0], [30.0, 8.0]]))
     layers = render_input_layers(make_scenario([sdc()], elements=[unknown_edge]), CHALLENGE, CFG)

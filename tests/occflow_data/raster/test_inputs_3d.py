@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from builders import Agent, MapElement, crosswalk, make_scenario, sdc, sdc_only, straight_lane
+from occflow_testing.builders import Agent, MapElement, crosswalk, make_scenario, sdc, sdc_only, straight_lane
 
 from occflow_data.raster.config import RasterConfig
 from occflow_data.raster.inputs_2d import render_input_layers

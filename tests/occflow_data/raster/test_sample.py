@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from builders import sdc_only
+from occflow_testing.builders import sdc_only
 
 from occflow_data.raster import RasterConfig, raster_metadata, rasterize_sample
 from occflow_data.raster.ground_truth import compute_ground_truth

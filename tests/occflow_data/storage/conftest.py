@@ -1,27 +1,19 @@
-"""Fixtures of the storage tests: the sample builders of _samples.py and small datasets of either format."""
+"""Fixtures of the storage tests: the sample builders of occflow_testing.samples and small datasets of either format."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 from types import ModuleType
 
 import pytest
 
 from occflow_data.schema import CHALLENGE
-
-
-def load_samples_module() -> ModuleType:
-    """tests/occflow_data/storage/_samples.py as a module (tests are not packages)."""
-    spec = importlib.util.spec_from_file_location("occflow_storage_samples", Path(__file__).with_name("_samples.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from occflow_testing import samples
 
 
 @pytest.fixture(scope="session")
 def builders() -> ModuleType:
-    return load_samples_module()
+    return samples
 
 
 @pytest.fixture(scope="session")

@@ -1,5 +1,4 @@
-"""Task functions for executor tests; a top-level module so spawned workers can import it (tests add this dir to
-sys.path)."""
+"""Task functions for executor tests, in an importable module so that spawned workers can unpickle them."""
 
 from __future__ import annotations
 

@@ -21,6 +21,8 @@ def rasterized_samples(n: int, seed: int, grid: str = "challenge") -> list[dict]
     return [rasterize_sample(s, g, RasterConfig()) for s in generate_scenarios(n, seed=seed)]
 
 
-def write_dataset(out: Path, samples: list[dict], fmt: str = "zarr", grid: str = "challenge", per_shard: int = 2) -> Path:
+def write_dataset(
+    out: Path, samples: list[dict], fmt: str = "zarr", grid: str = "challenge", per_shard: int = 2
+) -> Path:
     """Write `samples` as a dataset directory of `per_shard`-sample shards of `fmt`; returns `out`."""
     return _write_dataset(Path(out), fmt, samples, get_grid(grid), RasterConfig().to_metadata(), per_shard, "synth")

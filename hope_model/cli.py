@@ -81,8 +81,15 @@ def resolve_train_config(config_file: str | None, flags: dict, model_options: tu
     return cfg
 
 
-def _setup_logging(quiet: bool) -> None:
-    logging.basicConfig(level=logging.ERROR if quiet else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+def _setup_logging(quiet: bool, verbose: int = 0) -> None:
+    """Warnings and errors by default (as occflow-data), INFO with -v, DEBUG with -vv, errors only with -q."""
+    level = logging.ERROR if quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose, 2)]
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger().setLevel(level)
+
+
+_QUIET_HELP = "No progress bars; log only errors (results still print)."
+_VERBOSE_HELP = "Log INFO messages (-vv: DEBUG); the default is warnings and errors."
 
 
 @click.command("train", context_settings={"help_option_names": ["-h", "--help"]})
@@ -115,8 +122,9 @@ def _setup_logging(quiet: bool) -> None:
 @click.option("--deterministic/--no-deterministic", default=None, help="torch.use_deterministic_algorithms(True).")
 @click.option("--record-samples/--no-record-samples", default=None,
               help="Each rank logs its batches' scenario ids to OUT/samples-rank<r>.jsonl.")
-@click.option("-q", "--quiet", is_flag=True, help="No progress bar, errors only.")
-def train_main(config_file, model_options, quiet, **flags) -> None:
+@click.option("-q", "--quiet", is_flag=True, help=_QUIET_HELP)
+@click.option("-v", "--verbose", count=True, help=_VERBOSE_HELP)
+def train_main(config_file, model_options, quiet, verbose, **flags) -> None:
     """Train a HOPE model on rasterized shards.
 
     \b
@@ -128,7 +136,7 @@ def train_main(config_file, model_options, quiet, **flags) -> None:
     """
     from .train import train
 
-    _setup_logging(quiet)
+    _setup_logging(quiet, verbose)
     cfg = resolve_train_config(config_file, flags, model_options)
     if quiet:
         cfg.progress = False
@@ -151,7 +159,9 @@ def train_main(config_file, model_options, quiet, **flags) -> None:
 @click.option("--batch-size", default=2, show_default=True, type=int)
 @click.option("--num-workers", default=0, show_default=True, type=int)
 @click.option("--num-shards", type=int, help="Submission files to write [default: one per dataset shard].")
-@click.option("--render", "render_dir", help="Also draw truth-vs-prediction PNGs per waypoint and a GIF here.")
+@click.option("--render", "render_dir",
+              help="Also draw pictures here: truth | prediction | overlay per waypoint (PNG), a GIF of the 8, and "
+                   "the overlay filmstrip.")
 @click.option("--render-limit", default=4, show_default=True, type=int, help="Scenarios to draw.")
 @click.option("--amp", is_flag=True, help="bf16 autocast on GPU.")
 @click.option("--account-name", help="ChallengeSubmission.account_name (registered e-mail) [default: unset].")
@@ -160,9 +170,10 @@ def train_main(config_file, model_options, quiet, **flags) -> None:
 @click.option("--affiliation", help="[default: unset]")
 @click.option("--method-link", help="URL describing the method [default: unset].")
 @click.option("--description", help="[default: from the models]")
-@click.option("-q", "--quiet", is_flag=True, help="No progress bar, errors only.")
+@click.option("-q", "--quiet", is_flag=True, help=_QUIET_HELP)
+@click.option("-v", "--verbose", count=True, help=_VERBOSE_HELP)
 def predict_main(checkpoints, weights, account_name, method_name, authors, affiliation, method_link, description,
-                 quiet, **opts) -> None:
+                 quiet, verbose, **opts) -> None:
     """Write challenge submission files for rasterized shards from one checkpoint or an ensemble.
 
     \b
@@ -176,7 +187,7 @@ def predict_main(checkpoints, weights, account_name, method_name, authors, affil
     from .ensemble import parse_weights
     from .predict import PredictConfig, predict
 
-    _setup_logging(quiet)
+    _setup_logging(quiet, verbose)
     submission = {"account_name": account_name, "affiliation": affiliation, "method_link": method_link,
                   "description": description, "unique_method_name": method_name}
     if authors:

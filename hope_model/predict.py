@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import numpy as np
 import torch
@@ -44,7 +44,8 @@ class PredictConfig:
         scenario_ids_file: text file of scenario ids (one per line) to predict and submit; None = all.
         weights: ensemble weights, one per checkpoint (normalized); None = equal.
         num_shards: submission files to write; None = one per dataset shard.
-        render_dir: also draw PNGs per waypoint and a GIF for the first `render_limit` scenarios.
+        render_dir: also draw pictures (occflow_data.viz.save_prediction_pictures: a PNG per waypoint, a GIF,
+            an overlay filmstrip) of the first `render_limit` scenarios.
         submission: fields of SubmissionInfo (account_name, unique_method_name, authors, ...).
     """
 
@@ -111,15 +112,18 @@ def predict_batches(
     return preds[0] if len(preds) == 1 and weights is None else ens.ensemble(preds, weights)
 
 
-def iter_predictions(cfg: PredictConfig, models: list[LoadedModel], device: torch.device) -> Iterator[tuple[str, dict, dict | None]]:
-    """(scenario_id, prediction arrays [8, ...], truth arrays or None) for every selected scenario, in order."""
+def iter_predictions(
+    cfg: PredictConfig, models: list[LoadedModel], device: torch.device
+) -> Iterator[tuple[str, dict, dict | None, Callable[[], dict]]]:
+    """(scenario_id, prediction arrays [8, ...], truth arrays or None, context) for every selected scenario, in
+    order; context() gives the input planes pictures draw under the prediction (road, history)."""
     from tqdm import tqdm
 
     grid = get_grid(models[0].model_args["grid"])
     columns = ["scenario_id", "input_2d"]
     if any(m.hope_cfg.use_3d for m in models):
         columns += ["input_3d_coords", "input_3d_feats"]
-    truth_keys = ("observed_occupancy", "occluded_occupancy", "flow")
+    truth_keys = ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")
     if cfg.render_dir:
         columns += [gt_key("vehicles", f) for f in truth_keys]
     packed = ["input_2d", "input_3d"] + [c for c in columns if c.startswith("gt_")]  # made dense by to_device
@@ -146,7 +150,13 @@ def iter_predictions(cfg: PredictConfig, models: list[LoadedModel], device: torc
             if cfg.render_dir:
                 truth = {f: batch[gt_key("vehicles", f)].cpu().numpy() for f in truth_keys}
             for b, sid in enumerate(batch["scenario_id"]):
-                yield sid, {k: v[b] for k, v in pred.items()}, None if truth is None else {k: v[b] for k, v in truth.items()}
+                def context(b: int = b, x: torch.Tensor = batch["input_2d"]) -> dict:
+                    from occflow_data.viz import context_planes
+
+                    return context_planes(x[b].float().cpu().numpy())
+
+                yield (sid, {k: v[b] for k, v in pred.items()},
+                       None if truth is None else {k: v[b] for k, v in truth.items()}, context)
             bar.update(len(batch["scenario_id"]))
 
 
@@ -185,11 +195,12 @@ def predict(cfg: PredictConfig) -> list[Path]:
 
     def arrays() -> Iterator:
         nonlocal rendered
-        for sid, pred, truth in iter_predictions(cfg, models, device):
+        for sid, pred, truth, context in iter_predictions(cfg, models, device):
             if cfg.render_dir and rendered < cfg.render_limit:
-                from .render import save_prediction_pictures
+                from occflow_data.viz import Scene, save_prediction_pictures
 
-                save_prediction_pictures(cfg.render_dir, sid, pred, truth)
+                scene = Scene(sid, get_grid(grid), context(), truth=truth)
+                save_prediction_pictures(cfg.render_dir, scene, pred)
                 rendered += 1
             yield ScenarioPredictionArrays(
                 scenario_id=sid,

@@ -2,7 +2,7 @@
 
 from ._version import __version__
 
-__all__ = ["__version__", "open_dataset"]
+__all__ = ["__version__", "dataset_info", "open_dataset"]
 
 
 def open_dataset(path, columns=None):
@@ -10,3 +10,12 @@ def open_dataset(path, columns=None):
     from .storage.dataset import open_dataset as _open
 
     return _open(path, columns=columns)
+
+
+def dataset_info(path):
+    """The grid, input_2d channel names and ground-truth classes of a dataset directory (its metadata.json), as a
+    `occflow_data.schema.DatasetInfo`: e.g. `dataset_info("ds").channels("vehicle_occupancy_t*", "road_all")`."""
+    from .schema.info import DatasetInfo
+    from .storage.metadata import read_dataset_metadata
+
+    return DatasetInfo.from_metadata(read_dataset_metadata(path))

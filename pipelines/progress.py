@@ -31,14 +31,16 @@ class JobProgress:
         done_files: files already complete before this run.
         progress_queue: queue of (task, scenes_done) messages, drained by a background thread; None = updates only
             on completion.
-        enabled: False shows nothing (counts are still kept).
+        enabled: False shows nothing (counts are still kept); True shows the bar when stderr is a terminal.
     """
 
     def __init__(self, total_files: int, done_files: int = 0, progress_queue: Any | None = None, enabled: bool = True):
         self._scenes: dict[str, int] = {}
         self._lock = threading.Lock()
         self._start = time.monotonic()
-        self._bar = tqdm(total=total_files, initial=done_files, unit="file", disable=not enabled, dynamic_ncols=True)
+        # disable=None: no bar when stderr is not a terminal (a log file, CI), as every occflow progress bar
+        self._bar = tqdm(total=total_files, initial=done_files, unit="file", disable=None if enabled else True,
+                         dynamic_ncols=True)
         self._log_redirect = logging_redirect_tqdm() if enabled else None  # log lines print above the bar
         if self._log_redirect is not None:
             self._log_redirect.__enter__()

@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from ..errors import OccflowError
+from .options import Progress, quiet_option
 
 log = logging.getLogger(__name__)
 
@@ -23,30 +24,36 @@ log = logging.getLogger(__name__)
 @click.argument("more_predictions", nargs=-1, type=click.Path(exists=True, path_type=Path))
 @click.option("--scenario-ids", "scenario_ids", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="Only these scenarios (one id a line, like testing_scenario_ids.txt); predictions outside fail.")
+@click.option("--subset", "subset", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="Score only these scenarios (one id a line); the submission may hold more (checked, not scored).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object (means and per_scenario) instead.")
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Processes that decode and score (default: the CPU cores available); "
                    "the numbers do not depend on it.")
+@quiet_option
 def evaluate(shards: Path, predictions: tuple[Path, ...], more_predictions: tuple[Path, ...],
-             scenario_ids: Path | None, as_json: bool, workers: int | None) -> None:
-    """Score challenge submission files (SPEC §4) against the ground truth in SHARDS.
+             scenario_ids: Path | None, subset: Path | None, as_json: bool, workers: int | None) -> None:
+    """Score challenge submission files against the ground truth in SHARDS (docs/METRICS.md).
 
     Scores each scenario that is both in the submission and in the dataset, reports the others, and prints
-    the mean over scenarios of the official per-scenario metrics.
+    the mean over scenarios of the official per-scenario metrics. --subset scores some of the scenes.
 
     \b
     Examples:
       occflow-data evaluate --shards ds --predictions sub/occupancy_flow_submission.binproto-00000-of-00001
       occflow-data evaluate --shards ds --predictions sub/ --json > metrics.json
       occflow-data evaluate --shards ds --predictions sub/ --workers 1
+      occflow-data evaluate --shards ds --predictions sub/ --subset some_ids.txt
     """
     from ..metrics.evaluate import available_workers, evaluate_dataset
     from ..metrics.submission import read_scenario_ids
 
     ids = None if scenario_ids is None else read_scenario_ids(scenario_ids)
+    only = None if subset is None else read_scenario_ids(subset)
     try:
-        result = evaluate_dataset(shards, list(predictions) + list(more_predictions), scenario_ids=ids,
-                                  workers=workers or available_workers())
+        with Progress("evaluate", "scenario") as bar:
+            result = evaluate_dataset(shards, list(predictions) + list(more_predictions), scenario_ids=ids,
+                                      workers=workers or available_workers(), progress=bar, subset=only)
     except (OccflowError, ValueError) as e:
         raise click.ClickException(str(e)) from None
     if result.missing_predictions:

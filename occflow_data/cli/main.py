@@ -7,12 +7,13 @@ import logging
 import click
 
 from .._version import __version__
+from .options import QUIET_HELP
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="occflow-data")
-@click.option("-v", "--verbose", count=True, help="More log output (-vv for debug).")
-@click.option("-q", "--quiet", is_flag=True, help="Only errors; no progress bars.")
+@click.option("-v", "--verbose", count=True, help="Log INFO messages (-vv: DEBUG); the default is warnings and errors.")
+@click.option("-q", "--quiet", is_flag=True, help=QUIET_HELP + " Also accepted after the command name.")
 @click.pass_context
 def cli(ctx: click.Context, verbose: int, quiet: bool) -> None:
     """Turn Waymo Open Motion Dataset scenes into occupancy-and-flow shards, check them and score predictions.
@@ -22,11 +23,12 @@ def cli(ctx: click.Context, verbose: int, quiet: bool) -> None:
       occflow-data synth --out synth.tfrecord --scenarios 8 --seed 0
       occflow-data rasterize 'data/*.tfrecord*' --out ds --format zarr --grid paper --workers 2
       occflow-data validate ds
-      occflow-data inspect shard ds --render sample.png
+      occflow-data inspect ds --render sample.png
       occflow-data evaluate --shards ds --predictions sub/occupancy_flow_submission.binproto-00000-of-00001
     """
-    level = logging.ERROR if quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose + 1, 2)]
+    level = logging.ERROR if quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger().setLevel(level)
     ctx.ensure_object(dict)
     ctx.obj["quiet"] = quiet
 

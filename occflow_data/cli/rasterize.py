@@ -10,6 +10,7 @@ from pipelines.executors import EXECUTORS
 from ..errors import OccflowError
 from ..schema import GRID_PRESETS
 from ..storage import FORMATS
+from .options import is_quiet, quiet_option
 
 
 @click.command("rasterize")
@@ -25,16 +26,17 @@ from ..storage import FORMATS
 @click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
               help="JSON job config (keys of RasterizeJobConfig); flags given override it.")
 @click.option("--gt-classes", help="Comma-separated ground-truth classes: vehicles,pedestrians,cyclists.")
-@click.option("--quiet", is_flag=True, help="No progress bar or summary.")
+@quiet_option
 @click.pass_context
 def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt: str | None, grid: str | None,
               workers: int | None, executor: str | None, address: str | None, strict: bool | None,
-              samples_per_shard: int | None, config_file: str | None, gt_classes: str | None, quiet: bool) -> None:
+              samples_per_shard: int | None, config_file: str | None, gt_classes: str | None) -> None:
     """Rasterize WOMD files (Scenario or tf.Example TFRecords, detected per file) into a dataset directory.
 
     INPUT: files or quoted globs. One task per input file; a rerun skips finished files and redoes unfinished
     ones, so the command is idempotent and resumable after a crash. Bad records go to DIR/rejects.jsonl.
     With --address, every Ray node must see the INPUT files and --out at the same paths (a shared filesystem).
+    With -q, nothing prints but errors (no progress bar, no summary line).
 
     \b
     Examples:
@@ -44,7 +46,7 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
     """
     from pipelines.rasterize import JobConfigError, RasterizeJobConfig, rasterize_dataset, raster_config_from_dict
 
-    quiet = quiet or bool((ctx.obj or {}).get("quiet"))
+    quiet = is_quiet(ctx)
     flags: dict[str, Any] = {
         "inputs": inputs or None, "out": out, "format": fmt, "grid": grid, "workers": workers, "executor": executor,
         "address": address, "strict": strict, "samples_per_shard": samples_per_shard,

@@ -8,10 +8,13 @@ from pathlib import Path
 
 import click
 
+from .options import Progress, quiet_option
+
 
 @click.command("validate")
 @click.argument("directory", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
+@quiet_option
 def validate(directory: Path, as_json: bool) -> None:
     """Check a dataset DIRECTORY: metadata, manifest, shard checksums, every sample's checksum and schema.
 
@@ -24,7 +27,8 @@ def validate(directory: Path, as_json: bool) -> None:
     """
     from ..storage import validate_dataset
 
-    report = validate_dataset(directory)
+    with Progress("validate", "sample") as bar:
+        report = validate_dataset(directory, progress=bar)
     if as_json:
         click.echo(json.dumps({
             "ok": report.ok, "samples": report.num_samples, "shards": report.num_shards,

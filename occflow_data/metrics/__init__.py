@@ -1,7 +1,7 @@
 """Official-parity occupancy-flow metrics (SPEC §4) and challenge submission files, in numpy (no TensorFlow, no torch)."""
 
 from .auc import NUM_THRESHOLDS, pr_auc
-from .evaluate import EvaluationResult, evaluate_submissions, score_scenario
+from .evaluate import GT_COLUMNS, EvaluationResult, evaluate_dataset, evaluate_submissions, score_scenario
 from .occupancy_flow import (
     METRIC_NAMES,
     PRED_KEYS,
@@ -11,6 +11,7 @@ from .occupancy_flow import (
     compute_per_scenario_metrics,
     compute_waypoint_metrics,
     flow_epe,
+    ground_truth_arrays,
     mean_metrics,
     soft_iou,
 )
@@ -28,6 +29,7 @@ from .warp import warp_flow_origin
 
 __all__ = [
     "EncodedPrediction",
+    "GT_COLUMNS",
     "METRIC_NAMES",
     "NUM_THRESHOLDS",
     "PRED_KEYS",
@@ -42,9 +44,11 @@ __all__ = [
     "compute_occupancy_flow_metrics",
     "compute_per_scenario_metrics",
     "compute_waypoint_metrics",
+    "evaluate_dataset",
     "evaluate_submissions",
     "flow_epe",
     "get_metric",
+    "ground_truth_arrays",
     "mean_metrics",
     "metric_names",
     "pr_auc",

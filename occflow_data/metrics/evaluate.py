@@ -13,7 +13,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import threading
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -263,6 +263,7 @@ def evaluate_submissions(
     predictions: Mapping[str, Mapping[str, np.ndarray]],
     scenario_ids: Iterable[str] | None = None,
     workers: int = 1,
+    progress: Callable[[int, int | None], None] | None = None,
 ) -> EvaluationResult:
     """Score every ground-truth scenario that has a prediction.
 
@@ -274,6 +275,7 @@ def evaluate_submissions(
         (e.g. `read_submission(...)`, whose scenarios travel to workers still compressed).
       scenario_ids: if given, only these ground-truth scenarios count (others are neither scored nor missing).
       workers: processes that score (1: this one); the numbers do not depend on it.
+      progress: called as progress(scored so far, total or None) after each scenario (e.g. a progress bar).
 
     Returns:
       The EvaluationResult.
@@ -288,9 +290,12 @@ def evaluate_submissions(
 
     allowed = None if scenario_ids is None else set(scenario_ids)
     parallel = workers > 1
-    if parallel and isinstance(gt_iter, Dataset):
+    total = None
+    if isinstance(gt_iter, Dataset):
         ids = gt_iter.manifest.column("scenario_id").to_pylist()
-        scored = sum(1 for sid in ids if sid in predictions and (allowed is None or sid in allowed))
+        total = sum(1 for sid in set(ids) if sid in predictions and (allowed is None or sid in allowed))
+    if parallel and total is not None:
+        scored = total
         workers = min(workers, -(-scored // _CHUNK_LIGHT))
         parallel = workers > 1  # a handful of scenarios is scored sooner than processes start
     dataset = gt_iter if parallel and isinstance(gt_iter, Dataset) else None
@@ -321,7 +326,11 @@ def evaluate_submissions(
         rows = _run_parallel(jobs(), workers, chunk, dataset)
     else:
         rows = ((job.scenario_id, _run(job, None)) for job in jobs())
-    per_scenario = dict(rows)
+    per_scenario = {}
+    for sid, row in rows:
+        per_scenario[sid] = row
+        if progress is not None:
+            progress(len(per_scenario), total)
     unmatched = [sid for sid in predictions if sid not in seen]
     return EvaluationResult(
         metrics=mean_metrics(per_scenario.values()),
@@ -332,18 +341,25 @@ def evaluate_submissions(
 
 
 def evaluate_dataset(
-    shards_dir: Path, submission_paths: Iterable[Path], scenario_ids: Iterable[str] | None = None,
-    workers: int = 1,
+    shards_dir: Path, submission_paths: Iterable[Path] | Path, scenario_ids: Iterable[str] | None = None,
+    workers: int = 1, progress: Callable[[int, int | None], None] | None = None,
+    subset: Iterable[str] | None = None,
 ) -> EvaluationResult:
-    """Read the ground truth of a rasterized dataset and the submission files, and score them with `workers`
-    processes; every prediction is decoded (and so checked) once, unmatched ones included."""
+    """Read the ground truth of a rasterized dataset and the submission files (or a directory of them), and score
+    them with `workers` processes; every prediction is decoded (and so checked) once, unmatched ones included.
+
+    `scenario_ids` is the challenge's list (a predicted scenario outside it is an error); `subset` scores only
+    these scenes of a larger submission (the others are checked, not scored); `progress` as in
+    `evaluate_submissions`."""
     from .. import open_dataset
     from .submission import read_submission
 
     ids = None if scenario_ids is None else list(scenario_ids)
-    predictions = read_submission(list(submission_paths), scenario_ids=ids, check_payloads=False)
+    paths = [submission_paths] if isinstance(submission_paths, (str, Path)) else list(submission_paths)
+    predictions = read_submission(paths, scenario_ids=ids, check_payloads=False)
     dataset = open_dataset(shards_dir, columns=list(GT_COLUMNS))
-    result = evaluate_submissions(dataset, predictions, scenario_ids=ids, workers=workers)
+    scored = ids if subset is None else [sid for sid in subset if ids is None or sid in set(ids)]
+    result = evaluate_submissions(dataset, predictions, scenario_ids=scored, workers=workers, progress=progress)
     for sid in result.unmatched_predictions:
         predictions.encoded(sid).check()
     return result

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from ..schema.grids import NUM_WAYPOINTS
+from ..schema.sample import gt_key
 from .registry import MetricResult, get_metric, metric_names, register_metric
 from .warp import warp_flow_origin
 from .waypoint_scores import epe_from_sums, iou_from_sums, metric_results, plane_epe, waypoint_scratch, waypoint_sums
@@ -156,10 +157,23 @@ def _as_grids(arrays: Mapping[str, np.ndarray], keys: tuple[str, ...], which: st
     return out
 
 
+def ground_truth_arrays(arrays: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The metrics' `true` dict (TRUE_KEYS) from a sample or batch: each key as it is, or the dataset's
+    gt_vehicles_<key> (so a batch of `open_dataset` / torch_adapters samples goes in unchanged)."""
+    out = {}
+    for k in TRUE_KEYS:
+        if k in arrays:
+            out[k] = arrays[k]
+        elif gt_key("vehicles", k) in arrays:
+            out[k] = arrays[gt_key("vehicles", k)]
+    return out
+
+
 def waypoint_inputs(true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray],
                     only_valid: bool = False) -> WaypointInputs:
-    """Checked metric inputs from the `true` (TRUE_KEYS) and `pred` (PRED_KEYS) dicts of [B, 8, H, W(, 2)] arrays."""
-    t = _as_grids(true, TRUE_KEYS, "true")
+    """Checked metric inputs from the `true` (TRUE_KEYS or gt_vehicles_*) and `pred` (PRED_KEYS) dicts of
+    [B, 8, H, W(, 2)] arrays."""
+    t = _as_grids(ground_truth_arrays(true), TRUE_KEYS, "true")
     p = _as_grids(pred, PRED_KEYS, "pred")
     if t["observed_occupancy"].shape != p["observed_occupancy"].shape:
         raise ValueError(
@@ -184,7 +198,8 @@ def compute_waypoint_metrics(
     """Every metric (or `names`) per scenario and waypoint, with the skip rule as the valid mask.
 
     Args:
-      true: observed_occupancy, occluded_occupancy, flow_origin_occupancy [B, 8, H, W], flow [B, 8, H, W, 2].
+      true: observed_occupancy, occluded_occupancy, flow_origin_occupancy [B, 8, H, W], flow [B, 8, H, W, 2]
+        (or the same as the dataset's gt_vehicles_* keys).
       pred: observed_occupancy, occluded_occupancy [B, 8, H, W] in [0, 1], flow [B, 8, H, W, 2] in pixels.
       names: registered metric names; default all of them.
       only_valid: leave out (value 0) the waypoints the skip rule drops, instead of computing them too.
@@ -225,7 +240,7 @@ def compute_occupancy_flow_metrics(true: Mapping[str, np.ndarray], pred: Mapping
 
     Args:
       true: observed_occupancy, occluded_occupancy, flow_origin_occupancy float [B, 8, H, W] and flow
-        [B, 8, H, W, 2] (dx, dy) of the ground truth.
+        [B, 8, H, W, 2] (dx, dy) of the ground truth; or a batch with the dataset's gt_vehicles_* keys of them.
       pred: observed_occupancy, occluded_occupancy float [B, 8, H, W] and flow [B, 8, H, W, 2] (dx, dy, pixels).
 
     Returns:

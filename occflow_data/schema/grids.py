@@ -59,6 +59,31 @@ class GridPreset:
         start = self.margin * self.supersample
         return start, start + OUTPUT_SIZE * self.supersample
 
+    def crop_to_output(self, x):
+        """The part of an input-grid array [..., input_size, input_size] inside the output region (numpy or torch)."""
+        self._check_input(x)
+        a, b = self.crop
+        return x[..., a:b, a:b]
+
+    def pool_to_output(self, x, reduce: str = "max"):
+        """An input-grid array [..., input_size, input_size] on the 256 x 256 output grid: the crop, then the max (or
+        "mean") over each supersample x supersample block, which is exactly one output cell (numpy or torch)."""
+        if reduce not in ("max", "mean"):
+            raise ValueError(f"reduce must be 'max' or 'mean', got {reduce!r}")
+        y = self.crop_to_output(x)
+        s = self.supersample
+        if s == 1:
+            return y
+        y = y.reshape(tuple(y.shape[:-2]) + (OUTPUT_SIZE, s, OUTPUT_SIZE, s))
+        if hasattr(y, "amax"):  # a torch tensor (occflow_data never imports torch)
+            return y.amax(dim=(-3, -1)) if reduce == "max" else y.mean(dim=(-3, -1))
+        return y.max(axis=(-3, -1)) if reduce == "max" else y.mean(axis=(-3, -1))
+
+    def _check_input(self, x) -> None:
+        if tuple(x.shape[-2:]) != (self.input_size, self.input_size):
+            raise ValueError(f"grid {self.name!r} takes [..., {self.input_size}, {self.input_size}] arrays, "
+                             f"got shape {tuple(x.shape)}")
+
     def sdc_frame_to_pixel(self) -> np.ndarray:
         """2x3 affine mapping SDC-frame metres (x', y') to continuous input pixel (col, row), centres at integers."""
         s, m, ppm = self.supersample, self.margin, OUTPUT_PIXELS_PER_METER

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from .._version import __version__
 from ..errors import SchemaMismatchError, ShardError
-from ..schema import GT_CLASSES, SCHEMA_VERSION, GridPreset, get_grid
+from ..schema import GT_CLASSES, SCHEMA_VERSION, GridPreset, describe_dataset, get_grid
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
 from .encoding import encoding_metadata
 
@@ -19,6 +19,7 @@ METADATA_NAME = "metadata.json"
 def dataset_metadata(fmt: str, grid: GridPreset, raster_config: dict | None = None, counts: dict | None = None,
                      **extra) -> dict:
     """The full metadata document of a dataset of `fmt` shards at `grid` (extra keys, e.g. raster_metadata, merged)."""
+    gt_classes = list((raster_config or {}).get("gt_classes", ["vehicles"]))
     meta = {
         "schema_version": SCHEMA_VERSION,
         "code_version": __version__,
@@ -26,9 +27,10 @@ def dataset_metadata(fmt: str, grid: GridPreset, raster_config: dict | None = No
         "grid": grid.to_metadata(),
         "channels": {"input_2d": list(INPUT_2D_CHANNELS), "input_3d_features": list(INPUT_3D_FEATURES)},
         "raster_config": raster_config or {},
-        "gt_classes": list((raster_config or {}).get("gt_classes", ["vehicles"])),
+        "gt_classes": gt_classes,
         "encoding": encoding_metadata(),
         "counts": counts or {},
+        **describe_dataset(grid, tuple(gt_classes)),  # units and meaning of every key, the GT, manifest columns
     }
     meta.update(extra)
     return meta

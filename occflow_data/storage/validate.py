@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -139,8 +140,10 @@ def _check_structure(root: Path, shard: str, rows: dict[int, dict], report: Vali
         report.faults.append(Fault(f"shard holds {seen} samples, the manifest lists {len(rows)}", shard))
 
 
-def validate_dataset(root: Path) -> ValidationReport:
+def validate_dataset(root: Path, progress: Callable[[int, int], None] | None = None) -> ValidationReport:
     """Re-read every sample: metadata, manifest agreement, whole-file and per-sample checksums, schema.
+
+    `progress(done, total)` is called after each sample (e.g. to move a progress bar).
 
     Returns:
         A ValidationReport; `report.ok` is False if anything is wrong (each fault names shard and sample).
@@ -170,6 +173,8 @@ def validate_dataset(root: Path) -> ValidationReport:
         _check_files(root, shard, next(iter(rows.values()))["shard_files"], report)
         _check_structure(root, shard, rows, report)
     for i, row in enumerate(table):
+        if progress is not None:
+            progress(i, len(table))
         if row["shard"] not in present:
             continue
         where = (row["shard"], row["index_in_shard"])
@@ -189,4 +194,6 @@ def validate_dataset(root: Path) -> ValidationReport:
         if isinstance(coords, np.ndarray) and row.get("num_voxels", -1) not in (-1, len(coords)):
             report.faults.append(Fault(f"{len(coords)} voxels, manifest says {row['num_voxels']}", *where))
     ds.close()
+    if progress is not None:
+        progress(len(table), len(table))
     return report

@@ -21,6 +21,7 @@ from occflow_data.errors import SchemaMismatchError
 from occflow_data.metrics.submission import read_submission
 from occflow_data.storage import open_dataset
 from occflow_data.torch_adapters import collate_samples
+from occflow_data.viz import style as viz_style
 
 _HELPER = Path(__file__).with_name("_train_data.py")
 
@@ -82,8 +83,14 @@ def test_ensemble_tta_submission_is_scored_by_evaluate(setup):
     flow = np.clip(np.round(want["flow"][0].numpy()), -128, 127)
     assert np.abs(got["flow"] - flow).max() <= 1.0
 
-    # pictures of the first scenario: 8 PNGs and a GIF
-    assert sorted(p.name for p in pics.iterdir()) == sorted([f"{ids[0]}_wp{k}.png" for k in range(8)] + [f"{ids[0]}.gif"])
+    # pictures of the first scenario: 8 PNGs, a GIF and the overlay filmstrip, with the road under them
+    assert sorted(p.name for p in pics.iterdir()) == sorted(
+        [f"{ids[0]}_wp{k}.png" for k in range(8)] + [f"{ids[0]}.gif", f"{ids[0]}_overlay.png"])
+    from PIL import Image
+
+    frame = np.asarray(Image.open(pics / f"{ids[0]}_wp0.png").convert("RGB"))
+    road = np.array([int(round(c * 255)) for c in viz_style.ROAD])
+    assert (np.abs(frame.astype(int) - road).max(axis=-1) == 0).mean() > 0.005  # the road layer is drawn
 
     # occflow-data evaluate accepts the files and scores both scenarios
     ev = CliRunner().invoke(occflow_cli, ["evaluate", "--shards", str(shards), "--predictions", str(files[0]),

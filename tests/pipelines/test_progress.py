@@ -30,7 +30,11 @@ def test_counts_from_messages_and_completions(monkeypatch):
 def test_bar_shows_files_scenes_and_rate(monkeypatch):
     import tqdm
 
-    buf = io.StringIO()
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:  # the bar only shows on a terminal
+            return True
+
+    buf = Terminal()
     original = tqdm.tqdm
 
     monkeypatch.setattr("pipelines.progress.tqdm", lambda **kw: original(file=buf, **kw))

@@ -124,6 +124,16 @@ def test_cli_end_to_end(rasterized: Path, tmp_path: Path):
                                    "--scenario-ids", str(ids)])
     assert bad.exit_code != 0 and "is not in the scenario-id list" in bad.output
 
+    # --subset scores some scenes of a larger submission (others are checked, not scored, not "unmatched")
+    sub_res = CliRunner().invoke(cli, ["evaluate", "--shards", str(rasterized), "--predictions", str(tmp_path / "sub"),
+                                       "--subset", str(ids), "--json"], catch_exceptions=False)
+    assert sub_res.exit_code == 0, sub_res.output
+    part = json.loads(sub_res.stdout.strip().splitlines()[-1])
+    assert sorted(part["per_scenario"]) == sorted(s["scenario_id"] for s in gt[1:3])
+    assert part["unmatched_predictions"] == ["not-in-dataset"] and part["missing_predictions"] == []
+    for n in METRIC_NAMES:
+        assert part[n] == pytest.approx(np.mean([r[n] for r in rows[:2]]), abs=1e-9)
+
     junk = tmp_path / "junk.binproto"
     junk.write_bytes(b"\xff\xff\xff\xff")
     bad = CliRunner().invoke(cli, ["evaluate", "--shards", str(rasterized), "--predictions", str(junk)])
@@ -167,8 +177,10 @@ def test_dataset_evaluation_with_workers(rasterized: Path, tmp_path: Path, monke
         "observed_occupancy", "occluded_occupancy", "flow")))
     paths = write_submission_files(tmp_path / "sub", preds[:3] + [extra], INFO, num_shards=2)
     one = evaluate_dataset(rasterized, paths, workers=1)
-    two = evaluate_dataset(rasterized, paths, workers=2)  # workers read the shards themselves
-    assert one.to_json() == two.to_json()
+    seen: list[tuple[int, int | None]] = []
+    two = evaluate_dataset(rasterized, paths, workers=2, progress=lambda done, total: seen.append((done, total)))
+    assert one.to_json() == two.to_json()  # workers read the shards themselves
+    assert seen == [(1, 3), (2, 3), (3, 3)]  # progress once per scored scenario, with the total known up front
     assert one.num_scored == 3 and one.unmatched_predictions == ["not-in-dataset"]
 
     # a payload error surfaces from a worker unchanged (file, record, reason), for a scored scenario and for an

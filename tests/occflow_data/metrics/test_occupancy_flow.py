@@ -244,3 +244,13 @@ def test_flow_grounded_curve_on_the_warp_support_equals_the_full_plane(monkeypat
         else:  # the same float32 terms summed in float64 in another order
             np.testing.assert_allclose(sparse, dense, rtol=2 * np.finfo(np.float32).eps, atol=0)
     assert got[1.0]["vehicles_flow_warped_occupancy_auc"].value.max() > 0.1
+
+
+def test_the_datasets_ground_truth_keys_go_in_unchanged(built_scenes):
+    """A batch with gt_vehicles_* keys (as open_dataset and the torch adapters give) needs no renaming."""
+    true, pred = _batch(built_scenes["blobs_0"], built_scenes["flow_outside"])
+    batch = {f"gt_vehicles_{k}": v for k, v in true.items()}
+    batch["scenario_id"] = ["a", "b"]  # other keys of a batch are ignored
+    assert compute_occupancy_flow_metrics(batch, pred) == compute_occupancy_flow_metrics(true, pred)
+    with pytest.raises(ValueError, match="true lacks"):
+        compute_occupancy_flow_metrics({k: v for k, v in batch.items() if not k.endswith("_flow")}, pred)

@@ -49,3 +49,27 @@ def test_metadata_is_json_serializable():
 
     d = json.loads(json.dumps(PAPER.to_metadata()))
     assert d["input_size"] == 768 and d["supersample"] == 2
+
+
+def test_pool_to_output_takes_the_crop_and_one_block_per_output_cell():
+    x = np.zeros((2, PAPER.input_size, PAPER.input_size), np.float32)
+    a = PAPER.crop[0]
+    x[0, a + 2 * 5 + 1, a + 2 * 7] = 3.0  # inside output cell (5, 7)
+    x[1, a + 2 * 9, a + 2 * 9 : a + 2 * 9 + 2] = (1.0, 2.0)  # cell (9, 9): mean 0.75 over its 4 pixels
+    x[0, a - 1, a - 1] = 9.0  # in the margin: cropped away
+    pooled = PAPER.pool_to_output(x)
+    assert pooled.shape == (2, OUTPUT_SIZE, OUTPUT_SIZE)
+    assert pooled[0, 5, 7] == 3.0 and pooled[0].sum() == 3.0 and pooled[1, 9, 9] == 2.0
+    assert PAPER.pool_to_output(x, "mean")[1, 9, 9] == pytest.approx(0.75)
+    assert PAPER.crop_to_output(x).shape == (2, 512, 512)
+    assert CHALLENGE.pool_to_output(x[:, :256, :256]) is not None
+    with pytest.raises(ValueError, match=r"\[\.\.\., 768, 768\]"):
+        PAPER.pool_to_output(x[:, :256, :256])
+
+
+def test_pool_to_output_on_torch_tensors_equals_numpy():
+    torch = pytest.importorskip("torch")
+    x = np.random.default_rng(0).random((1, 3, PAPER.input_size, PAPER.input_size), dtype=np.float32)
+    for reduce in ("max", "mean"):
+        got = PAPER.pool_to_output(torch.from_numpy(x), reduce).numpy()
+        assert np.allclose(got, PAPER.pool_to_output(x, reduce), atol=1e-6)

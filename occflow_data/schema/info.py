@@ -1,0 +1,76 @@
+"""DatasetInfo: what a model needs from a dataset's metadata.json (grid, channel names, classes), as a public API."""
+
+from __future__ import annotations
+
+import fnmatch
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from .channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
+from .grids import GridPreset, get_grid
+from .sample import GT_CLASSES, GT_FIELDS, gt_key
+
+
+@dataclass(frozen=True)
+class DatasetInfo:
+    """A dataset's grid, channel names and ground-truth classes, read from its metadata document.
+
+    Attributes:
+        grid: the input grid preset (input_2d is [98, grid.input_size, grid.input_size]).
+        input_2d_channels: name of every input_2d channel, in order.
+        input_3d_features: name of every input_3d_feats column, in order.
+        gt_classes: agent classes with ground truth.
+        format: "zarr" or "webdataset".
+    """
+
+    grid: GridPreset
+    input_2d_channels: tuple[str, ...] = INPUT_2D_CHANNELS
+    input_3d_features: tuple[str, ...] = INPUT_3D_FEATURES
+    gt_classes: tuple[str, ...] = ("vehicles",)
+    format: str | None = None
+
+    @classmethod
+    def from_metadata(cls, meta: Mapping) -> "DatasetInfo":
+        """From a metadata.json document (ValueError if its grid or classes are unknown)."""
+        g = meta.get("grid")
+        if isinstance(g, str):
+            grid = get_grid(g)
+        elif isinstance(g, Mapping) and {"name", "supersample", "margin"} <= set(g):
+            grid = GridPreset(name=str(g["name"]), supersample=int(g["supersample"]), margin=int(g["margin"]))
+        else:
+            raise ValueError(f"metadata grid {g!r} lacks name/supersample/margin")
+        channels = meta.get("channels") or {}
+        classes = tuple(meta.get("gt_classes") or (meta.get("raster_config") or {}).get("gt_classes") or ("vehicles",))
+        unknown = [c for c in classes if c not in GT_CLASSES]
+        if unknown:
+            raise ValueError(f"metadata gt_classes {unknown} unknown; known {GT_CLASSES}")
+        return cls(
+            grid=grid,
+            input_2d_channels=tuple(channels.get("input_2d") or INPUT_2D_CHANNELS),
+            input_3d_features=tuple(channels.get("input_3d_features") or INPUT_3D_FEATURES),
+            gt_classes=classes,
+            format=meta.get("format"),
+        )
+
+    def channels(self, *names: str) -> list[int]:
+        """Indices of input_2d channels by name or glob, in the order asked, e.g. channels("vehicle_occupancy_t*").
+
+        Raises:
+            KeyError: a name or pattern that matches no channel (with the closest names).
+        """
+        out: list[int] = []
+        for name in names:
+            hits = [i for i, c in enumerate(self.input_2d_channels) if fnmatch.fnmatchcase(c, name)]
+            if not hits:
+                import difflib
+
+                close = difflib.get_close_matches(name, self.input_2d_channels, n=3)
+                raise KeyError(f"no input_2d channel matches {name!r}" + (f"; did you mean {close}?" if close else ""))
+            out += hits
+        return out
+
+    def gt_keys(self, agent_class: str = "vehicles") -> list[str]:
+        """The four ground-truth sample keys of `agent_class` (observed, occluded, flow-origin occupancy; flow)."""
+        if agent_class not in self.gt_classes:
+            raise KeyError(f"this dataset has ground truth for {list(self.gt_classes)}, not {agent_class!r}")
+        return [gt_key(agent_class, f) for f in GT_FIELDS]

@@ -1,0 +1,184 @@
+"""Pictures over the 8 waypoints of any model's prediction: overlay, truth-vs-prediction frames, filmstrip, GIF.
+
+The overlay is one frame per waypoint: road, the agents' history, the predicted occupancy filled (opacity =
+probability) and the true occupancy outlined in the same hue. A compare frame puts truth and prediction side by
+side, occupancy above flow, with the overlay beside them. A prediction is a dict observed_occupancy,
+occluded_occupancy [8, 256, 256] in [0, 1] and flow [8, 256, 256, 2] (dx, dy) in cells, e.g. a model's output or
+`read_submission(...)[scenario_id]`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from ..schema.channels import INPUT_3D_TIME_STEPS
+from ..schema.grids import NUM_WAYPOINTS
+from ..schema.ids import id_filename
+from . import layers, legends, marks, style
+from .figure import Panel, compose, save_gif, save_png
+from .frame import Frame, fit
+from .panels import flow_image, flow_legend, occupancy_image, road_base, truth_flow_max
+from .scene import Scene
+
+PREDICTION_KEYS = ("observed_occupancy", "occluded_occupancy", "flow")
+
+
+def check_prediction(prediction: Mapping) -> dict[str, np.ndarray]:
+    """The prediction's arrays as float32; ValueError on a missing key or a wrong shape."""
+    out = {}
+    for k in PREDICTION_KEYS:
+        if k not in prediction:
+            raise ValueError(f"prediction lacks {k!r}; it needs {list(PREDICTION_KEYS)}")
+        a = np.asarray(prediction[k], np.float32)
+        want = (NUM_WAYPOINTS, 256, 256) + ((2,) if k == "flow" else ())
+        if a.shape != want:
+            raise ValueError(f"prediction[{k!r}] must have shape {want}, got {a.shape}")
+        out[k] = a
+    return out
+
+
+def _history_layer(scene: Scene, frame: Frame, img: np.ndarray) -> np.ndarray:
+    hist = scene.history_stack("output")
+    if hist is None:
+        return img
+    return layers.history(img, fit(layers.last_step(hist), frame.size, masks=True), INPUT_3D_TIME_STEPS)
+
+
+def overlay_image(scene: Scene, k: int, prediction: Mapping | None = None, scale: float = 2.0) -> np.ndarray:
+    """uint8 [256 scale, 256 scale, 3]: road + history + predicted occupancy (filled) + true occupancy (outlined)
+    at waypoint k (0..7, i.e. k + 1 s ahead). Without a prediction the truth is filled instead."""
+    frame = Frame.output(scale)
+    img = _history_layer(scene, frame, road_base(scene, frame, "output"))
+    t = scene.truth
+    if prediction is not None:
+        img = layers.occupancy(img, fit(np.asarray(prediction["observed_occupancy"][k], np.float32), frame.size),
+                               fit(np.asarray(prediction["occluded_occupancy"][k], np.float32), frame.size))
+    elif t:
+        img = layers.occupancy(img, 0.6 * fit(np.asarray(t["observed_occupancy"][k], np.float32), frame.size),
+                               0.6 * fit(np.asarray(t["occluded_occupancy"][k], np.float32), frame.size))
+    out = layers.to_uint8(img)
+    if t:
+        for key, colour in (("observed_occupancy", style.OBSERVED_LINE), ("occluded_occupancy", style.OCCLUDED_LINE)):
+            marks.outline(out, fit(np.asarray(t[key][k]) > 0, frame.size, masks=True), colour, 1)
+    marks.sdc(out, frame)
+    marks.scale_bar(out, frame)
+    return out
+
+
+def overlay_legend(width: int, predicted: bool) -> list[np.ndarray]:
+    """Legend strips of the overlay view: the swatches, then the history ramp."""
+    if predicted:
+        entries = [("predicted observed", style.OBSERVED, "ramp"), ("predicted occluded", style.OCCLUDED, "ramp"),
+                   ("true observed", style.OBSERVED_LINE, "outline"), ("true occluded", style.OCCLUDED_LINE, "outline"),
+                   ("SDC", style.SDC_LINE, "sdc")]
+    else:
+        entries = [("true observed", style.OBSERVED, "fill"), ("true occluded", style.OCCLUDED, "fill"),
+                   ("SDC", style.SDC_LINE, "sdc")]
+    strips = [legends.swatches(width, entries)]
+    if predicted:
+        strips.append(legends.swatches(width, [("fill: from probability 0 (white) to 1", style.FAINT_TEXT, "ramp")]))
+    return strips + [legends.history_bar(min(width, 300))]
+
+
+def _hstack(strips: list[np.ndarray], gap: int = 24) -> np.ndarray:
+    """Legend strips side by side (top-aligned, background-padded)."""
+    h = max(s.shape[0] for s in strips)
+    bg = layers.to_uint8(np.asarray(style.BACKGROUND, np.float32))
+    out = []
+    for i, s in enumerate(strips):
+        pad = np.broadcast_to(bg, (h - s.shape[0], s.shape[1], 3))
+        out.append(np.concatenate([s, pad], 0))
+        if i < len(strips) - 1:
+            out.append(np.broadcast_to(bg, (h, gap, 3)))
+    return np.ascontiguousarray(np.concatenate(out, 1))
+
+
+def _vstack(strips: list[np.ndarray]) -> np.ndarray:
+    w = max(s.shape[1] for s in strips)
+    bg = layers.to_uint8(np.asarray(style.BACKGROUND, np.float32))
+    return np.ascontiguousarray(np.concatenate(
+        [np.concatenate([s, np.broadcast_to(bg, (s.shape[0], w - s.shape[1], 3))], 1) for s in strips], 0))
+
+
+def compare_frame(scene: Scene, k: int, prediction: Mapping | None = None, scale: float = 2.0,
+                  flow_max: float | None = None) -> Image.Image:
+    """Waypoint k of one scenario: truth | prediction | overlay (occupancy) above truth | prediction (flow).
+
+    Args:
+        scene: the scenario (its truth may be None, e.g. for the test split: then only the prediction is drawn).
+        k: waypoint 0..7 (k + 1 s after the current step).
+        prediction: the model's arrays (see the module doc), or None to draw the truth alone.
+        scale: image pixels per output cell.
+        flow_max: the flow colour bar's end in m/s (default: the scenario's fastest true flow, rounded up).
+    """
+    pred = None if prediction is None else check_prediction(prediction)
+    frame = Frame.output(scale)
+    t = scene.truth
+    vmax = flow_max if flow_max is not None else (truth_flow_max(t) if t else truth_flow_max(pred))
+    when = f"t + {k + 1} s"
+    occ_row: list[Panel] = []
+    flow_row: list[Panel] = []
+    for name, arrays in (("truth", t), ("prediction", pred)):
+        if not arrays:
+            continue
+        occ_row.append(Panel(f"{name}: occupancy, {when}",
+                             occupancy_image(scene, frame, arrays["observed_occupancy"][k],
+                                             arrays.get("occluded_occupancy", np.zeros((8, 256, 256)))[k])))
+        if "flow" in arrays:
+            w = np.clip(np.asarray(arrays["observed_occupancy"][k], np.float32)
+                        + np.asarray(arrays["occluded_occupancy"][k], np.float32), 0, 1)
+            flow_row.append(Panel(f"{name}: flow, {when}", flow_image(scene, frame, arrays["flow"][k], w, vmax)))
+    if pred is not None and t:
+        occ_row.append(Panel(f"overlay, {when}", overlay_image(scene, k, pred, scale)))
+    kind = "ramp" if pred is not None else "fill"
+    occ_legend = [legends.swatches(frame.size, [("observed", style.OBSERVED, kind),
+                                                ("occluded", style.OCCLUDED, kind), ("SDC", style.SDC_LINE, "sdc")])]
+    if pred is not None:
+        occ_legend.append(legends.swatches(frame.size, [("prediction: probability 0 (white) to 1", style.FAINT_TEXT,
+                                                         "ramp")]))
+    strips = [_vstack(occ_legend), _vstack(flow_legend(frame.size, vmax))]
+    if pred is not None and t:
+        strips.append(_vstack(overlay_legend(frame.size, True)[:1] + [legends.history_bar(frame.size)]))
+    legend = _hstack(strips)
+    return compose([occ_row, flow_row], header=f"scenario {scene.scenario_id}  |  waypoint {k + 1} of 8: {when}",
+                   footer=legend)
+
+
+def filmstrip(scene: Scene, prediction: Mapping | None = None, scale: float = 1.0, columns: int = 4) -> Image.Image:
+    """The overlay at all 8 waypoints, `columns` per row, with one legend."""
+    pred = None if prediction is None else check_prediction(prediction)
+    panels = [Panel(f"t + {k + 1} s", overlay_image(scene, k, pred, scale)) for k in range(NUM_WAYPOINTS)]
+    rows = [panels[i : i + columns] for i in range(0, len(panels), columns)]
+    width = min(640, columns * Frame.output(scale).size)
+    what = "prediction (filled) vs truth (outlined)" if pred is not None and scene.truth else (
+        "prediction" if pred is not None else "ground truth")
+    return compose(rows, header=f"scenario {scene.scenario_id}  |  {what} over the 8 waypoints",
+                   footer=_vstack(overlay_legend(width, pred is not None and bool(scene.truth))))
+
+
+def overlay_frames(scene: Scene, prediction: Mapping | None = None, scale: float = 2.0) -> list[Image.Image]:
+    """One titled overlay picture per waypoint (for an animation)."""
+    pred = None if prediction is None else check_prediction(prediction)
+    frame = Frame.output(scale)
+    legend = _vstack(overlay_legend(frame.size, pred is not None and bool(scene.truth)))
+    return [compose([[Panel(f"scenario {scene.scenario_id}  |  t + {k + 1} s", overlay_image(scene, k, pred, scale))]],
+                    footer=legend) for k in range(NUM_WAYPOINTS)]
+
+
+def save_prediction_pictures(out_dir: str | Path, scene: Scene, prediction: Mapping | None,
+                             scale: float = 2.0) -> list[Path]:
+    """Write, for one scenario, OUT/<id>_wp<k>.png (compare frame of waypoint k = 0..7), OUT/<id>.gif (those 8
+    frames animated) and OUT/<id>_overlay.png (the filmstrip); <id> is schema.ids.id_filename(scenario_id).
+    Returns the paths in that order."""
+    out = Path(out_dir)
+    name = id_filename(scene.scenario_id)
+    flow_max = truth_flow_max(scene.truth) if scene.truth else None
+    frames = [compare_frame(scene, k, prediction, scale, flow_max) for k in range(NUM_WAYPOINTS)]
+    paths = [save_png(f, out / f"{name}_wp{k}.png") for k, f in enumerate(frames)]
+    paths.append(save_gif(frames, out / f"{name}.gif"))
+    paths.append(save_png(filmstrip(scene, prediction, scale=max(scale / 2, 1.0)), out / f"{name}_overlay.png"))
+    return paths

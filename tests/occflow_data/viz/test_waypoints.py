@@ -1,0 +1,60 @@
+"""Any model's prediction over the 8 waypoints: overlay, compare frames, filmstrip, GIF, file names."""
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from occflow_data.schema.ids import id_filename
+from occflow_data.viz import Scene, compare_frame, filmstrip, overlay_image, save_prediction_pictures, style
+
+
+def _rgb(c):
+    return np.array([int(round(v * 255)) for v in c])
+
+
+@pytest.fixture()
+def scene_and_prediction(challenge_sample):
+    scene = Scene.from_sample(challenge_sample)
+    t = scene.truth
+    pred = {"observed_occupancy": t["observed_occupancy"] * 0.5, "occluded_occupancy": np.zeros_like(t["occluded_occupancy"]),
+            "flow": t["flow"].copy()}
+    return scene, pred
+
+
+def test_overlay_fills_the_prediction_and_outlines_the_truth(scene_and_prediction):
+    scene, pred = scene_and_prediction
+    img = overlay_image(scene, 0, pred, scale=2).astype(int)
+    assert img.shape == (512, 512, 3)
+    obs = scene.truth["observed_occupancy"][0] > 0
+    inner = obs & np.roll(obs, 1, 0) & np.roll(obs, -1, 0) & np.roll(obs, 1, 1) & np.roll(obs, -1, 1)
+    r, c = np.nonzero(inner)
+    i = len(r) // 2
+    px = img[2 * r[i] + 1, 2 * c[i] + 1]
+    # half-probability blue over whatever was below it (road, or the history of that cell)
+    assert abs(int(px[2]) - int(px[0])) > 40 and px[2] > px[1] > px[0]
+    line = np.abs(img - _rgb(style.OBSERVED_LINE)).max(axis=-1) < 60
+    assert line.sum() > 50  # the true outline
+
+
+def test_compare_frame_and_filmstrip_sizes(scene_and_prediction):
+    scene, pred = scene_and_prediction
+    im = compare_frame(scene, 3, pred, scale=1)
+    assert im.width >= 3 * 256 and im.height >= 2 * 256
+    alone = compare_frame(Scene(scene.scenario_id, scene.grid, scene.planes), 3, pred, scale=1)  # no truth: test split
+    assert alone.width < im.width
+    strip = filmstrip(scene, pred, scale=1)
+    assert strip.width >= 4 * 256 and strip.height >= 2 * 256
+    with pytest.raises(ValueError, match="prediction lacks 'flow'"):
+        compare_frame(scene, 0, {k: v for k, v in pred.items() if k != "flow"})
+
+
+def test_pictures_per_waypoint_gif_and_safe_names(scene_and_prediction, tmp_path):
+    scene, pred = scene_and_prediction
+    scene = Scene("../odd id", scene.grid, scene.planes, truth=scene.truth)
+    paths = save_prediction_pictures(tmp_path / "pics", scene, pred, scale=1)
+    name = id_filename("../odd id")
+    assert "/" not in name and [p.name for p in paths] == (
+        [f"{name}_wp{k}.png" for k in range(8)] + [f"{name}.gif", f"{name}_overlay.png"])
+    assert all(p.parent == tmp_path / "pics" for p in paths)
+    gif = Image.open(paths[8])
+    assert gif.n_frames == 8 and gif.info["loop"] == 0

@@ -3,7 +3,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 DEMO_OUT ?= demo_out
 
-.PHONY: demo test venv install install-test clean
+.PHONY: demo demo-full test venv install install-test clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -17,8 +17,13 @@ install: venv
 install-test: venv
 	$(BIN)/pip install -q -e '.[test]'
 
+# A first look: about 2 minutes of compute on 2 cores after the install (README: what each step shows).
 demo: install
 	$(BIN)/python -m pipelines.demo --out $(DEMO_OUT)
+
+# The longer variant: more scenes, 200 training steps, and examples/train_small_model.py.
+demo-full: install
+	$(BIN)/python -m pipelines.demo --full --out $(DEMO_OUT)
 
 test: install-test
 	$(BIN)/python -m pytest -q

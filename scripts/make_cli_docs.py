@@ -32,7 +32,7 @@ def render() -> str:
            "bars go to stderr, and only when it is a terminal.", ""]
     for root, name in ((cli, "occflow-data"), (train_main, "hope-train"), (predict_main, "hope-predict")):
         for path, cmd in _walk(root, [name]):
-            out += [f"## `{' '.join(path)}`", "", "```", _help(cmd, path).rstrip(), "```", ""]
+            out += [f"## `{' '.join(path)}`", "", "```text", _help(cmd, path).rstrip(), "```", ""]
     return "\n".join(out)
 
 

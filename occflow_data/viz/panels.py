@@ -53,11 +53,13 @@ def finish(img: np.ndarray, frame: Frame, sdc: bool = True) -> np.ndarray:
 
 
 def road_base(scene: Scene, frame: Frame, region: str) -> np.ndarray:
-    """The background and road of a view."""
-    img = layers.blank(frame.size)
-    road_all, road_edge = scene.road(region)
-    fitted = [None if m is None else fit(m, frame.size, masks=True) for m in (road_all, road_edge)]
-    return layers.road(img, *fitted)
+    """The background and road of a view (made once per scene, region and size)."""
+    key = ("road_base", region, frame.size)
+    if key not in scene._cache:
+        road_all, road_edge = scene.road(region)
+        fitted = [None if m is None else fit(m, frame.size, masks=True) for m in (road_all, road_edge)]
+        scene._cache[key] = layers.road(layers.blank(frame.size), *fitted)
+    return scene._cache[key].copy()
 
 
 def _input_frame(scene: Scene, scale: float) -> Frame:

@@ -65,19 +65,19 @@ def read_blocks(path: Path) -> list[Block]:
     """Every fenced block of a markdown file (ValueError for a fence that is never closed)."""
     blocks: list[Block] = []
     current: Block | None = None
-    fence = ""
+    fence, indent = "", 0
     for i, text in enumerate(path.read_text().splitlines(), start=1):
         m = FENCE.match(text)
         if current is None:
             if m:
                 info = m.group(3).strip().split()
                 current = Block(path, i, info[0].lower() if info else "", set(info[1:]))
-                fence = m.group(2)
+                fence, indent = m.group(2), len(m.group(1))
         elif m and m.group(2).startswith(fence[0] * len(fence)) and not m.group(3).strip():
             blocks.append(current)
             current = None
-        else:
-            current.lines.append(text)
+        else:  # a block inside a list item is indented with it: its code is not
+            current.lines.append(text[indent:] if text[:indent].strip() == "" else text.lstrip())
     if current is not None:
         raise ValueError(f"{path}:{current.line}: a fenced block is never closed")
     return blocks

@@ -9,6 +9,8 @@ directory, which also links the repository's examples/, scripts/ and benchmarks/
     womd/testing.tfrecord-00000-of-00001        the same 2 scenes (the docs' stand-in for the test split)
     ds, ds_wds                                  the training files rasterized at the challenge grid: zarr, webdataset
     runs/tiny/last.pt                           a tiny HOPE-Swin checkpoint for the challenge grid (untrained)
+    runs/swin/best.pt, runs/3d/best.pt          tiny HOPE-Swin and HOPE-3D checkpoints (untrained), where the
+                                                README's (no-run) training would leave its models
     sub/                                        a challenge submission for ds (its truth, blurred)
     some_ids.txt                                2 scenario ids of ds
     testing_scenario_ids.txt                    the scenario ids of the testing file
@@ -71,9 +73,11 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
         proc = _run(["occflow-data", "-q", "rasterize", *sorted(str(p) for p in womd.glob("training.*")),
                      "--out", out, "--grid", "challenge", "--format", fmt, "--samples-per-shard", "2"], ws)
         assert proc.returncode == 0, proc.stderr
-    torch.manual_seed(0)
-    args = dict(variant="swin", preset="tiny", grid="challenge")
-    save_checkpoint(ws / "runs" / "tiny" / "last.pt", {"model": create_model(**args).state_dict(), "model_args": args})
+    for name, variant in (("tiny", "swin"), ("swin", "swin"), ("3d", "3d")):
+        torch.manual_seed(0)
+        args = dict(variant=variant, preset="tiny", grid="challenge")
+        save_checkpoint(ws / "runs" / name / ("last.pt" if name == "tiny" else "best.pt"),
+                        {"model": create_model(**args).state_dict(), "model_args": args})
     (ws / "testing_scenario_ids.txt").write_text("".join(f"{generate_scenario(1, j).scenario_id}\n" for j in range(2)))
     truth = list(open_dataset(ws / "ds", columns=list(GT_COLUMNS)))
     (ws / "some_ids.txt").write_text("".join(t["scenario_id"] + "\n" for t in truth[:2]))

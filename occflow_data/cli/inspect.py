@@ -12,7 +12,7 @@ import click
 
 from .options import Progress, quiet_option
 
-VIEWS = ("sheet", "overlay", "compare", "filmstrip")
+VIEWS = ("sheet", "channels", "overlay", "compare", "filmstrip")
 _SHARD_SUFFIXES = (".zarr", ".tar")
 
 
@@ -49,6 +49,8 @@ def _columns(view: str, panels: list[str] | None) -> list[str] | None:
     from ..metrics.evaluate import GT_COLUMNS
     from ..viz.panels import PANELS
 
+    if view == "channels":
+        return ["scenario_id", "input_2d"]
     if view != "sheet":
         return ["input_2d", *GT_COLUMNS]
     if panels is None:
@@ -112,6 +114,8 @@ def render(sample: dict, out: Path, view: str, panels: list[str] | None, scale: 
     gif = out.suffix.lower() == ".gif"
     if view == "sheet":
         return viz.save_png(viz.render_sample(scene, panels, scale=scale or 1.0), out)
+    if view == "channels":
+        return viz.save_png(viz.render_channels(scene, panels or ["vehicle_occupancy"], scale=scale or 1.0), out)
     if view == "filmstrip":
         return viz.save_png(viz.filmstrip(scene, prediction, scale=scale or 1.0), out)
     scale = scale or 2.0
@@ -130,11 +134,13 @@ def render(sample: dict, out: Path, view: str, panels: list[str] | None, scale: 
 @click.option("--render", "render_to", type=click.Path(dir_okay=False, path_type=Path),
               help="Draw one scenario to this file: .png, or .gif (the 8 waypoints animated; overlay, compare).")
 @click.option("--view", type=click.Choice(VIEWS), default=None,
-              help="sheet: the sample's panels (inputs, 3D input, ground truth); overlay: road + history + truth "
+              help="sheet: the sample's panels (inputs, 3D input, ground truth); channels: every channel of the "
+                   "--panels input groups; overlay: road + history + truth "
                    "(+ prediction) in one frame; compare: truth | prediction | overlay, occupancy and flow; "
                    "filmstrip: the overlay at all 8 waypoints.  [default: sheet, or compare with --predictions "
                    "or a .gif]")
-@click.option("--panels", help="Comma-separated sheet panels, e.g. vehicles,speed,gt_occupancy (see docs/PICTURES.md).")
+@click.option("--panels", help="Comma-separated sheet panels, e.g. vehicles,speed,gt_occupancy; for --view channels, "
+                                "input groups, e.g. speed,road_types (docs/PICTURES.md).")
 @click.option("--scale", type=click.FloatRange(min=0.25, max=8), default=None,
               help="Image pixels per output cell (1 m = 3.2 x SCALE px).  [default: 1 for sheet and filmstrip, 2 "
                    "for overlay and compare]")
@@ -159,11 +165,12 @@ def inspect(paths: tuple[Path, ...], stats: bool, max_samples: int | None, rende
       occflow-data inspect ds --stats --max-samples 10
       occflow-data inspect ds --render sample.png
       occflow-data inspect ds --render sample.png --panels vehicles,road,gt_occupancy --scale 2
+      occflow-data inspect ds --render speed.png --view channels --panels speed
       occflow-data inspect ds --render overlay.gif --view overlay
       occflow-data inspect ds --render film.png --view filmstrip --predictions sub/
     """
     from ..storage.inspect import summarize
-    from ..viz.sheet import check_panels
+    from ..viz.sheet import check_groups, check_panels
 
     if len(paths) == 2 and paths[0] == Path("shard") and not paths[0].exists():
         paths = paths[1:]
@@ -187,15 +194,19 @@ def inspect(paths: tuple[Path, ...], stats: bool, max_samples: int | None, rende
     if render_to.suffix.lower() not in (".png", ".gif"):
         raise click.BadParameter(f"{render_to}: give a .png or .gif file name", param_hint="--render")
     view = view or ("compare" if predictions or render_to.suffix.lower() == ".gif" else "sheet")
-    if render_to.suffix.lower() == ".gif" and view in ("sheet", "filmstrip"):
+    if render_to.suffix.lower() == ".gif" and view in ("sheet", "channels", "filmstrip"):
         raise click.BadParameter(f"the {view} view is a still picture: write a .png, or use --view overlay or "
                                  "compare for an animation", param_hint="--render")
+    names = None if panels is None else [p.strip() for p in panels.split(",") if p.strip()]
     try:
-        names = None if panels is None else check_panels([p.strip() for p in panels.split(",") if p.strip()])
+        if names is not None and view == "sheet":
+            check_panels(names)
+        elif names is not None and view == "channels":
+            check_groups(names)
     except ValueError as e:
         raise click.BadParameter(str(e), param_hint="--panels") from None
-    if names is not None and view != "sheet":
-        raise click.UsageError("--panels chooses the panels of the sheet view")
+    if names is not None and view not in ("sheet", "channels"):
+        raise click.UsageError("--panels chooses the panels of the sheet view or the groups of the channels view")
     from ..schema.info import DatasetInfo
     from ..storage.metadata import read_dataset_metadata
 

@@ -8,7 +8,7 @@ SDC a white triangle, the 80 m output region dashed on 120 m inputs, and all pan
 from .figure import Panel, compose, save_gif, save_png
 from .panels import PANELS
 from .scene import CONTEXT_CHANNELS, Scene, context_planes
-from .sheet import DEFAULT_PANELS, render_sample, save_sample_sheet
+from .sheet import DEFAULT_PANELS, render_channels, render_sample, save_sample_sheet
 from .waypoints import compare_frame, filmstrip, overlay_frames, overlay_image, save_prediction_pictures
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "filmstrip",
     "overlay_frames",
     "overlay_image",
+    "render_channels",
     "render_sample",
     "save_gif",
     "save_png",

@@ -84,5 +84,5 @@ def fit(img: np.ndarray, size: int, masks: bool = False) -> np.ndarray:
     if size % n == 0:
         f = size // n
         return np.repeat(np.repeat(img, f, axis=0), f, axis=1)
-    return cv2.resize(img.astype(np.float32) if not masks else img.astype(np.uint8), (size, size),
-                      interpolation=cv2.INTER_NEAREST).astype(img.dtype if masks else np.float32)
+    out = cv2.resize(img.astype(np.uint8 if masks else np.float32), (size, size), interpolation=cv2.INTER_NEAREST)
+    return out.astype(bool) if masks else out

@@ -307,3 +307,42 @@ def gt_flow_origin(scene: Scene, scale: float) -> list[Panel]:
                            style.HISTORY_NOW)
         panels.append(Panel(f"flow origin, t + {k} s", finish(img, frame)))
     return panels
+
+
+_TIMED = {"z": ("signed", "z - z(SDC), m", 1.0), "velocity_x": ("signed", "v_x', m/s", 2.0),
+          "velocity_y": ("signed", "v_y', m/s", 2.0), "speed": ("speed", "speed, m/s", 5.0)}
+
+
+def channel_panels(scene: Scene, group: str, scale: float) -> list[Panel]:
+    """Every channel of one input_2d group (schema.channels.CHANNEL_GROUPS) as its own panel: masks dark on the
+    road, values on their colour map over the agents present at that channel's step, one colour bar per group."""
+    if not scene.has_input:
+        return []
+    sl = ch.CHANNEL_GROUPS[group]
+    frame = _input_frame(scene, scale)
+    chans = list(range(sl.start, sl.stop))
+    planes = [scene.plane(c) for c in chans]
+    panels = []
+    if group in _TIMED or group in ("box_size", "lane_direction"):
+        cmap, label, floor = _TIMED.get(group, ("size", "box size, m", 2.0) if group == "box_size" else
+                                        ("signed", "lane direction (cos, sin)", 1.0))
+        signed = cmap == "signed"
+        top = max(float(np.abs(p).max()) for p in planes)
+        vmax = 1.0 if group == "lane_direction" else legends.nice_max(top, floor)
+        vmin = -vmax if signed else 0.0
+        for c, p in zip(chans, planes):
+            if group in _TIMED:
+                t = c - sl.start
+                where = ((scene.plane(ch.VEHICLE_OCCUPANCY.start + t) != 0)
+                         | (scene.plane(ch.PED_CYCLIST_OCCUPANCY.start + t) != 0))
+            else:
+                where = (planes[0] != 0) | (planes[-1] != 0) if group == "lane_direction" else scene.footprints()
+            mask = fit(where, frame.size, masks=True)
+            img = layers.values(road_base(scene, frame, "input"), fit(p, frame.size), mask, cmap, vmin, vmax)
+            panels.append(Panel(f"{c}: {ch.INPUT_2D_CHANNELS[c]}", finish(img, frame)))
+        panels[0].legends.append(legends.colour_bar(frame.size, cmap, vmin, vmax, label))
+    else:
+        for c, p in zip(chans, planes):
+            img = layers.paint(road_base(scene, frame, "input"), fit(p != 0, frame.size, masks=True), style.HISTORY_NOW)
+            panels.append(Panel(f"{c}: {ch.INPUT_2D_CHANNELS[c]}", finish(img, frame)))
+    return panels

@@ -8,7 +8,7 @@ from pathlib import Path
 from PIL import Image
 
 from .figure import GAP, Panel, compose, save_png
-from .panels import PANELS
+from .panels import PANELS, channel_panels
 from .scene import Scene
 
 DEFAULT_PANELS: tuple[str, ...] = (
@@ -70,3 +70,24 @@ def render_sample(sample: Mapping | Scene, panels: Sequence[str] | None = None, 
 def save_sample_sheet(sample: Mapping | Scene, out: str | Path, **kwargs) -> Path:
     """Write `render_sample(sample, **kwargs)` as a PNG to `out`; returns `out`."""
     return save_png(render_sample(sample, **kwargs), out)
+
+
+def check_groups(names: Sequence[str]) -> list[str]:
+    """`names` if all are input_2d channel groups; ValueError naming the unknown ones and the choices otherwise."""
+    from ..schema.channels import CHANNEL_GROUPS
+
+    unknown = [g for g in names if g not in CHANNEL_GROUPS]
+    if unknown:
+        raise ValueError(f"unknown channel groups {unknown}; choose from {', '.join(CHANNEL_GROUPS)}")
+    return list(names)
+
+
+def render_channels(sample: Mapping | Scene, groups: Sequence[str], scale: float = 1.0,
+                    max_width: int = MAX_WIDTH) -> Image.Image:
+    """Every channel of each input_2d group in `groups` (names of schema.channels.CHANNEL_GROUPS), a panel each."""
+    check_groups(groups)
+    scene = sample if isinstance(sample, Scene) else Scene.from_sample(sample)
+    rows: list[list[Panel]] = []
+    for g in groups:
+        rows += _wrap(channel_panels(scene, g, scale), max_width)
+    return compose(rows, header=header(scene))

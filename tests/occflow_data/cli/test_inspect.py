@@ -96,7 +96,11 @@ def test_render_sheet_panels_scale_and_views(dataset, tmp_path):
     res = invoke("inspect", ds, "--render", tmp_path / "f.png", "--view", "filmstrip")
     assert res.exit_code == 0 and Image.open(tmp_path / "f.png").width >= 4 * 256
 
+    res = invoke("inspect", ds, "--render", tmp_path / "ch.png", "--view", "channels", "--panels", "speed")
+    assert res.exit_code == 0 and Image.open(tmp_path / "ch.png").width > 5 * 256  # 11 speed channels
+
     for args, msg in ((["--render", tmp_path / "x.png", "--index", 9], "--index"),
+                      (["--render", tmp_path / "x.png", "--view", "channels", "--panels", "speedd"], "channel groups"),
                       (["--render", tmp_path / "x.png", "--panels", "speedd"], "unknown panels"),
                       (["--render", tmp_path / "x.gif", "--view", "sheet"], "still picture"),
                       (["--render", tmp_path / "x.jpg"], ".png or .gif"),

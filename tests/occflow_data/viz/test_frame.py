@@ -27,3 +27,12 @@ def test_fit_keeps_thin_lines_of_masks_and_cells_crisp():
     assert down.dtype == bool and down[50].all() and down.sum() == 384
     up = fit(np.eye(2, dtype=np.float32), 4)
     assert up.tolist() == [[1, 1, 0, 0], [1, 1, 0, 0], [0, 0, 1, 1], [0, 0, 1, 1]]
+
+
+def test_fit_to_a_non_integer_scale():
+    m = np.zeros((256, 256), bool)
+    m[10:20, 30:40] = True
+    big = fit(m, 384, masks=True)  # scale 1.5
+    assert big.dtype == bool and big.sum() == pytest.approx(100 * 2.25, rel=0.1)
+    small = fit(m.astype(np.float32), 200)
+    assert small.dtype == np.float32 and small.sum() == pytest.approx(100 * (200 / 256) ** 2, rel=0.05)

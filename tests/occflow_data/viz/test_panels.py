@@ -61,3 +61,15 @@ def test_panel_choice_and_unknown_panels(challenge_sample):
     assert only_truth.width > 8 * 256 and only_truth.height < 500
     with pytest.raises(ValueError, match="unknown panels \\['speedd'\\]"):
         render_sample(challenge_sample, panels=["speedd"])
+
+
+def test_every_channel_of_a_group(paper_sample):
+    from occflow_data.viz import render_channels
+    from occflow_data.viz.panels import channel_panels
+
+    panels = channel_panels(Scene.from_sample(paper_sample), "speed", 1.0)
+    assert [p.title for p in panels] == [f"{55 + t}: speed_t{t}" for t in range(11)]
+    assert panels[0].legends and not panels[1].legends  # one colour bar for the group
+    assert render_channels(paper_sample, ["road_types"]).width > 4 * 384
+    with pytest.raises(ValueError, match="unknown channel groups"):
+        render_channels(paper_sample, ["roads"])

@@ -26,11 +26,11 @@ def cli(ctx: click.Context, verbose: int, quiet: bool) -> None:
       occflow-data inspect ds --render sample.png
       occflow-data evaluate --shards ds --predictions sub/occupancy_flow_submission.binproto-00000-of-00001
     """
-    level = logging.ERROR if quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose, 2)]
+    level = logging.ERROR if quiet and not verbose else (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger().setLevel(level)
     ctx.ensure_object(dict)
-    ctx.obj["quiet"] = quiet
+    ctx.obj.update(quiet=quiet, verbose=verbose)
 
 
 def _register() -> None:

@@ -8,13 +8,15 @@ from collections.abc import Callable
 
 import click
 
-QUIET_HELP = "No progress bars; log only errors (results still print)."
+QUIET_HELP = "No progress bars; log only errors unless -v is given (results still print)."
 
 
 def _set_quiet(ctx: click.Context, _param: click.Parameter, value: bool) -> None:
     if value:
-        ctx.ensure_object(dict)["quiet"] = True
-        logging.getLogger().setLevel(logging.ERROR)
+        obj = ctx.ensure_object(dict)
+        obj["quiet"] = True
+        if not obj.get("verbose"):  # an explicit -v still chooses the log level
+            logging.getLogger().setLevel(logging.ERROR)
 
 
 def quiet_option(f: Callable) -> Callable:

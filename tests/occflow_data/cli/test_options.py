@@ -35,13 +35,16 @@ def test_quiet_means_the_same_before_and_after_the_command(records: Path, tmp_pa
     assert loud.output == hushed.output and "0 faults" in hushed.output  # results still print
 
 
-@pytest.mark.parametrize("flags, level", [([], logging.WARNING), (["-v"], logging.INFO), (["-vv"], logging.DEBUG),
-                                          (["-q"], logging.ERROR)])
-def test_log_level(flags, level, records: Path):
+@pytest.mark.parametrize("flags, after, level", [
+    ([], [], logging.WARNING), (["-v"], [], logging.INFO), (["-vv"], [], logging.DEBUG), (["-q"], [], logging.ERROR),
+    ([], ["-q"], logging.ERROR), (["-v"], ["-q"], logging.INFO),  # -v still picks the log level; -q drops the bars
+])
+def test_log_level(flags, after, level, records: Path, tmp_path: Path):
     root = logging.getLogger()
     saved = root.level
     try:
-        assert CliRunner().invoke(cli, [*flags, "read", str(records)]).exit_code == 0
+        res = CliRunner().invoke(cli, [*flags, "rasterize", str(records), "--out", str(tmp_path / "d"), *after])
+        assert res.exit_code == 0, res.output
         assert root.level == level
     finally:
         root.setLevel(saved)

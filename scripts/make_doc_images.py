@@ -2,9 +2,11 @@
 preset, and a model's prediction for it (compare frame, GIF over the 8 waypoints, overlay filmstrip).
 
     .venv/bin/python scripts/make_doc_images.py --scenario FILE.tfrecord --checkpoint demo_out/run_tiny_swin/last.pt
+
+The README's pictures: the repository's real sample scene and the checkpoint `make demo` leaves.
     .venv/bin/python scripts/make_doc_images.py --cheap --out /tmp/images     # what the test runs
 
---checkpoint is a hope-train checkpoint (make demo-full leaves one); the scene is rasterized at the checkpoint's grid
+--checkpoint is a hope-train checkpoint (make demo and make demo-full leave one); the scene is rasterized at the checkpoint's grid
 for the prediction and at the paper grid for the sheet. --cheap draws a synthetic scene and an untrained tiny model
 at scale 1, in seconds, to check that the script works.
 """
@@ -64,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cheap", action="store_true", help="synthetic scene, untrained model, scale 1 (for the test)")
     args = ap.parse_args(argv)
     if not args.cheap and args.checkpoint is None:
-        ap.error("give --checkpoint (e.g. demo_out/run_tiny_swin/last.pt after make demo-full), or --cheap")
+        ap.error("give --checkpoint (e.g. demo_out/run_tiny_swin/last.pt after make demo), or --cheap")
 
     from occflow_data import viz
     from occflow_data.raster import RasterConfig

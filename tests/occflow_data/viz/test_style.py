@@ -37,3 +37,11 @@ def test_nice_max():
 
     assert [nice_max(v) for v in (0.3, 3.1, 7, 19.9, 21, 130)] == [1, 5, 10, 20, 25, 200]
     assert nice_max(2, floor=5) == 5
+
+
+def test_the_pictures_need_no_torch():
+    import subprocess
+    import sys
+
+    code = "import sys, occflow_data.viz, occflow_data.cli.inspect; assert 'torch' not in sys.modules, 'torch'"
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

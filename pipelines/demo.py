@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import shlex
 import subprocess
 import sys
@@ -21,18 +23,21 @@ from occflow_data.metrics import METRIC_NAMES
 
 BIN = Path(sys.executable).parent
 ROOT = Path(__file__).resolve().parents[1]
-QUICK = {"scenarios": 8, "steps": 60}
-FULL = {"scenarios": 24, "steps": 200}
+# One torch thread a process unless the user says otherwise: on a 2-core machine where anything else runs, two
+# threads fight over the cores (50 training steps: 196 s wall with 2 threads, 129 s with 1, at load 2.5-4).
+_ENV = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
+QUICK = {"scenarios": 8, "steps": 50, "workers": 1, "render": 1}
+FULL = {"scenarios": 24, "steps": 200, "workers": 2, "render": 4}
 
 
 def _run(step: str, shows: str, argv: list[str], log: Path, capture: Path | None = None) -> str:
     """Run one CLI step, teeing its output to a log; stop the demo with the log's tail if it fails."""
     print(f"\n== {step}\n   ({shows})\n$ {shlex.join(argv)}", flush=True)
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), _children_cpu()
     with log.open("a") as f:
         f.write(f"\n== {step}\n$ {shlex.join(argv)}\n")
         f.flush()
-        proc = subprocess.run(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.run(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_ENV)
         f.write(proc.stdout + proc.stderr)
     if proc.returncode != 0:
         tail = "\n".join((proc.stdout + proc.stderr).strip().splitlines()[-20:])
@@ -42,8 +47,14 @@ def _run(step: str, shows: str, argv: list[str], log: Path, capture: Path | None
     else:
         for line in proc.stdout.strip().splitlines()[-12:]:
             print(f"   {line}")
-    print(f"   ({time.perf_counter() - t0:.1f} s)", flush=True)
+    print(f"   ({time.perf_counter() - t0:.1f} s, {_children_cpu() - cpu0:.1f} s CPU)", flush=True)
     return proc.stdout
+
+
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of every finished child process so far."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -58,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
                          f"--full {FULL['scenarios']})")
     ap.add_argument("--steps", type=int, default=None,
                     help=f"training steps of the tiny HOPE (default {QUICK['steps']}, --full {FULL['steps']})")
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=None,
+                    help="rasterize worker processes (default 1: inline, quickest for a few scenes; --full 2)")
     return ap
 
 
@@ -68,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     preset = FULL if args.full else QUICK
     scenarios = args.scenarios or preset["scenarios"]
     steps = args.steps or preset["steps"]
+    workers = args.workers or preset["workers"]
 
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -92,11 +105,11 @@ def main(argv: list[str] | None = None) -> int:
          "the HOPE inputs: 98-channel 2D raster and sparse 3D voxels over 120 m at 6.4 px/m, ground truth on the 80 m "
          "challenge grid",
          [occ, "rasterize", *inputs, "--out", str(paper), "--format", "zarr", "--grid", "paper",
-          "--workers", str(args.workers), "--samples-per-shard", "4"], log)
+          "--workers", str(workers), "--samples-per-shard", "4"], log)
     _run("rasterize at the challenge preset, webdataset",
          "the same scenes on the 256 x 256 challenge grid, as tar shards any webdataset reader streams",
          [occ, "rasterize", *inputs, "--out", str(chal), "--format", "webdataset", "--grid", "challenge",
-          "--workers", str(args.workers), "--samples-per-shard", "4"], log)
+          "--workers", str(workers), "--samples-per-shard", "4"], log)
     _run("validate both datasets", "every checksum, sample and manifest row re-read; exit 1 names any fault",
          [occ, "validate", str(paper)], log)
     _run("validate both datasets (challenge preset)", "the same for the webdataset shards",
@@ -121,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
          "occupancy_flow_submission.binproto files as the challenge server takes them; pictures: truth | "
          "prediction | overlay per waypoint, a GIF, a filmstrip",
          [str(BIN / "hope-predict"), "--checkpoint", str(run_dir / "last.pt"), "--shards", str(chal), "--out", str(sub),
-          "--tta", "--render", str(pics / "predictions"), "--render-limit", "2"], log)
+          "--tta", "--render", str(pics / "predictions"), "--render-limit", str(preset["render"])], log)
     metrics_json = out / "metrics.json"
     _run("score the submission", "the official metrics (mean over scenarios), as the challenge computes them",
          [occ, "evaluate", "--shards", str(chal), "--predictions", str(sub), "--json"], log, capture=metrics_json)
@@ -150,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
              [sys.executable, str(ROOT / "examples" / "train_small_model.py"), str(chal), str(own), "60"], log)
         outputs.append(("your own model's submission", own))
 
-    print(f"\nDemo finished in {time.perf_counter() - t_start:.0f} s. Outputs under {out.resolve()}:")
+    print(f"\nDemo finished in {time.perf_counter() - t_start:.0f} s ({_children_cpu():.0f} s CPU, load "
+          f"{os.getloadavg()[0]:.1f}). Outputs under {out.resolve()}:")
     for label, p in outputs + [("full log", log)]:
         print(f"  {label:40s} {p}")
     return 0

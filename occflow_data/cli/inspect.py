@@ -70,7 +70,11 @@ def _pick_sample(dataset: Path | None, shard: Path | None, index: int | None, sc
     from ..storage.shard import iter_shard
 
     if shard is None:
-        ds = open_dataset(dataset, columns=columns)
+        try:
+            ds = open_dataset(dataset, columns=columns)
+        except ValueError:  # a dataset without ground truth (the test split): draw its inputs
+            ds = open_dataset(dataset, columns=None if columns is None else [c for c in columns
+                                                                              if not c.startswith("gt_")])
         if scenario_id is not None:
             ids = ds.manifest.column("scenario_id").to_pylist()
             if scenario_id not in ids:
@@ -156,8 +160,8 @@ def inspect(paths: tuple[Path, ...], stats: bool, max_samples: int | None, rende
             predictions: tuple[Path, ...]) -> None:
     """Summarize PATH (a dataset directory, its shards/ directory, or one shard) and optionally draw a scenario.
 
-    The summary reads metadata and manifest only; --stats decodes samples for per-channel statistics, --render
-    decodes the one sample it draws.
+    The summary reads metadata and manifest only (of a lone shard, its first sample too); --stats decodes
+    samples for per-channel statistics, --render decodes the one sample it draws.
 
     \b
     Examples:

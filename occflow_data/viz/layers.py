@@ -47,12 +47,16 @@ def history(img: np.ndarray, last: np.ndarray, num_steps: int) -> np.ndarray:
 
 
 def occupancy(img: np.ndarray, observed: np.ndarray | None, occluded: np.ndarray | None) -> np.ndarray:
-    """Observed (blue) and occluded (vermillion) occupancy, each with its value in [0, 1] as opacity."""
-    if observed is not None:
-        img = paint(img, observed, style.OBSERVED)
-    if occluded is not None:
-        img = paint(img, occluded, style.OCCLUDED)
-    return img
+    """Observed (blue) and occluded (vermillion) occupancy, each with its value in [0, 1] as opacity.
+
+    Where both are non-zero (a prediction's two probabilities) each cell shows the larger one in its colour, so
+    two translucent hues never blend into a grey that reads as neither."""
+    if observed is None or occluded is None:
+        one, colour = (observed, style.OBSERVED) if occluded is None else (occluded, style.OCCLUDED)
+        return img if one is None else paint(img, one, colour)
+    obs_wins = (observed >= occluded)[..., None]
+    colour = np.where(obs_wins, np.asarray(style.OBSERVED, np.float32), np.asarray(style.OCCLUDED, np.float32))
+    return paint(img, np.maximum(observed, occluded), colour)
 
 
 def values(img: np.ndarray, v: np.ndarray, where: np.ndarray, cmap: str, vmin: float, vmax: float) -> np.ndarray:

@@ -1,8 +1,9 @@
 """Pictures over the 8 waypoints of any model's prediction: overlay, truth-vs-prediction frames, filmstrip, GIF.
 
 The overlay is one frame per waypoint: road, the agents' history, the predicted occupancy filled (opacity =
-probability) and the true occupancy outlined in the same hue. A compare frame puts truth and prediction side by
-side, occupancy above flow, with the overlay beside them. A prediction is a dict observed_occupancy,
+probability; where both classes are predicted, the likelier one's colour) and the true occupancy outlined in the
+same hue. A compare frame puts truth and prediction side by side, a row each for observed occupancy, occluded
+occupancy and flow, with the overlay beside them. A prediction is a dict observed_occupancy,
 occluded_occupancy [8, 256, 256] in [0, 1] and flow [8, 256, 256, 2] (dx, dy) in cells, e.g. a model's output or
 `read_submission(...)[scenario_id]`.
 """
@@ -48,22 +49,25 @@ def _history_layer(scene: Scene, frame: Frame, img: np.ndarray) -> np.ndarray:
     return layers.history(img, fit(layers.last_step(hist), frame.size, masks=True), INPUT_3D_TIME_STEPS)
 
 
-def overlay_image(scene: Scene, k: int, prediction: Mapping | None = None, scale: float = 2.0) -> np.ndarray:
+def overlay_image(scene: Scene, k: int, prediction: Mapping | None = None, scale: float = 2.0,
+                  classes: tuple[str, ...] = ("observed", "occluded")) -> np.ndarray:
     """uint8 [256 scale, 256 scale, 3]: road + history + predicted occupancy (filled) + true occupancy (outlined)
-    at waypoint k (0..7, i.e. k + 1 s ahead). Without a prediction the truth is filled instead."""
+    at waypoint k (0..7, i.e. k + 1 s ahead), for `classes` (observed, occluded or both). Without a prediction the
+    truth is filled instead."""
     frame = Frame.output(scale)
     img = _history_layer(scene, frame, road_base(scene, frame, "output"))
     t = scene.truth
-    if prediction is not None:
-        img = layers.occupancy(img, fit(np.asarray(prediction["observed_occupancy"][k], np.float32), frame.size),
-                               fit(np.asarray(prediction["occluded_occupancy"][k], np.float32), frame.size))
-    elif t:
-        img = layers.occupancy(img, 0.6 * fit(np.asarray(t["observed_occupancy"][k], np.float32), frame.size),
-                               0.6 * fit(np.asarray(t["occluded_occupancy"][k], np.float32), frame.size))
+    keys = [f"{c}_occupancy" for c in ("observed", "occluded")]
+    source, weight = (prediction, 1.0) if prediction is not None else (t, 0.6)
+    if source:
+        grids = [weight * fit(np.asarray(source[key][k], np.float32), frame.size) if c in classes else None
+                 for c, key in zip(("observed", "occluded"), keys)]
+        img = layers.occupancy(img, *grids)
     out = layers.to_uint8(img)
     if t:
-        for key, colour in (("observed_occupancy", style.OBSERVED_LINE), ("occluded_occupancy", style.OCCLUDED_LINE)):
-            marks.outline(out, fit(np.asarray(t[key][k]) > 0, frame.size, masks=True), colour, 1)
+        for c, key, colour in (("observed", keys[0], style.OBSERVED_LINE), ("occluded", keys[1], style.OCCLUDED_LINE)):
+            if c in classes:
+                marks.outline(out, fit(np.asarray(t[key][k]) > 0, frame.size, masks=True), colour, 1)
     marks.sdc(out, frame)
     marks.scale_bar(out, frame)
     return out
@@ -106,7 +110,8 @@ def _vstack(strips: list[np.ndarray]) -> np.ndarray:
 
 def compare_frame(scene: Scene, k: int, prediction: Mapping | None = None, scale: float = 2.0,
                   flow_max: float | None = None) -> Image.Image:
-    """Waypoint k of one scenario: truth | prediction | overlay (occupancy) above truth | prediction (flow).
+    """Waypoint k of one scenario: rows observed occupancy, occluded occupancy (truth | prediction | overlay each)
+    and flow (truth | prediction).
 
     Args:
         scene: the scenario (its truth may be None, e.g. for the test split: then only the prediction is drawn).
@@ -120,20 +125,25 @@ def compare_frame(scene: Scene, k: int, prediction: Mapping | None = None, scale
     t = scene.truth
     vmax = flow_max if flow_max is not None else (truth_flow_max(t) if t else truth_flow_max(pred))
     when = f"t + {k + 1} s"
-    occ_row: list[Panel] = []
+    rows: list[list[Panel]] = []
+    zeros = np.zeros((NUM_WAYPOINTS, 256, 256), np.float32)
+    for c in ("observed", "occluded"):  # one row each: two translucent hues in one panel would blend
+        row = []
+        for name, arrays in (("truth", t), ("prediction", pred)):
+            if arrays:
+                grid = np.asarray(arrays.get(f"{c}_occupancy", zeros)[k], np.float32)
+                row.append(Panel(f"{name}: {c}, {when}", occupancy_image(
+                    scene, frame, grid if c == "observed" else None, grid if c == "occluded" else None)))
+        if pred is not None and t:
+            row.append(Panel(f"overlay: {c}, {when}", overlay_image(scene, k, pred, scale, classes=(c,))))
+        rows.append(row)
     flow_row: list[Panel] = []
     for name, arrays in (("truth", t), ("prediction", pred)):
-        if not arrays:
-            continue
-        occ_row.append(Panel(f"{name}: occupancy, {when}",
-                             occupancy_image(scene, frame, arrays["observed_occupancy"][k],
-                                             arrays.get("occluded_occupancy", np.zeros((8, 256, 256)))[k])))
-        if "flow" in arrays:
+        if arrays and "flow" in arrays:
             w = np.clip(np.asarray(arrays["observed_occupancy"][k], np.float32)
-                        + np.asarray(arrays["occluded_occupancy"][k], np.float32), 0, 1)
+                        + np.asarray(arrays.get("occluded_occupancy", zeros)[k], np.float32), 0, 1)
             flow_row.append(Panel(f"{name}: flow, {when}", flow_image(scene, frame, arrays["flow"][k], w, vmax)))
-    if pred is not None and t:
-        occ_row.append(Panel(f"overlay, {when}", overlay_image(scene, k, pred, scale)))
+    rows.append(flow_row)
     kind = "ramp" if pred is not None else "fill"
     occ_legend = [legends.swatches(frame.size, [("observed", style.OBSERVED, kind),
                                                 ("occluded", style.OCCLUDED, kind), ("SDC", style.SDC_LINE, "sdc")])]
@@ -144,8 +154,7 @@ def compare_frame(scene: Scene, k: int, prediction: Mapping | None = None, scale
     if pred is not None and t:
         strips.append(_vstack(overlay_legend(frame.size, True)[:1] + [legends.history_bar(frame.size)]))
     legend = _hstack(strips)
-    return compose([occ_row, flow_row], header=f"scenario {scene.scenario_id}  |  waypoint {k + 1} of 8: {when}",
-                   footer=legend)
+    return compose(rows, header=f"scenario {scene.scenario_id}  |  waypoint {k + 1} of 8: {when}", footer=legend)
 
 
 def filmstrip(scene: Scene, prediction: Mapping | None = None, scale: float = 1.0, columns: int = 4) -> Image.Image:

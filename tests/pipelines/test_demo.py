@@ -30,5 +30,5 @@ def test_demo_runs_end_to_end(tmp_path: Path):
     pics = out / "pictures"
     assert Image.open(pics / "sample_paper.png").width > 1000
     assert Image.open(pics / "filmstrip.png").width >= 4 * 256
-    assert len(list((pics / "predictions").glob("*.gif"))) == 2
+    assert len(list((pics / "predictions").glob("*.gif"))) == 1
     assert (out / "run_tiny_swin" / "last.pt").is_file()

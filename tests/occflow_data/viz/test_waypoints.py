@@ -39,7 +39,7 @@ def test_overlay_fills_the_prediction_and_outlines_the_truth(scene_and_predictio
 def test_compare_frame_and_filmstrip_sizes(scene_and_prediction):
     scene, pred = scene_and_prediction
     im = compare_frame(scene, 3, pred, scale=1)
-    assert im.width >= 3 * 256 and im.height >= 2 * 256
+    assert im.width >= 3 * 256 and im.height >= 3 * 256  # rows: observed, occluded, flow
     alone = compare_frame(Scene(scene.scenario_id, scene.grid, scene.planes), 3, pred, scale=1)  # no truth: test split
     assert alone.width < im.width
     strip = filmstrip(scene, pred, scale=1)
@@ -58,3 +58,16 @@ def test_pictures_per_waypoint_gif_and_safe_names(scene_and_prediction, tmp_path
     assert all(p.parent == tmp_path / "pics" for p in paths)
     gif = Image.open(paths[8])
     assert gif.n_frames == 8 and gif.info["loop"] == 0
+
+
+def test_two_predicted_classes_never_blend_into_grey():
+    from occflow_data.viz import layers
+
+    img = layers.blank(2)
+    obs = np.array([[0.3, 0.8], [0.0, 0.5]], np.float32)
+    occ = np.array([[0.6, 0.1], [0.0, 0.5]], np.float32)
+    out = layers.occupancy(img, obs, occ)
+    white = np.ones(3)
+    assert np.allclose(out[0, 0], white * 0.4 + np.asarray(style.OCCLUDED) * 0.6)  # the likelier class, its opacity
+    assert np.allclose(out[0, 1], white * 0.2 + np.asarray(style.OBSERVED) * 0.8)
+    assert np.allclose(out[1, 0], white)

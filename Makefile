@@ -12,10 +12,10 @@ $(BIN)/python:
 venv: $(BIN)/python
 
 install: venv
-	$(BIN)/pip install -q -e .
+	$(BIN)/pip install -q -e '.[model]'
 
 install-test: venv
-	$(BIN)/pip install -q -e '.[test]'
+	$(BIN)/pip install -q -e '.[model,test]'
 
 # A first look: about 2 minutes of compute on 2 cores after the install (README: what each step shows).
 demo: install

@@ -10,7 +10,20 @@ from pathlib import Path
 
 import click
 
+from occflow_data.cli.errors import Command, Group, debug_option
+
 from .train import TrainConfig, config_from_dict
+
+
+class HopeCommand(Command):
+    """hope-train / hope-predict: one error line and an exit code (docs/BAD_INPUT.md); the model layers say
+    "bad input" with ValueError (a config key, a checkpoint that is not one, ensemble weights), so it means exit 1."""
+
+    user_errors = (ValueError,)
+
+
+class HopeGroup(Group):
+    user_errors = (ValueError,)
 
 # flag name -> (section or None, field) of TrainConfig
 _TRAIN_FLAGS = {
@@ -43,6 +56,8 @@ _TRAIN_FLAGS = {
 
 def _load_config_file(path: str) -> dict:
     p = Path(path)
+    if not p.is_file():  # a FIFO would block the read
+        raise click.BadParameter(f"{p}: not a regular file", param_hint="--config")
     text = p.read_text()
     try:
         return tomllib.loads(text) if p.suffix == ".toml" else json.loads(text)
@@ -92,7 +107,7 @@ _QUIET_HELP = "No progress bars; log only errors (results still print)."
 _VERBOSE_HELP = "Log INFO messages (-vv: DEBUG); the default is warnings and errors."
 
 
-@click.command("train", context_settings={"help_option_names": ["-h", "--help"]})
+@click.command("train", cls=HopeCommand, context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("--shards", help="Training dataset directory (occflow-data rasterize output, zarr or webdataset).")
 @click.option("--val-shards", help="Validation dataset directory (challenge metrics, best.pt, greedy SWA).")
 @click.option("--variant", type=click.Choice(["swin", "3d"]), help="HOPE-Swin or HOPE-3D.  [default: swin]")
@@ -124,6 +139,7 @@ _VERBOSE_HELP = "Log INFO messages (-vv: DEBUG); the default is warnings and err
               help="Each rank logs its batches' scenario ids to OUT/samples-rank<r>.jsonl.")
 @click.option("-q", "--quiet", is_flag=True, help=_QUIET_HELP)
 @click.option("-v", "--verbose", count=True, help=_VERBOSE_HELP)
+@debug_option
 def train_main(config_file, model_options, quiet, verbose, **flags) -> None:
     """Train a HOPE model on rasterized shards.
 
@@ -136,24 +152,35 @@ def train_main(config_file, model_options, quiet, verbose, **flags) -> None:
     """
     from .train import train
 
+    from occflow_data.errors import NoGroundTruthError
+
     _setup_logging(quiet, verbose)
     cfg = resolve_train_config(config_file, flags, model_options)
     if quiet:
         cfg.progress = False
-    result = train(cfg)
+    try:
+        result = train(cfg)
+    except NoGroundTruthError as e:
+        raise click.ClickException(str(e)) from None
     if result.best is not None:
         click.echo(f"best {result.best['metric']} = {result.best['score']:.4f} at step {result.best['step']}", err=True)
     click.echo(str(result.last_checkpoint))
 
 
-@click.command("predict", context_settings={"help_option_names": ["-h", "--help"]})
+@click.command("predict", cls=HopeCommand, context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("--checkpoint", "checkpoints", multiple=True, required=True,
               help="Checkpoint file (repeat for an ensemble).")
 @click.option("--shards", required=True, help="Rasterized test dataset directory.")
-@click.option("--out", required=True, help="Directory for occupancy_flow_submission.binproto-SSSSS-of-NNNNN files.")
+@click.option("--out", required=True, help="Directory for occupancy_flow_submission.binproto-SSSSS-of-NNNNN files "
+              "(files of an earlier run there are replaced).")
 @click.option("--tta", is_flag=True, help="Test-time augmentation: rotate by pi, average the flow with weight 0.25.")
 @click.option("--scenario-ids", "scenario_ids_file", type=click.Path(exists=True, dir_okay=False),
-              help="testing_scenario_ids.txt: only these scenarios are predicted and submitted.")
+              help="testing_scenario_ids.txt (one id a line): exactly these scenarios are predicted, each once; "
+                   "a listed id missing from --shards stops the run. Needs --account-name, --authors, "
+                   "--affiliation and --method-link.")
+@click.option("--allow-missing-ids", is_flag=True,
+              help="With --scenario-ids: write a partial submission when listed ids are not in --shards (debugging).")
+@click.option("--archive", help="Upload archive to write (.tar.gz of the submission files) [default: OUT/submission.tar.gz].")
 @click.option("--weights", help="Ensemble weights, one per checkpoint, e.g. 0.6,0.4 (normalized).")
 @click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
 @click.option("--batch-size", default=2, show_default=True, type=int)
@@ -172,26 +199,35 @@ def train_main(config_file, model_options, quiet, verbose, **flags) -> None:
 @click.option("--description", help="[default: from the models]")
 @click.option("-q", "--quiet", is_flag=True, help=_QUIET_HELP)
 @click.option("-v", "--verbose", count=True, help=_VERBOSE_HELP)
+@debug_option
 def predict_main(checkpoints, weights, account_name, method_name, authors, affiliation, method_link, description,
                  quiet, verbose, **opts) -> None:
-    """Write challenge submission files for rasterized shards from one checkpoint or an ensemble.
+    """Write challenge submission files for rasterized shards from one checkpoint or an ensemble, and the
+    upload archive (a .tar.gz of them); prints the archive's path, size and scenario count.
 
     \b
     Examples:
       hope-predict --checkpoint runs/a/last.pt --shards test --out sub
       hope-predict --checkpoint runs/swin/swa.pt --checkpoint runs/3d/swa.pt --weights 0.6,0.4 --tta \\
-          --shards test --scenario-ids testing_scenario_ids.txt --out sub --device cuda
+          --shards test --scenario-ids testing_scenario_ids.txt --out sub --device cuda \\
+          --account-name me@example.com --authors "A. Author,B. Author" --affiliation Lab \\
+          --method-link https://example.com/hope
       hope-predict --checkpoint runs/a/last.pt --shards val --out sub --render pictures
       occflow-data evaluate --shards val --predictions sub/ --json
     """
+    from occflow_data.errors import OccflowError
+
     from .ensemble import parse_weights
-    from .predict import PredictConfig, predict
+    from .predict import PredictConfig, missing_upload_fields, predict
 
     _setup_logging(quiet, verbose)
     submission = {"account_name": account_name, "affiliation": affiliation, "method_link": method_link,
                   "description": description, "unique_method_name": method_name}
     if authors:
         submission["authors"] = tuple(a.strip() for a in authors.split(",") if a.strip())
+    if opts.get("scenario_ids_file") and (missing := missing_upload_fields(submission)):
+        raise click.UsageError(f"a leaderboard submission (--scenario-ids) needs {', '.join(missing)}: the "
+                               "challenge reads them from every submission file")
     try:
         w = parse_weights(weights)
     except ValueError as e:
@@ -203,11 +239,15 @@ def predict_main(checkpoints, weights, account_name, method_name, authors, affil
         submission=submission,
         **opts,
     )
-    for path in predict(cfg):
-        click.echo(str(path))
+    try:
+        result = predict(cfg)
+    except OccflowError as e:  # a bad id list, a scenario held twice, a grid mismatch: one line, nothing written
+        raise click.ClickException(str(e)) from None
+    click.echo(result.summary())
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=HopeGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@debug_option
 def main() -> None:
     """HOPE training and prediction (the same commands as hope-train and hope-predict)."""
 

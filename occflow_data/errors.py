@@ -46,9 +46,17 @@ class ScenarioValidationError(OccflowError):
     """A scenario parsed but breaks an invariant the rasterizer needs (no SDC, non-finite values, ...)."""
 
 
+class DuplicateScenarioError(OccflowError):
+    """A record holds a scenario id an earlier record of the job holds (the first one is kept)."""
+
+
 class ShardError(OccflowError):
     """A shard or dataset on disk is missing, malformed, or fails its checksums."""
 
 
 class SchemaMismatchError(OccflowError):
     """A dataset was written with another schema version or grid preset than the reader expects."""
+
+
+class NoGroundTruthError(OccflowError):
+    """A dataset without ground truth (rasterized from test-split records) was given where ground truth is needed."""

@@ -48,9 +48,9 @@ def evaluate(shards: Path, predictions: tuple[Path, ...], more_predictions: tupl
     from ..metrics.evaluate import available_workers, evaluate_dataset
     from ..metrics.submission import read_scenario_ids
 
-    ids = None if scenario_ids is None else read_scenario_ids(scenario_ids)
-    only = None if subset is None else read_scenario_ids(subset)
     try:
+        ids = None if scenario_ids is None else read_scenario_ids(scenario_ids)
+        only = None if subset is None else read_scenario_ids(subset)
         with Progress("evaluate", "scenario") as bar:
             result = evaluate_dataset(shards, list(predictions) + list(more_predictions), scenario_ids=ids,
                                       workers=workers or available_workers(), progress=bar, subset=only)

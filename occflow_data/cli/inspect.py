@@ -10,6 +10,8 @@ from pathlib import Path
 
 import click
 
+from ..errors import OccflowError, ShardError
+from .errors import ToolError
 from .options import Progress, quiet_option
 
 VIEWS = ("sheet", "channels", "overlay", "compare", "filmstrip")
@@ -39,9 +41,8 @@ def resolve_path(path: Path) -> tuple[Path | None, Path | None]:
             hint = f"; it holds shards: give one of them, e.g. {shards[0]}"
         elif records:
             hint = f"; it holds WOMD records: rasterize them first (occflow-data rasterize '{path}/*' --out DIR)"
-    raise click.UsageError(
-        f"{path} is not a dataset directory (no metadata.json), a dataset's shards/ directory or a shard "
-        f"(a .zarr directory or .tar file){hint}")
+    raise ToolError(f"{path}: neither a dataset directory (no metadata.json), a dataset's shards/ directory nor a "
+                    f"shard (a .zarr directory or .tar file){hint}")
 
 
 def _columns(view: str, panels: list[str] | None) -> list[str] | None:
@@ -173,9 +174,6 @@ def inspect(paths: tuple[Path, ...], stats: bool, max_samples: int | None, rende
       occflow-data inspect ds --render overlay.gif --view overlay
       occflow-data inspect ds --render film.png --view filmstrip --predictions sub/
     """
-    from ..storage.inspect import summarize
-    from ..viz.sheet import check_groups, check_panels
-
     if len(paths) == 2 and paths[0] == Path("shard") and not paths[0].exists():
         paths = paths[1:]
     if len(paths) != 1:
@@ -184,6 +182,21 @@ def inspect(paths: tuple[Path, ...], stats: bool, max_samples: int | None, rende
     if not path.exists():
         raise click.BadParameter(f"{path} does not exist", param_hint="PATH")
     dataset, shard = resolve_path(path)
+    try:
+        _inspect(path, dataset, shard, stats, max_samples, render_to, view, panels, scale, index, scenario_id,
+                 waypoint, predictions)
+    except (OccflowError, click.ClickException, OSError, MemoryError):
+        raise
+    except Exception as e:  # noqa: BLE001 - the zarr / tar / numpy layers tripping over a damaged shard
+        raise ShardError(f"cannot read: {type(e).__name__}: {e}", shard or dataset) from e
+
+
+def _inspect(path: Path, dataset: Path | None, shard: Path | None, stats: bool, max_samples: int | None,
+             render_to: Path | None, view: str | None, panels: str | None, scale: float | None, index: int | None,
+             scenario_id: str | None, waypoint: int, predictions: tuple[Path, ...]) -> None:
+    from ..storage.inspect import summarize
+    from ..viz.sheet import check_groups, check_panels
+
     target = shard or dataset
     if target != path:
         click.echo(f"({path} is the shards/ directory of {target}: inspecting the dataset)")

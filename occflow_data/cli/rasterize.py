@@ -26,15 +26,24 @@ from .options import is_quiet, quiet_option
 @click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
               help="JSON job config (keys of RasterizeJobConfig); flags given override it.")
 @click.option("--gt-classes", help="Comma-separated ground-truth classes: vehicles,pedestrians,cyclists.")
+@click.option("--window-stride", type=click.IntRange(min=1),
+              help="Rasterize scenes longer than 91 steps (training_20s, ~200 steps) as 91-step windows starting at "
+                   "steps 0, N, 2N, ...: window steps start..start+10 are history and current, start+11..start+90 "
+                   "the future; sample ids <id>-w<start>. Without it such scenes are rejected.")
 @quiet_option
 @click.pass_context
 def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt: str | None, grid: str | None,
               workers: int | None, executor: str | None, address: str | None, strict: bool | None,
-              samples_per_shard: int | None, config_file: str | None, gt_classes: str | None) -> None:
+              samples_per_shard: int | None, config_file: str | None, gt_classes: str | None,
+              window_stride: int | None) -> None:
     """Rasterize WOMD files (Scenario or tf.Example TFRecords, detected per file) into a dataset directory.
 
     INPUT: files or quoted globs. One task per input file; a rerun skips finished files and redoes unfinished
-    ones, so the command is idempotent and resumable after a crash. Bad records go to DIR/rejects.jsonl.
+    or changed ones, so the command is idempotent and resumable after a crash. Bad records go to DIR/rejects.jsonl
+    with their reasons; a scenario id given twice is kept from the first file (in path order) and record. A job
+    whose inputs give no sample at all writes no dataset and exits 1.
+    Test-split files (no future) give a dataset of inputs without ground truth (has_ground_truth false in
+    metadata.json), for hope-predict; they cannot share a dataset with training or validation files.
     With --address, every Ray node must see the INPUT files and --out at the same paths (a shared filesystem).
     With -q, nothing prints but errors (no progress bar, no summary line).
 
@@ -42,14 +51,17 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
     Examples:
       occflow-data rasterize 'womd/training.tfrecord-*' --out ds --format zarr --grid paper --workers 8
       occflow-data rasterize a.tfrecord b.tfrecord --out ds --format webdataset --grid challenge
+      occflow-data rasterize 'womd/testing.tfrecord-*' --out test_ds --grid paper --workers 8
+      occflow-data rasterize 'womd/training_20s.tfrecord-*' --out ds20 --window-stride 50
       occflow-data rasterize --config job.json --workers 4 --executor ray --address 10.0.0.1:6379
     """
-    from pipelines.rasterize import JobConfigError, RasterizeJobConfig, rasterize_dataset, raster_config_from_dict
+    from pipelines.rasterize import (EmptyDatasetError, JobConfigError, RasterizeJobConfig, rasterize_dataset,
+                                     raster_config_from_dict)
 
     quiet = is_quiet(ctx)
     flags: dict[str, Any] = {
         "inputs": inputs or None, "out": out, "format": fmt, "grid": grid, "workers": workers, "executor": executor,
-        "address": address, "strict": strict, "samples_per_shard": samples_per_shard,
+        "address": address, "strict": strict, "samples_per_shard": samples_per_shard, "window_stride": window_stride,
     }
     overrides = {k: v for k, v in flags.items() if v is not None}
     overrides["progress"] = not quiet
@@ -69,7 +81,8 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
     except JobConfigError as e:
         raise click.ClickException(str(e)) from None
     except OccflowError as e:
-        raise click.ClickException(f"{'--strict: ' if base.strict else ''}{e}") from None
+        strict = base.strict and not isinstance(e, EmptyDatasetError)  # the record that stopped a --strict run
+        raise click.ClickException(f"{'--strict: ' if strict else ''}{e}") from None
     if not quiet:
         click.echo(
             f"{result.out_dir}: {result.num_samples} samples in {result.num_shards} shards, "

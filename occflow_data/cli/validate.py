@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 
+from .errors import one_line
 from .options import Progress, quiet_option
 
 
@@ -18,24 +19,33 @@ from .options import Progress, quiet_option
 def validate(directory: Path, as_json: bool) -> None:
     """Check a dataset DIRECTORY: metadata, manifest, shard checksums, every sample's checksum and schema.
 
-    Exits 1 and names the shard and sample of every fault.
+    Exits 1 and names the shard and sample of every fault (one line each); a DIRECTORY that is not a dataset at
+    all is one error line.
 
     \b
     Examples:
       occflow-data validate ds
       occflow-data validate ds --json > report.json
     """
-    from ..storage import validate_dataset
+    from ..storage import open_dataset, validate_dataset
 
+    open_dataset(directory).close()  # not a dataset at all (no metadata, another schema): one line, exit 1
     with Progress("validate", "sample") as bar:
         report = validate_dataset(directory, progress=bar)
     if as_json:
         click.echo(json.dumps({
             "ok": report.ok, "samples": report.num_samples, "shards": report.num_shards,
-            "checked": report.samples_checked, "warnings": report.warnings,
+            "checked": report.samples_checked, "has_ground_truth": report.has_ground_truth,
+            "warnings": report.warnings,
             "faults": [{"shard": f.shard, "sample": f.sample, "reason": f.reason} for f in report.faults],
         }))
-    else:
-        click.echo(report.summary(), file=sys.stdout if report.ok else sys.stderr)
+    else:  # the counts on stdout; each fault one "Error:" line on stderr
+        head, *rest = report.summary().splitlines()
+        click.echo(head)
+        for line in rest:
+            if line.startswith("FAULT "):
+                click.echo(f"Error: {one_line(line[len('FAULT '):])}", err=True)
+            else:
+                click.echo(one_line(line))
     if not report.ok:
         sys.exit(1)

@@ -4,7 +4,7 @@ from .channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
 from .fields import GROUND_TRUTH, MANIFEST_FIELDS, Field, describe_dataset, sample_field
 from .grids import CHALLENGE, GRID_PRESETS, PAPER, GridPreset, get_grid
 from .info import DatasetInfo
-from .sample import GT_CLASSES, GT_FIELDS, SCHEMA_VERSION, check_sample, gt_key, sample_keys
+from .sample import GT_CLASSES, GT_FIELDS, SCHEMA_VERSION, check_sample, gt_key, has_ground_truth, sample_keys
 
 __all__ = [
     "CHALLENGE",
@@ -24,6 +24,7 @@ __all__ = [
     "describe_dataset",
     "get_grid",
     "gt_key",
+    "has_ground_truth",
     "sample_field",
     "sample_keys",
 ]

@@ -126,8 +126,10 @@ MANIFEST_FIELDS: dict[str, Field] = {
     "num_agents": Field("count", "distinct agents drawn at the current step of input_2d (vehicles, pedestrians and "
                                  "cyclists inside the input grid); -1 without input_2d"),
     "num_voxels": Field("count", "non-empty voxels of the 3D input; -1 without it"),
+    "has_ground_truth": Field("", "the sample carries gt_* keys (false: test split, inputs only)"),
     "member_names": Field("", "the sample's members, in order (docs/ENCODING.md)"),
-    "member_offsets": Field("bytes", "where each member's bytes start: tar file offset, or offset in the zarr data array"),
+    "member_files": Field("", "the file of each member, relative to the dataset directory (a zarr chunk, or the tar)"),
+    "member_offsets": Field("bytes", "where each member's bytes start in its file"),
     "member_sizes": Field("bytes", "byte size of each member"),
     "member_checksums": Field("", "CRC-32C of each member"),
     "shard_files": Field("", "JSON [[path relative to the shards directory, bytes, CRC-32C], ...] of the shard's files"),

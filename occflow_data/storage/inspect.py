@@ -10,7 +10,7 @@ import numpy as np
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
 from .checksums import shard_files
 from .dataset import open_dataset
-from .metadata import METADATA_NAME
+from .metadata import METADATA_NAME, has_ground_truth_from_metadata
 from .shard import iter_shard, iter_shard_members
 
 
@@ -65,6 +65,8 @@ def summarize(path: Path, max_samples: int | None = None, stats: bool = False,
             f" ({g.get('extent_m')} m); ground truth 256x256 at 3.2 px/m (80 m)"
             if isinstance(g, dict) else f"grid: {g}",
             f"samples: {len(ds)} in {len(ds.shards)} shards; counts {meta.get('counts')}",
+            "ground truth: " + (", ".join(meta.get("gt_classes") or ["vehicles"]) if has_ground_truth_from_metadata(meta)
+                                else "none (test split: inputs only)"),
         ]
         sizes = ds.manifest["byte_size"].to_numpy()
         disk = sum(f[1] for s in ds.shards for f in shard_files(path / s))
@@ -76,6 +78,8 @@ def summarize(path: Path, max_samples: int | None = None, stats: bool = False,
         lines.append(f"shard: {len(sizes)} samples")
         total = len(sizes)
         first = next(iter_shard(path), None)
+        if first is not None and not any(k.startswith("gt_") for k in first):
+            lines.append("ground truth: none (inputs only)")
         schema = ["schema (first sample):"] + [
             f"  {k}: {type(v).__name__}" if not isinstance(v, np.ndarray) else f"  {k}: {v.dtype} {list(v.shape)}"
             for k, v in (first or {}).items()]

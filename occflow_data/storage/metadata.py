@@ -8,7 +8,7 @@ import uuid
 from pathlib import Path
 
 from .._version import __version__
-from ..errors import SchemaMismatchError, ShardError
+from ..errors import NoGroundTruthError, SchemaMismatchError, ShardError
 from ..schema import GT_CLASSES, SCHEMA_VERSION, GridPreset, describe_dataset, get_grid
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
 from .encoding import encoding_metadata
@@ -28,9 +28,11 @@ def dataset_metadata(fmt: str, grid: GridPreset, raster_config: dict | None = No
         "channels": {"input_2d": list(INPUT_2D_CHANNELS), "input_3d_features": list(INPUT_3D_FEATURES)},
         "raster_config": raster_config or {},
         "gt_classes": gt_classes,
+        "has_ground_truth": True,
         "encoding": encoding_metadata(),
         "counts": counts or {},
-        **describe_dataset(grid, tuple(gt_classes)),  # units and meaning of every key, the GT, manifest columns
+        # units and meaning of every key, the GT, manifest columns; an input-only dataset lists no gt_* key
+        **describe_dataset(grid, tuple(gt_classes) if extra.get("has_ground_truth", True) else ()),
     }
     meta.update(extra)
     return meta
@@ -45,6 +47,11 @@ def write_dataset_metadata(out_dir: Path, meta: dict) -> Path:
     doc = {"schema_version": SCHEMA_VERSION, "code_version": __version__, "encoding": encoding_metadata(), **meta}
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    if doc["format"] == "zarr":  # the directory and shards/ as zarr groups: zarr.open_group(out_dir) lists the shards
+        from .zarr_shard import write_group_json
+
+        write_group_json(out_dir, {"occflow_dataset": {"schema_version": doc["schema_version"], "doc": "metadata.json"}})
+        write_group_json(out_dir / "shards")
     path = out_dir / METADATA_NAME
     tmp = out_dir / f".{METADATA_NAME}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     try:
@@ -89,8 +96,33 @@ def grid_from_metadata(meta: dict) -> GridPreset:
     return GridPreset(name=g["name"], supersample=int(g["supersample"]), margin=int(g["margin"]))
 
 
+def has_ground_truth_from_metadata(meta: dict) -> bool:
+    """Whether the dataset's samples carry ground truth (False: test split, inputs only; absent = True)."""
+    value = meta.get("has_ground_truth", True)
+    if not isinstance(value, bool):
+        raise ValueError(f"metadata has_ground_truth must be true or false, got {value!r}")
+    return value
+
+
+def require_ground_truth(directory: Path, what: str) -> None:
+    """Raise NoGroundTruthError (one line, naming the dataset) unless the dataset has ground truth.
+
+    Args:
+        directory: a dataset directory.
+        what: what needs it, e.g. "occflow-data evaluate", for the message.
+    """
+    path = Path(directory) / METADATA_NAME
+    meta = read_dataset_metadata(directory)
+    if not has_ground_truth_from_metadata(meta):
+        raise NoGroundTruthError(
+            f"this dataset has no ground truth (rasterized from test-split records, which have no future); "
+            f"{what} needs a dataset rasterized from training or validation records", path)
+
+
 def gt_classes_from_metadata(meta: dict) -> tuple[str, ...]:
-    """Agent classes with ground truth in this dataset."""
+    """Agent classes with ground truth in this dataset; () for a dataset without ground truth."""
+    if not has_ground_truth_from_metadata(meta):
+        return ()
     classes = meta.get("gt_classes") or (meta.get("raster_config") or {}).get("gt_classes") or ["vehicles"]
     bad = [c for c in classes if c not in GT_CLASSES]
     if bad:

@@ -6,7 +6,7 @@ directory, which also links the repository's examples/, scripts/ and benchmarks/
 
     womd/training.tfrecord-0000{0,1}-of-00002   Scenario-proto TFRecords, 2 synthetic scenes each
     womd/validation.tfrecord-00000-of-00001     Scenario protos, 2 scenes
-    womd/testing.tfrecord-00000-of-00001        the same 2 scenes (the docs' stand-in for the test split)
+    womd/testing.tfrecord-00000-of-00001        those 2 scenes cut to the test split's layout (no future)
     ds, ds_wds                                  the training files rasterized at the challenge grid: zarr, webdataset
     runs/tiny/last.pt                           a tiny HOPE-Swin checkpoint for the challenge grid (untrained)
     runs/swin/best.pt, runs/3d/best.pt          tiny HOPE-Swin and HOPE-3D checkpoints (untrained), where the
@@ -59,7 +59,7 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from hope_model.checkpoint import save_checkpoint
     from occflow_data import open_dataset
     from occflow_data.metrics import GT_COLUMNS, ScenarioPredictionArrays, SubmissionInfo, write_submission_files
-    from occflow_data.synth import generate_scenario, write_scenario_tfrecord
+    from occflow_data.synth import generate_scenario, write_scenario_tfrecord, write_test_split_tfrecord
 
     ws = tmp_path_factory.mktemp("docs_workspace")
     womd = ws / "womd"
@@ -68,7 +68,7 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
         write_scenario_tfrecord(womd / f"training.tfrecord-0000{i}-of-00002", [generate_scenario(0, 2 * i + j)
                                                                              for j in range(2)])
     write_scenario_tfrecord(womd / "validation.tfrecord-00000-of-00001", [generate_scenario(1, j) for j in range(2)])
-    shutil.copy(womd / "validation.tfrecord-00000-of-00001", womd / "testing.tfrecord-00000-of-00001")
+    write_test_split_tfrecord(womd / "validation.tfrecord-00000-of-00001", womd / "testing.tfrecord-00000-of-00001")
     for out, fmt in (("ds", "zarr"), ("ds_wds", "webdataset")):
         proc = _run(["occflow-data", "-q", "rasterize", *sorted(str(p) for p in womd.glob("training.*")),
                      "--out", out, "--grid", "challenge", "--format", fmt, "--samples-per-shard", "2"], ws)

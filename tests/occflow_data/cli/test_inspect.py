@@ -39,7 +39,8 @@ def test_summary_reads_metadata_and_manifest_only(dataset, monkeypatch):
     def no_decoding(*a, **k):
         raise AssertionError("the summary decoded a sample")
 
-    monkeypatch.setattr(dsmod, "decode_sample", no_decoding)
+    monkeypatch.setattr(dsmod, "decode_members", no_decoding)
+    monkeypatch.setattr(dsmod.Dataset, "members", no_decoding)
     res = invoke("inspect", ds)
     assert res.exit_code == 0, res.output
     assert "samples: 3 in 2 shards" in res.output and "input_2d: float32 [98, 256, 256]" in res.output
@@ -71,9 +72,9 @@ def test_dataset_shards_dir_shard_and_the_older_form(dataset, tmp_path):
     (tmp_path / "womd").mkdir()
     (tmp_path / "womd" / "training.tfrecord-00000-of-00001").write_bytes(b"")
     bad = invoke("inspect", tmp_path / "womd")
-    assert bad.exit_code == 2 and "is not a dataset directory" in bad.output and "rasterize them first" in bad.output
+    assert bad.exit_code == 1 and "neither a dataset directory" in bad.output and "rasterize them first" in bad.output
     bad = invoke("inspect", ds.parent)
-    assert bad.exit_code == 2 and f"e.g. {ds}" in bad.output
+    assert bad.exit_code == 1 and f"e.g. {ds}" in bad.output
     assert invoke("inspect", tmp_path / "nope").exit_code == 2
 
 

@@ -71,3 +71,15 @@ def test_two_predicted_classes_never_blend_into_grey():
     assert np.allclose(out[0, 0], white * 0.4 + np.asarray(style.OCCLUDED) * 0.6)  # the likelier class, its opacity
     assert np.allclose(out[0, 1], white * 0.2 + np.asarray(style.OBSERVED) * 0.8)
     assert np.allclose(out[1, 0], white)
+
+
+@pytest.mark.parametrize("sid", ["../../escape", "/tmp/abs/escape", "a/../../b", "..", "x\\..\\y"])
+def test_an_id_never_names_a_path_outside_the_directory(tmp_path, sid):
+    pred = {"observed_occupancy": np.zeros((8, 256, 256), np.float32),
+            "occluded_occupancy": np.zeros((8, 256, 256), np.float32), "flow": np.zeros((8, 256, 256, 2), np.float32)}
+    out = tmp_path / "deep" / "pics"
+    paths = save_prediction_pictures(out, Scene(sid, None, None), pred, scale=1)  # no input, no truth (test split)
+    assert all(p.parent == out and p.name.startswith(id_filename(sid)) for p in paths)
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in paths)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["deep"]
+    assert sorted(p.name for p in (tmp_path / "deep").iterdir()) == ["pics"]

@@ -738,14 +738,10 @@ def inputs_have_future(inputs: list[Path]) -> bool:
 
 def _dataset_meta(config: RasterizeJobConfig, ground_truth: bool = True) -> dict:
     """The dataset metadata without counts (shards record it, so it must not depend on what else is in DIR)."""
-    from occflow_data.raster.sample import raster_metadata
     from occflow_data.schema import get_grid
     from occflow_data.storage import dataset_metadata
 
-    grid = get_grid(config.grid)
-    raster_meta = {k: v for k, v in raster_metadata(grid, config.raster, ground_truth).items()
-                   if k not in ("grid", "raster_config")}
-    meta = dataset_metadata(config.format, grid, config.raster.to_metadata(), **raster_meta)
+    meta = dataset_metadata(config.format, get_grid(config.grid), config.raster, has_ground_truth=ground_truth)
     meta.pop("counts", None)
     return json.loads(json.dumps(meta))  # JSON types only, so it compares equal to what metadata.json reads back
 

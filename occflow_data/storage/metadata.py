@@ -5,10 +5,13 @@ from __future__ import annotations
 import json
 import os
 import uuid
+from collections.abc import Mapping
 from pathlib import Path
 
 from .._version import __version__
 from ..errors import NoGroundTruthError, SchemaMismatchError, ShardError
+from ..raster.config import RasterConfig
+from ..raster.sample import raster_metadata
 from ..schema import GT_CLASSES, SCHEMA_VERSION, GridPreset, describe_dataset, get_grid
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
 from .encoding import encoding_metadata
@@ -16,26 +19,42 @@ from .encoding import encoding_metadata
 METADATA_NAME = "metadata.json"
 
 
-def dataset_metadata(fmt: str, grid: GridPreset, raster_config: dict | None = None, counts: dict | None = None,
-                     **extra) -> dict:
-    """The full metadata document of a dataset of `fmt` shards at `grid` (extra keys, e.g. raster_metadata, merged)."""
-    gt_classes = list((raster_config or {}).get("gt_classes", ["vehicles"]))
+def dataset_metadata(fmt: str, grid: GridPreset, raster_config: RasterConfig | Mapping | None = None,
+                     counts: dict | None = None, has_ground_truth: bool = True, **extra) -> dict:
+    """The full metadata document of a dataset of `fmt` shards at `grid`, assembled here and only here (rasterize,
+    write_dataset and the benchmarks all call it, so every writer's metadata.json says the same).
+
+    Args:
+        raster_config: the samples' RasterConfig, or its to_metadata() dict (missing keys: the defaults).
+        counts: the counts section (samples, shards, ...).
+        has_ground_truth: False for input-only samples (the test split): no gt_* key is listed.
+        extra: keys merged last.
+    """
+    config = _raster_config(raster_config)
+    gt_classes = list(config.gt_classes)
     meta = {
-        "schema_version": SCHEMA_VERSION,
-        "code_version": __version__,
+        # schema and code version, grid, raster config, channels, keys and conventions of the samples
+        **raster_metadata(grid, config, has_ground_truth),
         "format": fmt,
-        "grid": grid.to_metadata(),
         "channels": {"input_2d": list(INPUT_2D_CHANNELS), "input_3d_features": list(INPUT_3D_FEATURES)},
-        "raster_config": raster_config or {},
         "gt_classes": gt_classes,
-        "has_ground_truth": True,
         "encoding": encoding_metadata(),
         "counts": counts or {},
         # units and meaning of every key, the GT, manifest columns; an input-only dataset lists no gt_* key
-        **describe_dataset(grid, tuple(gt_classes) if extra.get("has_ground_truth", True) else ()),
+        **describe_dataset(grid, tuple(gt_classes) if has_ground_truth else ()),
     }
     meta.update(extra)
     return meta
+
+
+def _raster_config(config: RasterConfig | Mapping | None) -> RasterConfig:
+    """A RasterConfig from itself, its metadata dict (defaults for missing keys) or None (the defaults)."""
+    if isinstance(config, RasterConfig):
+        return config
+    d = dict(config or {})
+    if "gt_classes" in d:
+        d["gt_classes"] = tuple(d["gt_classes"])
+    return RasterConfig(**d)
 
 
 def write_dataset_metadata(out_dir: Path, meta: dict) -> Path:

@@ -223,3 +223,22 @@ def test_missing_inputs_are_an_error(tmp_path: Path):
     with pytest.raises(JobConfigError, match=r"matches no file"):
         run([str(tmp_path / "*.tfrecord")], tmp_path / "ds", grid="challenge")
     assert not (tmp_path / "ds").exists()
+
+
+@pytest.mark.parametrize("ground_truth", [True, False])
+def test_write_dataset_and_rasterize_write_the_same_metadata(synth_inputs, tmp_path: Path, ground_truth: bool):
+    from occflow_data.storage import write_dataset
+    from occflow_data.synth import write_test_split_tfrecord
+
+    raster = RasterConfig(gt_classes=("vehicles", "cyclists"))
+    src = synth_inputs.files[1]
+    if not ground_truth:
+        write_test_split_tfrecord(src, tmp_path / "testing.tfrecord")
+        src = tmp_path / "testing.tfrecord"
+    run([src], tmp_path / "a", format="zarr", grid="challenge", raster=raster)
+    samples = list(open_dataset(tmp_path / "a"))
+    write_dataset(tmp_path / "b", "zarr", samples, get_grid("challenge"), raster.to_metadata())
+    a, b = read_dataset_metadata(tmp_path / "a"), read_dataset_metadata(tmp_path / "b")
+    assert a.pop("counts")["samples"] == b.pop("counts")["samples"] == len(samples)
+    assert a == b and a["has_ground_truth"] is ground_truth and a["gt_classes"] == ["vehicles", "cyclists"]
+    assert any(k.startswith("gt_") for k in a["sample_keys"]) is ground_truth

@@ -2,11 +2,8 @@
 
 from .auc import NUM_THRESHOLDS, pr_auc
 from .evaluate import GT_COLUMNS, EvaluationResult, evaluate_dataset, evaluate_submissions, score_scenario
+from .inputs import PRED_KEYS, TRUE_KEYS, WaypointInputs
 from .occupancy_flow import (
-    METRIC_NAMES,
-    PRED_KEYS,
-    TRUE_KEYS,
-    WaypointInputs,
     compute_occupancy_flow_metrics,
     compute_per_scenario_metrics,
     compute_waypoint_metrics,
@@ -15,7 +12,8 @@ from .occupancy_flow import (
     mean_metrics,
     soft_iou,
 )
-from .registry import MetricResult, get_metric, metric_names, register_metric
+from .registry import get_metric, metric_names, register_metric
+from .result import METRIC_NAMES, MetricResult
 from .submission import (
     EncodedPrediction,
     ScenarioPredictionArrays,

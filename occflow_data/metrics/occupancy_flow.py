@@ -9,35 +9,25 @@ non-empty (k-1 = -1 counts as non-empty); a scenario's metric is the mean over i
 Batches: the official function pools a whole batch into one AUC / IoU / EPE per waypoint (and applies the skip rule to
 the batch). SPEC §4 reports the mean of per-scenario metrics instead, so every function here scores each scenario on
 its own (exactly the official function called with a batch of one) and `compute_occupancy_flow_metrics` averages them.
-The 7 registered metrics are computed together, one waypoint plane at a time, by `waypoint_scores.waypoint_sums`.
+The 7 built-in metrics are computed together, one waypoint plane at a time, by `waypoint_scores.builtin_metrics`;
+the layers import one way: result, inputs -> waypoint_scores -> registry -> this module.
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from ..schema.grids import NUM_WAYPOINTS
-from ..schema.sample import gt_key
-from .registry import MetricResult, get_metric, metric_names, register_metric
-from .warp import warp_flow_origin
-from .waypoint_scores import epe_from_sums, iou_from_sums, metric_results, plane_epe, waypoint_scratch, waypoint_sums
+from .inputs import PRED_KEYS, TRUE_KEYS, WaypointInputs, ground_truth_arrays, waypoint_inputs
+from .registry import get_metric, metric_names
+from .result import METRIC_NAMES, MetricResult
+from .waypoint_scores import builtin_metrics, epe_from_sums, iou_from_sums, plane_epe, waypoint_scratch
 
-TRUE_KEYS = ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")
-PRED_KEYS = ("observed_occupancy", "occluded_occupancy", "flow")
-METRIC_NAMES = (
-    "vehicles_observed_auc",
-    "vehicles_observed_iou",
-    "vehicles_occluded_auc",
-    "vehicles_occluded_iou",
-    "vehicles_flow_epe",
-    "vehicles_flow_warped_occupancy_auc",
-    "vehicles_flow_warped_occupancy_iou",
-)
+__all__ = ["METRIC_NAMES", "PRED_KEYS", "TRUE_KEYS", "MetricResult", "WaypointInputs", "compute_occupancy_flow_metrics",
+           "compute_per_scenario_metrics", "compute_waypoint_metrics", "flow_epe", "ground_truth_arrays",
+           "mean_metrics", "soft_iou", "waypoint_inputs"]
 
 
 def soft_iou(true: np.ndarray, pred: np.ndarray) -> np.ndarray:
@@ -74,123 +64,6 @@ def flow_epe(true_flow: np.ndarray, pred_flow: np.ndarray) -> np.ndarray:
     return epe_from_sums(sums).reshape(lead)
 
 
-@dataclass(frozen=True)
-class WaypointInputs:
-    """True and predicted grids of B scenarios, float32; occupancies [B, 8, H, W], flows [B, 8, H, W, 2] (dx, dy).
-
-    `only_valid`: compute the built-in metrics only at the waypoints the skip rule keeps (0 elsewhere).
-    """
-
-    true_observed: np.ndarray
-    true_occluded: np.ndarray
-    true_flow_origin: np.ndarray
-    true_flow: np.ndarray
-    pred_observed: np.ndarray
-    pred_occluded: np.ndarray
-    pred_flow: np.ndarray
-    only_valid: bool = False
-
-    @functools.cached_property
-    def has_observed(self) -> np.ndarray:
-        """bool [B, 8]: max(T_obs[k]) > 0."""
-        return self.true_observed.max(axis=(-2, -1)) > 0
-
-    @functools.cached_property
-    def has_occluded(self) -> np.ndarray:
-        """bool [B, 8]: max(T_occ[k]) > 0."""
-        return self.true_occluded.max(axis=(-2, -1)) > 0
-
-    @functools.cached_property
-    def has_flow(self) -> np.ndarray:
-        """bool [B, 8]: (obs[k] and obs[k-1]) or (occ[k] and occ[k-1]), with waypoint -1 counted as non-empty."""
-        ones = np.ones_like(self.has_observed[:, :1])
-        obs_prev = np.concatenate([ones, self.has_observed[:, :-1]], axis=1)
-        occ_prev = np.concatenate([ones, self.has_occluded[:, :-1]], axis=1)
-        return (self.has_observed & obs_prev) | (self.has_occluded & occ_prev)
-
-    @functools.cached_property
-    def true_all(self) -> np.ndarray:
-        """float32 [B, 8, H, W]: clip(T_obs + T_occ, 0, 1)."""
-        return np.clip(self.true_observed + self.true_occluded, np.float32(0.0), np.float32(1.0))
-
-    @functools.cached_property
-    def flow_grounded_pred(self) -> np.ndarray:
-        """float32 [B, 8, H, W]: clip(P_obs + P_occ, 0, 1) * (true flow-origin occupancy warped by P_flow)."""
-        pred_all = np.clip(self.pred_observed + self.pred_occluded, np.float32(0.0), np.float32(1.0))
-        return pred_all * warp_flow_origin(self.true_flow_origin, self.pred_flow)
-
-    @functools.cached_property
-    def builtin_results(self) -> dict[str, MetricResult]:
-        """All 7 SPEC §4 metrics at once, one waypoint plane at a time (raises ValueError on non-finite inputs)."""
-        c = functools.partial(np.ascontiguousarray, dtype=np.float32)  # no copy for `waypoint_inputs`' arrays
-        true = {"observed_occupancy": c(self.true_observed), "occluded_occupancy": c(self.true_occluded),
-                "flow_origin_occupancy": c(self.true_flow_origin), "flow": c(self.true_flow)}
-        pred = {"observed_occupancy": c(self.pred_observed), "occluded_occupancy": c(self.pred_occluded),
-                "flow": c(self.pred_flow)}
-        return metric_results(waypoint_sums(true, pred, self.only_valid))
-
-
-def _builtin(name: str) -> None:
-    """Register SPEC metric `name`: its slot of the results computed all at once."""
-    register_metric(name)(lambda x: x.builtin_results[name])
-
-
-for _name in METRIC_NAMES:
-    _builtin(_name)
-
-
-def _as_grids(arrays: Mapping[str, np.ndarray], keys: tuple[str, ...], which: str) -> dict[str, np.ndarray]:
-    """Check keys and shapes ([B, 8, H, W], flow [..., 2]); return C-contiguous float32 arrays (finiteness is checked
-    plane by plane while scoring)."""
-    missing = [k for k in keys if k not in arrays]
-    if missing:
-        raise ValueError(f"{which} lacks {missing}; it needs {list(keys)}")
-    out = {k: np.ascontiguousarray(arrays[k], dtype=np.float32) for k in keys}
-    ref = out["observed_occupancy"].shape
-    if len(ref) != 4 or ref[1] != NUM_WAYPOINTS or 0 in ref[2:]:
-        raise ValueError(f"{which}['observed_occupancy'] must have shape [B, {NUM_WAYPOINTS}, H, W] (H, W > 0), "
-                         f"got {ref}")
-    for k, a in out.items():
-        want = ref + (2,) if k == "flow" else ref
-        if a.shape != want:
-            raise ValueError(f"{which}[{k!r}] must have shape {want}, got {a.shape}")
-    return out
-
-
-def ground_truth_arrays(arrays: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The metrics' `true` dict (TRUE_KEYS) from a sample or batch: each key as it is, or the dataset's
-    gt_vehicles_<key> (so a batch of `open_dataset` / torch_adapters samples goes in unchanged)."""
-    out = {}
-    for k in TRUE_KEYS:
-        if k in arrays:
-            out[k] = arrays[k]
-        elif gt_key("vehicles", k) in arrays:
-            out[k] = arrays[gt_key("vehicles", k)]
-    return out
-
-
-def waypoint_inputs(true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray],
-                    only_valid: bool = False) -> WaypointInputs:
-    """Checked metric inputs from the `true` (TRUE_KEYS or gt_vehicles_*) and `pred` (PRED_KEYS) dicts of
-    [B, 8, H, W(, 2)] arrays."""
-    t = _as_grids(ground_truth_arrays(true), TRUE_KEYS, "true")
-    p = _as_grids(pred, PRED_KEYS, "pred")
-    if t["observed_occupancy"].shape != p["observed_occupancy"].shape:
-        raise ValueError(
-            f"true and pred grids differ: {t['observed_occupancy'].shape} vs {p['observed_occupancy'].shape}"
-        )
-    return WaypointInputs(
-        true_observed=t["observed_occupancy"],
-        true_occluded=t["occluded_occupancy"],
-        true_flow_origin=t["flow_origin_occupancy"],
-        true_flow=t["flow"],
-        pred_observed=p["observed_occupancy"],
-        pred_occluded=p["occluded_occupancy"],
-        pred_flow=p["flow"],
-        only_valid=only_valid,
-    )
-
-
 def compute_waypoint_metrics(
     true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray], names: Iterable[str] | None = None,
     only_valid: bool = False,
@@ -210,10 +83,12 @@ def compute_waypoint_metrics(
     Raises:
       ValueError: on a missing key, a wrong shape, non-finite values or an unknown metric name.
     """
-    fns = {n: get_metric(n) for n in (metric_names() if names is None else names)}
+    names = metric_names() if names is None else tuple(names)
+    for n in names:
+        get_metric(n)  # an unknown name fails before any work
     x = waypoint_inputs(true, pred, only_valid=only_valid)
-    x.builtin_results  # noqa: B018 -- checks every plane for finiteness, whichever metrics are asked for
-    return {n: fn(x) for n, fn in fns.items()}
+    builtin = builtin_metrics(x)  # the seven in one pass; it also checks every plane for finiteness
+    return {n: builtin[n] if n in builtin else get_metric(n)(x) for n in names}
 
 
 def compute_per_scenario_metrics(true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray]) -> list[dict[str, float]]:

@@ -1,48 +1,32 @@
-"""Name -> per-waypoint metric registry (waymax `metric_factory` style): duplicates and unknown names raise."""
+"""Name -> per-waypoint metric registry (waymax `metric_factory` style): duplicates and unknown names raise.
+
+The seven SPEC §4 metrics are built in (computed together in one pass by `waypoint_scores.builtin_metrics`);
+`register_metric` adds others, each a function of the checked `WaypointInputs` of a batch.
+"""
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
-import numpy as np
+from .inputs import WaypointInputs
+from .result import METRIC_NAMES, MetricResult
+from .waypoint_scores import builtin_metrics
 
-if TYPE_CHECKING:
-    from .occupancy_flow import WaypointInputs
+MetricFn = Callable[[WaypointInputs], MetricResult]
 
-
-@dataclass(frozen=True)
-class MetricResult:
-    """One metric at every waypoint of every scenario.
-
-    Attributes:
-      value: float32 [B, 8], the metric per scenario and waypoint (0 where not valid).
-      valid: bool [B, 8], False where SPEC §4's skip rule leaves the waypoint out.
-    """
-
-    value: np.ndarray
-    valid: np.ndarray
-
-    def per_scenario(self) -> np.ndarray:
-        """float64 [B]: mean over the valid waypoints (float32 sum as the official `_mean`), 0 where none is."""
-        count = self.valid.sum(axis=-1)
-        total = np.where(self.valid, self.value, np.float32(0.0)).astype(np.float32).sum(axis=-1, dtype=np.float32)
-        return np.where(count > 0, total.astype(np.float64) / np.maximum(count, 1), 0.0)
-
-
-MetricFn = Callable[["WaypointInputs"], MetricResult]
-
-_METRICS: dict[str, MetricFn] = {}
+_REGISTERED: dict[str, MetricFn] = {}
 
 
 def register_metric(name: str) -> Callable[[MetricFn], MetricFn]:
     """Decorator adding `fn` to the registry under `name`; raises ValueError if the name is taken."""
 
     def add(fn: MetricFn) -> MetricFn:
-        if name in _METRICS:
-            raise ValueError(f"metric {name!r} is already registered (by {_METRICS[name].__qualname__})")
-        _METRICS[name] = fn
+        if name in METRIC_NAMES:
+            raise ValueError(f"metric {name!r} is already registered (built in)")
+        if name in _REGISTERED:
+            raise ValueError(f"metric {name!r} is already registered (by {_REGISTERED[name].__qualname__})")
+        _REGISTERED[name] = fn
         return fn
 
     return add
@@ -50,12 +34,19 @@ def register_metric(name: str) -> Callable[[MetricFn], MetricFn]:
 
 def get_metric(name: str) -> MetricFn:
     """The metric registered as `name`; raises ValueError naming the known metrics."""
+    if name in METRIC_NAMES:  # all seven are one pass: compute_waypoint_metrics runs it once for any of them
+        return functools.partial(_builtin, name)
     try:
-        return _METRICS[name]
+        return _REGISTERED[name]
     except KeyError:
-        raise ValueError(f"unknown metric {name!r}; registered: {list(_METRICS)}") from None
+        raise ValueError(f"unknown metric {name!r}; registered: {list(metric_names())}") from None
+
+
+def _builtin(name: str, x: WaypointInputs) -> MetricResult:
+    """Built-in metric `name` of a batch."""
+    return builtin_metrics(x)[name]
 
 
 def metric_names() -> tuple[str, ...]:
-    """Every registered metric name, in registration order."""
-    return tuple(_METRICS)
+    """Every metric name: the built-in ones in SPEC order, then the registered ones in registration order."""
+    return METRIC_NAMES + tuple(_REGISTERED)

@@ -11,6 +11,7 @@ waypoints that the skip rule leaves out are not computed (their values are 0): t
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 from collections.abc import Mapping
@@ -21,7 +22,8 @@ import numpy as np
 
 from .auc import (HISTOGRAM_BINS, NUM_THRESHOLDS, buckets_from_histograms, label_offsets, plane_histogram,
                   pr_auc_from_buckets)
-from .registry import MetricResult
+from .inputs import WaypointInputs
+from .result import MetricResult
 from .warp import warp_plane_support
 
 # (which dict, key) of the planes in the order they are checked
@@ -228,3 +230,13 @@ def metric_results(sums: WaypointSums) -> dict[str, MetricResult]:
         "vehicles_flow_warped_occupancy_iou": MetricResult(iou_from_sums(sums.warped_sums, sums.cells),
                                                            sums.has_flow),
     }
+
+
+def builtin_metrics(x: WaypointInputs) -> dict[str, MetricResult]:
+    """The 7 SPEC §4 metrics of a batch in one pass, one waypoint plane at a time (ValueError on non-finite input)."""
+    c = functools.partial(np.ascontiguousarray, dtype=np.float32)  # no copy for `waypoint_inputs`' arrays
+    true = {"observed_occupancy": c(x.true_observed), "occluded_occupancy": c(x.true_occluded),
+            "flow_origin_occupancy": c(x.true_flow_origin), "flow": c(x.true_flow)}
+    pred = {"observed_occupancy": c(x.pred_observed), "occluded_occupancy": c(x.pred_occluded),
+            "flow": c(x.pred_flow)}
+    return metric_results(waypoint_sums(true, pred, x.only_valid))

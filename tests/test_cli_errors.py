@@ -154,8 +154,10 @@ CASES = {
             "rasterize --help')",
         ),
     },
-    ("occflow-data", "inspect", "shard"): {
+    ("occflow-data", "inspect"): {
         "neither dataset nor shard": (lambda f: [str(f.root)], EXIT_BAD_INPUT, "neither a dataset directory"),
+        "the older 'inspect shard' form": (lambda f: ["shard", str(f.root)], EXIT_BAD_INPUT,
+                                           "neither a dataset directory"),
         "a damaged zarr shard": (lambda f: [str(f.bad_zarr)], EXIT_BAD_INPUT, "zarr.json is not JSON"),
         "a manifest that is a directory": (lambda f: [str(f.manifest_dir)], EXIT_BAD_INPUT, "manifest"),
         "render below a file": (lambda f: [str(f.dataset), "--render", str(f.a_file / "x.png")], EXIT_SYSTEM, "a_file"),

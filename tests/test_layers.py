@@ -34,11 +34,6 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("hope_model",),
     ("pipelines",),  # the demo: runs the command-line tools
 )
-# Circles known and being removed on another branch (issue 15: the metrics registry, MetricResult and the waypoint
-# scores); listed so that any new circle fails, and so is this list once the circle is gone (then delete it here).
-KNOWN_CIRCLES = [
-    ["occflow_data.metrics.occupancy_flow", "occflow_data.metrics.registry", "occflow_data.metrics.waypoint_scores"],
-]
 TORCH_MODULES = ("torch", "torchvision", "timm")
 TORCH_ALLOWED = ("occflow_data.torch_adapters", "hope_model")
 
@@ -162,7 +157,7 @@ def test_no_import_circle_between_modules(graph):
     # A package's __init__ re-exporting its modules is not a circle in the ideas, so edges into an __init__ from
     # inside its own package are left out (a module importing its package's façade would otherwise close one).
     inner = {m: {t for t in ts if not m.startswith(t + ".")} for m, ts in graph.items()}
-    assert _cycles(inner) == KNOWN_CIRCLES
+    assert _cycles(inner) == []
 
 
 def test_cycle_finder_finds_a_circle():

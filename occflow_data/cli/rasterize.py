@@ -10,6 +10,7 @@ from ..errors import OccflowError
 from ..jobs.executors import EXECUTORS
 from ..schema import GRID_PRESETS
 from ..storage import FORMATS
+from .options import is_quiet, quiet_option
 
 
 @click.command("rasterize")
@@ -29,12 +30,12 @@ from ..storage import FORMATS
               help="Rasterize scenes longer than 91 steps (training_20s, ~200 steps) as 91-step windows starting at "
                    "steps 0, N, 2N, ...: window steps start..start+10 are history and current, start+11..start+90 "
                    "the future; sample ids <id>-w<start>. Without it such scenes are rejected.")
-@click.option("--quiet", is_flag=True, help="No progress bar or summary.")
+@quiet_option
 @click.pass_context
 def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt: str | None, grid: str | None,
               workers: int | None, executor: str | None, address: str | None, strict: bool | None,
               samples_per_shard: int | None, config_file: str | None, gt_classes: str | None,
-              window_stride: int | None, quiet: bool) -> None:
+              window_stride: int | None) -> None:
     """Rasterize WOMD files (Scenario or tf.Example TFRecords, detected per file) into a dataset directory.
 
     INPUT: files or quoted globs. One task per input file; a rerun skips finished files and redoes unfinished
@@ -44,6 +45,7 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
     Test-split files (no future) give a dataset of inputs without ground truth (has_ground_truth false in
     metadata.json), for hope-predict; they cannot share a dataset with training or validation files.
     With --address, every Ray node must see the INPUT files and --out at the same paths (a shared filesystem).
+    With -q, nothing prints but errors (no progress bar, no summary line).
 
     \b
     Examples:
@@ -55,7 +57,7 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
     """
     from ..jobs import EmptyDatasetError, JobConfigError, RasterizeJobConfig, raster_config_from_dict, rasterize_dataset
 
-    quiet = quiet or bool((ctx.obj or {}).get("quiet"))
+    quiet = is_quiet(ctx)
     flags: dict[str, Any] = {
         "inputs": inputs or None, "out": out, "format": fmt, "grid": grid, "workers": workers, "executor": executor,
         "address": address, "strict": strict, "samples_per_shard": samples_per_shard, "window_stride": window_stride,

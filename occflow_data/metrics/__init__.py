@@ -1,20 +1,19 @@
 """Official-parity occupancy-flow metrics (SPEC §4) and challenge submission files, in numpy (no TensorFlow, no torch)."""
 
 from .auc import NUM_THRESHOLDS, pr_auc
-from .evaluate import EvaluationResult, evaluate_submissions, score_scenario
+from .evaluate import GT_COLUMNS, EvaluationResult, evaluate_dataset, evaluate_submissions, score_scenario
+from .inputs import PRED_KEYS, TRUE_KEYS, WaypointInputs
 from .occupancy_flow import (
-    METRIC_NAMES,
-    PRED_KEYS,
-    TRUE_KEYS,
-    WaypointInputs,
     compute_occupancy_flow_metrics,
     compute_per_scenario_metrics,
     compute_waypoint_metrics,
     flow_epe,
+    ground_truth_arrays,
     mean_metrics,
     soft_iou,
 )
-from .registry import MetricResult, get_metric, metric_names, register_metric
+from .registry import get_metric, metric_names, register_metric
+from .result import METRIC_NAMES, MetricResult
 from .submission import (
     EncodedPrediction,
     ScenarioPredictionArrays,
@@ -28,6 +27,7 @@ from .warp import warp_flow_origin
 
 __all__ = [
     "EncodedPrediction",
+    "GT_COLUMNS",
     "METRIC_NAMES",
     "NUM_THRESHOLDS",
     "PRED_KEYS",
@@ -42,9 +42,11 @@ __all__ = [
     "compute_occupancy_flow_metrics",
     "compute_per_scenario_metrics",
     "compute_waypoint_metrics",
+    "evaluate_dataset",
     "evaluate_submissions",
     "flow_epe",
     "get_metric",
+    "ground_truth_arrays",
     "mean_metrics",
     "metric_names",
     "pr_auc",

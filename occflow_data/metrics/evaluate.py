@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import os
 import threading
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -274,6 +274,7 @@ def evaluate_submissions(
     predictions: Mapping[str, Mapping[str, np.ndarray]],
     scenario_ids: Iterable[str] | None = None,
     workers: int = 1,
+    progress: Callable[[int, int | None], None] | None = None,
 ) -> EvaluationResult:
     """Score every ground-truth scenario that has a prediction.
 
@@ -285,6 +286,7 @@ def evaluate_submissions(
         (e.g. `read_submission(...)`, whose scenarios travel to workers still compressed).
       scenario_ids: if given, only these ground-truth scenarios count (others are neither scored nor missing).
       workers: processes that score (1: this one); the numbers do not depend on it.
+      progress: called as progress(scored so far, total or None) after each scenario (e.g. a progress bar).
 
     Returns:
       The EvaluationResult.
@@ -302,12 +304,13 @@ def evaluate_submissions(
     allowed = None if scenario_ids is None else set(scenario_ids)
     parallel = workers > 1
     dataset = gt_iter if isinstance(gt_iter, Dataset) else None
+    total = None
     if dataset is not None:  # driven by the manifest, each sample checked against its row: the same for any workers
         ids = [str(sid) for sid in dataset.manifest.column("scenario_id").to_pylist()]
         _check_unique(ids, dataset.root / "manifest.parquet")
+        total = sum(1 for sid in ids if sid in predictions and (allowed is None or sid in allowed))
         if parallel:
-            scored = sum(1 for sid in ids if sid in predictions and (allowed is None or sid in allowed))
-            workers = min(workers, -(-scored // _CHUNK_LIGHT))
+            workers = min(workers, -(-total // _CHUNK_LIGHT))
             parallel = workers > 1  # a handful of scenarios is scored sooner than processes start
     encoded = isinstance(predictions, SubmissionPredictions)  # decoded where scored, into reused buffers
     seen: set[str] = set()
@@ -336,7 +339,11 @@ def evaluate_submissions(
         rows = _run_parallel(jobs(), workers, chunk, dataset)
     else:
         rows = ((job.scenario_id, _run(job, dataset)) for job in jobs())
-    per_scenario = dict(rows)
+    per_scenario = {}
+    for sid, row in rows:
+        per_scenario[sid] = row
+        if progress is not None:
+            progress(len(per_scenario), total)
     unmatched = [sid for sid in predictions if sid not in seen]
     return EvaluationResult(
         metrics=mean_metrics(per_scenario.values()),
@@ -347,11 +354,16 @@ def evaluate_submissions(
 
 
 def evaluate_dataset(
-    shards_dir: Path, submission_paths: Iterable[Path], scenario_ids: Iterable[str] | None = None,
-    workers: int = 1,
+    shards_dir: Path, submission_paths: Iterable[Path] | Path, scenario_ids: Iterable[str] | None = None,
+    workers: int = 1, progress: Callable[[int, int | None], None] | None = None,
+    subset: Iterable[str] | None = None,
 ) -> EvaluationResult:
-    """Read the ground truth of a rasterized dataset and the submission files, and score them with `workers`
-    processes; every prediction is decoded (and so checked) once, unmatched ones included.
+    """Read the ground truth of a rasterized dataset and the submission files (or a directory of them), and score
+    them with `workers` processes; every prediction is decoded (and so checked) once, unmatched ones included.
+
+    `scenario_ids` is the challenge's list (a predicted scenario outside it is an error); `subset` scores only
+    these scenes of a larger submission (the others are checked, not scored); `progress` as in
+    `evaluate_submissions`.
 
     Raises:
         NoGroundTruthError: the dataset has no ground truth (rasterized from test-split records).
@@ -363,9 +375,11 @@ def evaluate_dataset(
     require_ground_truth(shards_dir, "occflow-data evaluate")
 
     ids = None if scenario_ids is None else list(scenario_ids)
-    predictions = read_submission(list(submission_paths), scenario_ids=ids, check_payloads=False)
+    paths = [submission_paths] if isinstance(submission_paths, (str, Path)) else list(submission_paths)
+    predictions = read_submission(paths, scenario_ids=ids, check_payloads=False)
     dataset = open_dataset(shards_dir, columns=list(GT_COLUMNS))
-    result = evaluate_submissions(dataset, predictions, scenario_ids=ids, workers=workers)
+    scored = ids if subset is None else [sid for sid in subset if ids is None or sid in set(ids)]
+    result = evaluate_submissions(dataset, predictions, scenario_ids=scored, workers=workers, progress=progress)
     for sid in result.unmatched_predictions:
         predictions.encoded(sid).check()
     return result

@@ -86,7 +86,8 @@ def test_leaderboard_submission_from_test_split_records(setup):
         "me@example.com", ["A. Author", "B. Author"], "Lab", "https://example.com/hope")
     assert not msg.uses_lidar_data and not msg.uses_camera_data and msg.num_model_parameters.endswith("M")
     # Pictures without truth (the test split has none).
-    assert len(list((root / "pics").glob("*.png"))) == 8
+    assert len(list((root / "pics").glob("*_wp*.png"))) == 8 and len(list((root / "pics").glob("*.gif"))) == 1
+    assert len(list((root / "pics").glob("*_overlay.png"))) == 1  # the filmstrip, over the scene's inputs
 
     # The same model on the full records writes the same bytes: the test split's inputs are the full ones.
     full_out = root / "sub_full"

@@ -113,11 +113,20 @@ class Parts:
 
 def set_bits(packed: np.ndarray, p: int) -> np.ndarray:
     """Indices (ascending, int64) of the set bits among the first p of a packbits-ordered uint8 array."""
-    if np.count_nonzero(packed) * 16 > len(packed):  # dense enough: unpack it all (a bool scan is fast)
+    n = len(packed)
+    if n >= 64 and n % 8 == 0:  # scan 8 bytes at a time, unpack only the non-zero words (set pixels cluster)
+        words = np.frombuffer(packed, np.uint64) if packed.flags.c_contiguous else packed.copy().view(np.uint64)
+        nz = np.flatnonzero(words)
+        if len(nz) * 4 > len(words):  # dense: unpack it all (a bool scan is fast)
+            return np.flatnonzero(np.unpackbits(packed, count=p).view(bool))
+        idx = np.flatnonzero(np.unpackbits(packed.reshape(-1, 8)[nz], axis=1).view(bool))
+        pix = nz[idx >> 6] * 64 + (idx & 63)
+    elif np.count_nonzero(packed) * 16 > n:
         return np.flatnonzero(np.unpackbits(packed, count=p).view(bool))
-    nz = np.flatnonzero(packed)  # sparse: unpack only its non-zero bytes
-    idx = np.flatnonzero(np.unpackbits(packed[nz]).view(bool))
-    pix = nz[idx >> 3] * 8 + (idx & 7)
+    else:  # sparse: unpack only its non-zero bytes
+        nz = np.flatnonzero(packed)
+        idx = np.flatnonzero(np.unpackbits(packed[nz]).view(bool))
+        pix = nz[idx >> 3] * 8 + (idx & 7)
     return pix[pix < p] if len(pix) and pix[-1] >= p else pix
 
 
@@ -187,11 +196,13 @@ def encode_dense_group(x: np.ndarray, parts: list[bytes], codecs=("zeros", "bits
 # -- the one parser ----------------------------------------------------------------------------------------------
 
 
-def group_rows(desc: dict, parts: Parts, rows: list[int]) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+def group_rows(desc: dict, parts: Parts, rows: list[int], zeros_ok: bool = False) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
     """The decoded group row by row: (row, ascending pixel indices, uint32 values there); all other pixels +0.0.
 
     Values may be one uint32 scalar for all pixels (``bits``). Only the rows in `rows` (a subset of the group's)
-    are decoded. The one place that parses the codecs: dense decoding scatters these, packing keeps them.
+    are decoded. With `zeros_ok` the listed values may include +0.0 (what a scatter into zeros can take: it
+    saves filtering them out). The one place that parses the codecs: dense decoding scatters these, packing
+    keeps them.
     """
     codec = desc.get("codec")
     group = desc["rows"]
@@ -252,7 +263,7 @@ def group_rows(desc: dict, parts: Parts, rows: list[int]) -> Iterator[tuple[int,
             count = np.count_nonzero(nonzero)
             if count == 0:
                 continue
-            if count == k - (not nonzero[0]):
+            if zeros_ok or count == k - (not nonzero[0]):
                 yield group[i], pix, lut[sel]
             else:  # only the non-zero values: fewer scattered stores and untouched zero pages
                 keep = np.flatnonzero(nonzero[sel])
@@ -284,14 +295,22 @@ def group_rows(desc: dict, parts: Parts, rows: list[int]) -> Iterator[tuple[int,
             num = (q * den_int + parts.array(r_parts[i], r_dtype, n, shuffled=True)).astype(np.float64)
             with np.errstate(divide="ignore", invalid="ignore"):
                 values = (num / den).astype(np.float32).view(np.uint32)
+            if zeros_ok:
+                yield group[i], pix, values
+                continue
             keep = np.flatnonzero(values != 0)
             yield group[i], pix[keep], values[keep]
         return
     raise BlobError(f"unknown channel codec {codec!r}")
 
 
-def decode_group(desc: dict, parts: Parts, out: np.ndarray, rows: list[int], row_of: dict[int, int] | None = None) -> None:
+def decode_group(desc: dict, parts: Parts, out: np.ndarray, rows: list[int], row_of: dict[int, int] | None = None,
+                 written: list | None = None) -> None:
     """Write the `rows` of a group into `out`, a uint32 [R, P] array that is all zero there (row r goes to
-    out[row_of[r]] when `row_of` is given, else to out[r])."""
-    for r, pix, values in group_rows(desc, parts, rows):
-        out[r if row_of is None else row_of[r]][pix] = values
+    out[row_of[r]] when `row_of` is given, else to out[r]); `written` collects (output row, pixels) of every
+    store, what a reused buffer must clear."""
+    for r, pix, values in group_rows(desc, parts, rows, zeros_ok=True):
+        r = r if row_of is None else row_of[r]
+        if written is not None:
+            written.append((r, pix))
+        out[r][pix] = values

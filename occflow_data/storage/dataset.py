@@ -18,6 +18,7 @@ from .encoding import INPUT_3D
 from .layout import decode_members, members_for
 from .manifest import read_manifest
 from .metadata import check_schema_version, grid_from_metadata, gt_classes_from_metadata, read_dataset_metadata
+from .reuse import OutputPool
 from .shard import FORMATS
 
 ChannelSpec = str | int | slice | Iterable
@@ -117,6 +118,8 @@ class Dataset(Sequence):
         self.channel_names = [ch.INPUT_2D_CHANNELS[c] for c in (self.channels or range(len(ch.INPUT_2D_CHANNELS)))]
         self._expect = self._expected_shapes()
         self._handles: dict[int, object] = {}
+        self._pool = OutputPool()
+        self._pooled = self._pooled_shapes()
 
     def _index_manifest(self, table: pa.Table) -> None:
         self.manifest = table.sort_by([("shard", "ascending"), ("index_in_shard", "ascending")])
@@ -151,9 +154,22 @@ class Dataset(Sequence):
         out[INPUT_3D] = (ch.INPUT_3D_TIME_STEPS, size, size)
         return out
 
+    def _pooled_shapes(self) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+        """Dense raster outputs (input_2d, float32 gt_*) this dataset decodes into reused arrays."""
+        keys = {m.partition(".")[0] for m in (self.member_names[j] for j in self._members) if m.endswith(".ofb")}
+        out = {}
+        for key, shape in self._expect.items():
+            if key not in keys or not (key == "input_2d" or key.startswith("gt_")):
+                continue
+            if key == "input_2d" and self.channels is not None and not self.zero_others:
+                shape = (len(self.channels), *shape[1:])
+            out[key] = (tuple(shape), np.dtype(np.float32))
+        return out
+
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_handles"] = {}
+        state["_pool"] = OutputPool()
         return state
 
     def __len__(self) -> int:
@@ -199,24 +215,40 @@ class Dataset(Sequence):
         Decoding into rows of one zeroed [B, ...] buffer per key gives a batch without the copy of a stack.
         Raster keys in `packed` come as `PackedRaster`s (their stored entries), "input_3d" in `packed` gives the
         3D input as `PackedVoxels`; input_2d holds the selected `channels` only, or all 98 with the others +0.0
-        when `zero_others`.
+        when `zero_others`. Dense rasters not given in `out` are decoded into arrays of an earlier call that
+        nothing refers to any more (storage.reuse: the values are those of fresh zeros plus the sample's).
         """
         n = len(self)
         if not -n <= i < n:
             raise IndexError(f"sample index {i} out of range for a dataset of {n}")
         i = i % n
-        return decode_members(self.members(i), self.columns, where=self._where(i), out=out, packed=packed,
-                              channels=self.channels, expect=self._expect, full=self.zero_others)
+        members = self.members(i)
+        given = {} if out is None else dict(out)
+        written: dict[str, list] = {}
+        for key, (shape, dtype) in self._pooled.items():
+            if key not in given and key not in packed:
+                got = self._pool.take(key, shape, dtype)
+                if got is not None:
+                    given[key], written[key] = got
+        try:
+            return decode_members(members, self.columns, where=self._where(i), out=given, packed=packed,
+                                  channels=self.channels, expect=self._expect, full=self.zero_others,
+                                  written=written)
+        except BaseException:
+            for key in written:
+                self._pool.discard(key, given[key])
+            raise
 
     def __iter__(self) -> Iterator[dict]:
         for i in range(len(self)):
             yield self.get(i)
 
     def close(self) -> None:
-        """Close open shard files (they reopen on next use)."""
+        """Close open shard files (they reopen on next use) and release the reused output arrays."""
         for f in self._handles.values():
             os.close(f)
         self._handles = {}
+        self._pool.clear()
 
 
 @contextlib.contextmanager

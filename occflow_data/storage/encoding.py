@@ -136,13 +136,14 @@ def _select(groups: list[dict], c: int, channels: Sequence[int] | None, full: bo
 
 
 def decode_raster(header: dict, parts: list, out: np.ndarray | None = None, channels: Sequence[int] | None = None,
-                  expect_shape: Sequence[int] | None = None, full: bool = False) -> np.ndarray:
+                  expect_shape: Sequence[int] | None = None, full: bool = False, written: list | None = None) -> np.ndarray:
     """The array of a raster blob; only `channels` (of the channel axis, in that order) when given, or with
     `full` all channels with only `channels` decoded (the others +0.0).
 
     Args:
         out: an all-zero C-contiguous writable array of the output's dtype and shape to decode into.
         expect_shape: BlobError unless the stored shape is this (what the reader knows the array must be).
+        written: collects (row of the uint32 [C, P] view, pixel indices) of every store (storage.reuse).
     """
     shape, dtype, axis, c, p = _raster_meta(header)
     if expect_shape is not None and tuple(expect_shape) != shape:
@@ -160,10 +161,22 @@ def decode_raster(header: dict, parts: list, out: np.ndarray | None = None, chan
     x = _channels_view(out.view(np.uint32), axis)
     store = Parts(parts, p, _budget(c, p))
     wanted = set(rows)
+    stores: list | None = None if written is None else []
+    if written is not None:
+        written.append((axis, stores))
     for g in header["groups"]:
         if wanted.intersection(g["rows"]):
-            decode_group(g, store, x, rows, row_of)
+            decode_group(g, store, x, rows, row_of, stores)
     return out
+
+
+def clear_written(out: np.ndarray, written: list) -> None:
+    """Set back to +0.0 what decode_raster wrote into `out` (its `written` list): all of it is zero again."""
+    for axis, stores in written:
+        x = _channels_view(out.view(np.uint32), axis)
+        for r, pix in stores:
+            x[r][pix] = 0
+    written.clear()
 
 
 def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None, full: bool = False) -> PackedRaster:
@@ -504,7 +517,7 @@ def encode_array(key: str, value: np.ndarray, size: int | None = None) -> bytes:
 
 def decode_blob(key: str, blob: bytes | memoryview, out: np.ndarray | None = None, packed: bool = False,
                 channels: Sequence[int] | None = None, expect_shape: Sequence[int] | None = None,
-                full: bool = False) -> dict:
+                full: bool = False, written: list | None = None) -> dict:
     """The sample keys of one array blob: {key: array} ({input_3d_coords, input_3d_feats} for the 3D input, or
     {input_3d: PackedVoxels} when `packed`); raster keys come as PackedRaster when `packed`."""
     header, parts = unpack_blob(blob)
@@ -520,7 +533,7 @@ def decode_blob(key: str, blob: bytes | memoryview, out: np.ndarray | None = Non
             if expect_shape is not None and header.get("shape") != list(expect_shape):
                 raise BlobError(f"stored raster is {header.get('shape')}, expected {list(expect_shape)}")
             return {key: pack_raster(header, parts, channels, full)}
-        return {key: decode_raster(header, parts, out, channels, expect_shape, full)}
+        return {key: decode_raster(header, parts, out, channels, expect_shape, full, written)}
     if kind == "voxel_planes":
         if packed:
             return {INPUT_3D: decode_voxels(header, parts, True, expect_shape)}

@@ -197,7 +197,8 @@ def _decode_npy(data: bytes | memoryview) -> np.ndarray:
 
 def decode_member(name: str, data: bytes | memoryview, out: Mapping[str, np.ndarray] | None = None,
                   packed: Collection[str] = (), channels: Sequence[int] | None = None,
-                  expect: Mapping[str, tuple] | None = None, full: bool = False) -> dict:
+                  expect: Mapping[str, tuple] | None = None, full: bool = False,
+                  written: Mapping[str, list] | None = None) -> dict:
     """Decode one member to its sample keys.
 
     Args:
@@ -206,6 +207,7 @@ def decode_member(name: str, data: bytes | memoryview, out: Mapping[str, np.ndar
         channels: input_2d channels to decode (in this order); the others are never decoded. With `full`, input_2d
             keeps all its channels, the others +0.0.
         expect: key -> the shape the stored array must have (hostile shards: checked before decoding).
+        written: raster key -> a list that collects where its decode stored values (encoding.clear_written).
     """
     key, _, ext = name.partition(".")
     if ext == "json":
@@ -222,20 +224,21 @@ def decode_member(name: str, data: bytes | memoryview, out: Mapping[str, np.ndar
         raise BlobError(f"unknown member type {name!r}")
     want_packed = (PACKED_3D_KEY in packed) if key == INPUT_3D else key in packed
     return decode_blob(key, data, None if out is None else out.get(key), want_packed,
-                       channels if key == "input_2d" else None, None if expect is None else expect.get(key), full)
+                       channels if key == "input_2d" else None, None if expect is None else expect.get(key), full,
+                       None if written is None else written.get(key))
 
 
 def decode_members(members: Mapping[str, bytes | memoryview], columns: Iterable[str] | None = None,
                    where: str = "", out: Mapping[str, np.ndarray] | None = None, packed: Collection[str] = (),
                    channels: Sequence[int] | None = None, expect: Mapping[str, tuple] | None = None,
-                   full: bool = False) -> dict:
+                   full: bool = False, written: Mapping[str, list] | None = None) -> dict:
     """A sample dict from its members (only `columns` when given); ShardError naming `where` on bad bytes.
     See decode_member for the other arguments."""
     cols = None if columns is None else set(columns)
     sample: dict = {}
     for name in members_for(members, cols):
         try:
-            sample.update(decode_member(name, members[name], out, packed, channels, expect, full))
+            sample.update(decode_member(name, members[name], out, packed, channels, expect, full, written))
         except ShardError:
             raise
         except Exception as e:  # any malformed byte surfaces as one named error

@@ -47,9 +47,9 @@ def test_occupancy_only_decodes_no_attribute_group(dataset_dir, monkeypatch):
     seen = []
     real = codecs.group_rows
 
-    def spy(desc, parts, rows):
+    def spy(desc, parts, rows, **kw):
         seen.append(desc["rows"][0])
-        return real(desc, parts, rows)
+        return real(desc, parts, rows, **kw)
 
     monkeypatch.setattr(codecs, "group_rows", spy)
     open_dataset(dataset_dir, columns=["input_2d"], channels="occupancy")[0]

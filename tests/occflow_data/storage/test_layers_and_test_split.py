@@ -43,9 +43,9 @@ def test_plain_zarr_decodes_only_the_selected_channel_groups(tmp_path, builders,
     seen = []
     real = codecs.group_rows
 
-    def spy(desc, parts, rows):
+    def spy(desc, parts, rows, **kw):
         seen.append(desc["rows"][0])
-        return real(desc, parts, rows)
+        return real(desc, parts, rows, **kw)
 
     monkeypatch.setattr(codecs, "group_rows", spy)
     x = arr[1, 11:22]

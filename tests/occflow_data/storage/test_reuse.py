@@ -1,0 +1,68 @@
+"""Reused dense outputs (storage.reuse): every read equals a fresh decode, and a held array is never reused."""
+
+from __future__ import annotations
+
+import weakref
+
+import numpy as np
+
+from occflow_data.storage import open_dataset
+
+
+def _same(got: dict, expected: dict) -> None:
+    for k, v in expected.items():
+        if isinstance(v, np.ndarray):
+            assert got[k].dtype == v.dtype and got[k].shape == v.shape and got[k].tobytes() == v.tobytes(), k
+
+
+def test_reads_in_any_order_equal_the_samples(dataset_dir, challenge_samples):
+    ds = open_dataset(dataset_dir)
+    # alternate dense-looking and empty samples, so a reused array must lose every entry of the one before
+    for i in [0, 3, 4, 0, 1, 1, 4, 2, 3, 0, 4]:
+        _same(ds[i], challenge_samples[i])
+    for got, expected in zip(ds, challenge_samples, strict=True):  # the previous sample held while decoding
+        _same(got, expected)
+
+
+def test_an_array_still_held_is_not_reused(dataset_dir, challenge_samples):
+    ds = open_dataset(dataset_dir)
+    first = ds[0]
+    view = ds[1]["input_2d"][5]  # only a view of sample 1's array survives
+    before = view.copy()
+    held = [ds[i] for i in (2, 3, 4, 2, 0)]
+    assert first["input_2d"].tobytes() == challenge_samples[0]["input_2d"].tobytes()
+    assert np.array_equal(view, before) and view.tobytes() == challenge_samples[1]["input_2d"][5].tobytes()
+    ids = {id(s["input_2d"]) for s in held} | {id(first["input_2d"])}
+    assert len(ids) == len(held) + 1  # every held sample has its own array
+    for s, i in zip(held, (2, 3, 4, 2, 0)):
+        _same(s, challenge_samples[i])
+
+
+def test_a_dropped_array_is_reused(dataset_dir, challenge_samples):
+    ds = open_dataset(dataset_dir)
+    a = ds[0]["input_2d"]
+    kept = weakref.ref(a)
+    del a
+    assert ds[4]["input_2d"] is kept()  # the empty sample: no pixel of sample 0 may survive into it
+    assert ds[4]["input_2d"].tobytes() == challenge_samples[4]["input_2d"].tobytes()
+    got = [ds[2]["input_2d"], ds[3]["input_2d"]]  # two arrays per key: the first comes back
+    assert any(g is kept() for g in got)
+    assert got[0].tobytes() == challenge_samples[2]["input_2d"].tobytes()
+    assert got[1].tobytes() == challenge_samples[3]["input_2d"].tobytes()
+    del got
+    ds.close()
+    assert kept() is None  # close releases the pool
+
+
+def test_channel_selections_and_given_buffers(dataset_dir, challenge_samples):
+    ds = open_dataset(dataset_dir, channels="occupancy")
+    for i in [1, 0, 1, 2]:
+        assert ds[i]["input_2d"].tobytes() == challenge_samples[i]["input_2d"][:22].tobytes()
+    full = open_dataset(dataset_dir, channels="occupancy", zero_others=True)
+    for i in [2, 1]:
+        want = np.zeros_like(challenge_samples[i]["input_2d"])
+        want[:22] = challenge_samples[i]["input_2d"][:22]
+        assert full[i]["input_2d"].tobytes() == want.tobytes()
+    mine = np.zeros_like(challenge_samples[0]["input_2d"])
+    got = open_dataset(dataset_dir).get(0, out={"input_2d": mine})
+    assert got["input_2d"] is mine and mine.tobytes() == challenge_samples[0]["input_2d"].tobytes()

@@ -192,18 +192,24 @@ def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None
     size = math.prod(shape)
     index_dtype = np.int32 if size < 1 << 31 else np.int64
     store = Parts(parts, p, _budget(c, p))
-    indices, values = [], []
+    found = []
     wanted = set(rows)
     for g in header["groups"]:
-        if not wanted.intersection(g["rows"]):
-            continue
-        for r, pix, vals in group_rows(g, store, rows):
-            r = r if row_of is None else row_of[r]
-            pix = pix.astype(index_dtype)
-            indices.append(pix * out_c + r if axis == -1 else pix + index_dtype(r * p))
-            values.append(np.broadcast_to(vals, pix.shape) if np.ndim(vals) == 0 else vals)
-    index = np.concatenate(indices) if indices else np.zeros(0, index_dtype)
-    vals = np.concatenate(values).astype(np.uint32, copy=False) if values else np.zeros(0, np.uint32)
+        if wanted.intersection(g["rows"]):
+            found.extend(group_rows(g, store, rows))
+    n = sum(len(pix) for _, pix, _ in found)
+    index, vals = np.empty(n, index_dtype), np.empty(n, np.uint32)
+    start = 0
+    for r, pix, v in found:  # each row's entries straight into the two outputs, in the same order as ever
+        r = r if row_of is None else row_of[r]
+        stop = start + len(pix)
+        if axis == -1:
+            np.multiply(pix, out_c, out=index[start:stop], casting="unsafe")
+            index[start:stop] += r
+        else:
+            np.add(pix, r * p, out=index[start:stop], casting="unsafe")
+        vals[start:stop] = v
+        start = stop
     return PackedRaster(shape, dtype, index, vals.view(dtype))
 
 
@@ -437,11 +443,14 @@ def _voxel_pixels(header: dict, parts: list, expect_shape: Sequence[int] | None)
     union = np.bitwise_or.reduce(agents, axis=0) | np.bitwise_or.reduce(road, axis=0)
     pixels = set_bits(union, h * w)
     byte, shift = pixels >> 3, (7 - (pixels & 7)).astype(np.uint8)
-    bit = lambda plane: (plane[byte] >> shift) & 1  # noqa: E731  (the bit of every listed pixel)
-    road_code = (bit(road[0]) << 3) | (bit(road[1]) << 4) | (bit(road[2]) << 5)
-    codes = np.empty((t_n, len(pixels)), np.uint8)
-    for t in range(t_n):
-        codes[t] = bit(agents[t]) | (bit(agents[t_n + t]) << 1) | (bit(agents[2 * t_n + t]) << 2) | road_code
+    # the bit of every listed pixel in every plane: one gather of their bytes, one shift ([3T + 3, U])
+    bits = np.concatenate([agents, road]).take(byte, axis=1)
+    bits >>= shift
+    bits &= 1
+    codes = bits[:t_n]
+    for j in range(1, 3):
+        codes |= bits[j * t_n : (j + 1) * t_n] << j
+    codes |= (bits[3 * t_n] << 3) | (bits[3 * t_n + 1] << 4) | (bits[3 * t_n + 2] << 5)
     return codes, pixels
 
 

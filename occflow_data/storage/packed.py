@@ -84,6 +84,15 @@ def pack_voxel_codes(codes: np.ndarray, pixels: np.ndarray, height: int, width: 
     plane = height * width
     if codes.shape[0] * plane >= INT32_LIMIT:
         raise ValueError(f"a {codes.shape[0]} x {height} x {width} voxel grid is too big for int32 positions")
-    t, u = np.nonzero(codes)  # row-major: sorted by (t, pixel), i.e. SPEC order
-    index = t.astype(np.int32) * np.int32(plane) + pixels[u].astype(np.int32)
-    return PackedVoxels(plane, width, index, codes[t, u], CODE_FEATURES)
+    present = codes != 0
+    n = int(np.count_nonzero(present))
+    index, values = np.empty(n, np.int32), np.empty(n, np.uint8)
+    pix32 = pixels.astype(np.int32)
+    start = 0
+    for t in range(codes.shape[0]):  # sorted by (t, pixel), i.e. SPEC order
+        u = np.flatnonzero(present[t])
+        stop = start + len(u)
+        np.add(pix32[u], np.int32(t * plane), out=index[start:stop])
+        np.take(codes[t], u, out=values[start:stop])
+        start = stop
+    return PackedVoxels(plane, width, index, values, CODE_FEATURES)

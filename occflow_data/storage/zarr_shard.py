@@ -91,7 +91,7 @@ def _array_json(key: str, shape: list[int], dtype: str, inner: list[dict], fill,
 
 def _write_json(path: Path, doc: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(doc, indent=1, allow_nan=False))
+    path.write_text(json.dumps(doc, separators=(",", ":"), allow_nan=False))  # compact: read by programs
 
 
 def vlen_utf8(items: list[str]) -> bytes:

@@ -6,15 +6,16 @@ with the bundled protos), so duplicate-id handling plays no part: two TFRecord f
 
 Measured, per format (zarr, webdataset):
 - the CLI run as a subprocess: wall time and CPU time of the child (getrusage), per scene;
-- job start-up: the same command on one copy of each file (interpreter start, imports, job set-up, merge), so
-  (full - start-up) / (scenes - 2) is the per-scene cost of the steady state;
+- job start-up: the same command on one copy of each file (interpreter start, imports, job set-up, merge; the
+  minimum of --startup-runs runs), so (full - start-up) / (scenes - 2) is the per-scene cost of the steady state;
 - the inner parts in this process, per scene (minimum CPU time over --repeats): read (framing + parse + convert),
   rasterize to compact layers (occflow_data.raster.compact), encode (storage.layout.encode_values), and
   rasterize + encode + write of a one-sample shard through storage.write_shard (fsync included);
 - bytes per sample on disk (the shard files only, and the whole dataset directory).
 
 Usage:
-    .venv/bin/python benchmarks/end_to_end.py [--copies 30] [--repeats 5] [--formats zarr webdataset] [--json F]
+    .venv/bin/python benchmarks/end_to_end.py [--copies 30] [--repeats 5] [--startup-runs 3] [--formats zarr webdataset]
+        [--json F]
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ def run_cli(inputs: list[Path], out: Path, fmt: str) -> dict:
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return {"wall_s": wall, "cpu_s": cpu}
+    return {"wall_s": wall, "cpu_s": cpu, "sys_s": after.ru_stime - before.ru_stime}
 
 
 def disk_bytes(root: Path) -> tuple[int, int]:
@@ -132,6 +133,7 @@ def main() -> int:
     ap.add_argument("--copies", type=int, default=30, help="copies of each real record (scenes = 2 x copies)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--formats", nargs="+", default=["zarr", "webdataset"])
+    ap.add_argument("--startup-runs", type=int, default=3, help="runs of the one-copy job (its minimum is taken)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     if not all((WOMD_DIR / f).is_file() for f in REAL_FILES.values()):
@@ -144,7 +146,9 @@ def main() -> int:
         one = make_copies(tmp / "in1", 1)
         scenes = 2 * args.copies
         for fmt in args.formats:
-            start = run_cli(one, tmp / f"start-{fmt}", fmt)
+            # start-up varies by ~1 s CPU from run to run on the shared VM: its minimum over a few runs
+            starts = [run_cli(one, tmp / f"start-{fmt}", fmt) for _ in range(args.startup_runs)]
+            start = {k: min(s[k] for s in starts) for k in starts[0]}
             run = run_cli(full, tmp / f"out-{fmt}", fmt)
             shards, total = disk_bytes(tmp / f"out-{fmt}")
             steady_wall = (run["wall_s"] - start["wall_s"]) / (scenes - 2) * 1e3
@@ -153,6 +157,7 @@ def main() -> int:
                 "scenes": scenes, **run, "startup_wall_s": start["wall_s"], "startup_cpu_s": start["cpu_s"],
                 "per_scene_wall_ms": run["wall_s"] / scenes * 1e3, "per_scene_cpu_ms": run["cpu_s"] / scenes * 1e3,
                 "steady_wall_ms": steady_wall, "steady_cpu_ms": steady_cpu,
+                "steady_sys_ms": (run["sys_s"] - start["sys_s"]) / (scenes - 2) * 1e3,
                 "shard_mb_per_sample": shards / scenes / 1e6, "dir_mb_per_sample": total / scenes / 1e6,
             }
     try:
@@ -166,7 +171,8 @@ def main() -> int:
         print(f"{fmt:>10}: {r['scenes']} scenes {r['wall_s']:.1f} s wall / {r['cpu_s']:.1f} s CPU "
               f"({r['per_scene_wall_ms']:.0f} / {r['per_scene_cpu_ms']:.0f} ms per scene); start-up "
               f"{r['startup_wall_s']:.2f} s wall / {r['startup_cpu_s']:.2f} s CPU; steady "
-              f"{r['steady_wall_ms']:.1f} ms wall / {r['steady_cpu_ms']:.1f} ms CPU per scene; "
+              f"{r['steady_wall_ms']:.1f} ms wall / {r['steady_cpu_ms']:.1f} ms CPU per scene "
+              f"({r['steady_sys_ms']:.1f} of it system); "
               f"{r['shard_mb_per_sample']:.4f} MB/sample shards, {r['dir_mb_per_sample']:.4f} MB/sample directory")
     print("inner parts, CPU ms per real scene:", result["inner_cpu_ms"])
     if args.json:

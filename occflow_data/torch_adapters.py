@@ -27,7 +27,9 @@ import torch
 from torch.utils.data import Dataset, IterableDataset, get_worker_info
 
 from .lazy_zeros import lazy_zeros
+from .storage.encoding import clear_written
 from .storage.packed import PACKED_3D_KEY, PackedRaster, PackedVoxels
+from .storage.reuse import OutputPool
 
 SPARSE_COORDS = "input_3d_coords"
 SPARSE_FEATS = "input_3d_feats"
@@ -437,6 +439,8 @@ def read_batch(dataset, indices: Sequence[int], packed: Sequence[str] = ()) -> d
     wanted = None if dataset.columns is None else set(dataset.columns)
     in_worker = get_worker_info() is not None
     tensors: dict[str, torch.Tensor] = {}
+    written: dict[str, list] = {}  # key -> per row, where its decode wrote (pooled batches only)
+    pooled: dict[str, np.ndarray] = {}
     for key, spec in sample_keys(grid_from_metadata(meta), gt_classes_from_metadata(meta)).items():
         raster = key == "input_2d" or key.startswith("gt_")
         if raster and key not in packed and f"{key}.ofb" in dataset.member_names and (wanted is None or key in wanted):
@@ -444,12 +448,38 @@ def read_batch(dataset, indices: Sequence[int], packed: Sequence[str] = ()) -> d
             channels = getattr(dataset, "channels", None)
             if key == "input_2d" and channels is not None and not getattr(dataset, "zero_others", False):
                 shape = (len(channels), *shape[1:])
-            tensors[key] = _zeros((len(indices), *shape), np.dtype(spec.dtype), shared=in_worker)
+            batch_shape, dtype = (len(indices), *shape), np.dtype(spec.dtype)
+            reused = None if in_worker else _BATCH_POOL.take(key, batch_shape, dtype, _clear_rows, lazy_zeros)
+            if reused is None:
+                tensors[key] = _zeros(batch_shape, dtype, shared=in_worker)
+            else:
+                tensors[key], written[key] = torch.from_numpy(reused[0]), reused[1]
+                written[key].extend([] for _ in indices)
+                pooled[key] = reused[0]
     rows = {k: t.numpy() for k, t in tensors.items()}
-    samples = [dataset.get(i, out={k: r[j] for k, r in rows.items()}, packed=packed) for j, i in enumerate(indices)]
+    try:
+        samples = [dataset.get(i, out={k: r[j] for k, r in rows.items()}, packed=packed,
+                               **({"written": {k: w[j] for k, w in written.items()}} if written else {}))
+                   for j, i in enumerate(indices)]
+    except BaseException:
+        for key, array in pooled.items():
+            _BATCH_POOL.discard(key, array)
+        raise
     batch = collate_samples([{k: v for k, v in s.items() if k not in tensors} for s in samples])
     batch.update(tensors)
     return batch
+
+
+def _clear_rows(batch: np.ndarray, written: list) -> None:
+    """Zero what each row's decode wrote (written[j]: row j's list) and empty the list."""
+    for row, w in zip(batch, written):
+        clear_written(row, w)
+    written.clear()
+
+
+# Batches made outside DataLoader workers (the training process itself) reuse the arrays of batches the caller has
+# dropped (storage.reuse); a worker's batches go to another process in fresh shared memory instead.
+_BATCH_POOL = OutputPool()
 
 
 def _zeros(shape: tuple[int, ...], dtype: np.dtype, shared: bool) -> torch.Tensor:

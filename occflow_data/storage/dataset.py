@@ -209,7 +209,8 @@ class Dataset(Sequence):
             return [self[j] for j in range(*i.indices(len(self)))]
         return self.get(i)
 
-    def get(self, i: int, out: Mapping[str, np.ndarray] | None = None, packed: Collection[str] = ()) -> dict:
+    def get(self, i: int, out: Mapping[str, np.ndarray] | None = None, packed: Collection[str] = (),
+            written: Mapping[str, list] | None = None) -> dict:
         """Sample i, as self[i]; `out` maps raster keys (input_2d, gt_*) to all-zero arrays to decode into.
 
         Decoding into rows of one zeroed [B, ...] buffer per key gives a batch without the copy of a stack.
@@ -217,6 +218,8 @@ class Dataset(Sequence):
         3D input as `PackedVoxels`; input_2d holds the selected `channels` only, or all 98 with the others +0.0
         when `zero_others`. Dense rasters not given in `out` are decoded into arrays of an earlier call that
         nothing refers to any more (storage.reuse: the values are those of fresh zeros plus the sample's).
+        `written` maps keys of `out` to lists that collect where the decode stored values, so that a caller who
+        reuses its buffers can zero just those (storage.encoding.clear_written).
         """
         n = len(self)
         if not -n <= i < n:
@@ -224,18 +227,20 @@ class Dataset(Sequence):
         i = i % n
         members = self.members(i)
         given = {} if out is None else dict(out)
-        written: dict[str, list] = {}
+        record = {} if written is None else dict(written)
+        pooled = []
         for key, (shape, dtype) in self._pooled.items():
             if key not in given and key not in packed:
                 got = self._pool.take(key, shape, dtype)
                 if got is not None:
-                    given[key], written[key] = got
+                    given[key], record[key] = got
+                    pooled.append(key)
         try:
             return decode_members(members, self.columns, where=self._where(i), out=given, packed=packed,
                                   channels=self.channels, expect=self._expect, full=self.zero_others,
-                                  written=written)
+                                  written=record)
         except BaseException:
-            for key in written:
+            for key in pooled:
                 self._pool.discard(key, given[key])
             raise
 

@@ -6,7 +6,7 @@ per sample on the development VM) for ~4 ms of stores. A pooled array is taken a
 pool refers to it (no sample dict, view, tensor or memoryview: CPython's reference count says so), and only the
 entries the last decode wrote are set back to +0.0 (encoding.clear_written), so a reader sees exactly what a
 fresh np.zeros would give it. Two arrays per key and shape: `for sample in dataset` holds the previous sample
-while the next is decoded.
+while the next is decoded. Used by Dataset.get and, for batches made in the training process, the torch adapters.
 """
 
 from __future__ import annotations
@@ -22,13 +22,21 @@ DEPTH = 2
 
 
 class OutputPool:
-    """Up to DEPTH reusable all-zero outputs per (key, shape, dtype), each with where its last decode wrote."""
+    """Up to DEPTH reusable all-zero outputs per (key, shape, dtype), each with where its last decode wrote.
+
+    Not thread-safe: one pool per thread or per object used by one thread at a time."""
 
     def __init__(self) -> None:
         self._entries: dict[tuple, list[list]] = {}  # [array, written list]
 
-    def take(self, key: str, shape: tuple[int, ...], dtype: np.dtype) -> tuple[np.ndarray, list] | None:
-        """(an all-zero array nobody else holds, its fresh written list), or None for small outputs."""
+    def take(self, key: str, shape: tuple[int, ...], dtype: np.dtype, clear=clear_written,
+             zeros=np.zeros) -> tuple[np.ndarray, list] | None:
+        """(an all-zero array nobody else holds, its emptied written list), or None for small outputs.
+
+        Args:
+            clear: sets back to zero what the written list records (default: one decode_raster's `written`).
+            zeros: makes a new all-zero array when none is free.
+        """
         dtype = np.dtype(dtype)
         if int(np.prod(shape)) * dtype.itemsize < MIN_POOLED_BYTES:
             return None
@@ -36,10 +44,10 @@ class OutputPool:
         for j, entry in enumerate(entries):
             # 2 = the list slot + getrefcount's own argument: no sample, view or tensor holds the array
             if sys.getrefcount(entry[0]) == 2:
-                clear_written(entry[0], entry[1])
+                clear(entry[0], entry[1])
                 entries.append(entries.pop(j))  # most recently used last
                 return entry[0], entry[1]
-        array, written = np.zeros(shape, dtype), []
+        array, written = zeros(shape, dtype), []
         entries.append([array, written])
         if len(entries) > DEPTH:
             entries.pop(0)  # its array stays with whoever holds it

@@ -149,6 +149,29 @@ def test_read_batch_equals_collate_of_the_samples(datasets, fmt):
 
 
 @pytest.mark.parametrize("fmt", ["zarr", "webdataset"])
+def test_batches_made_in_process_reuse_only_dropped_arrays(datasets, fmt):
+    from occflow_data.torch_adapters import read_batch
+
+    ds = open_dataset(datasets[fmt])
+    held = read_batch(ds, [3, 0])
+    view = held["input_2d"][1, 4]  # a view keeps the held batch's array busy
+    want_view = collate_samples([ds[0]])["input_2d"][0, 4].clone()
+    held_ptr = held["input_2d"].data_ptr()
+    del held
+    ptrs = []
+    for idx in ([6, 5], [0, 0], [5, 3], [1, 2], [6, 5]):  # each batch dropped before the next: its array returns
+        got = read_batch(ds, idx)
+        ref = collate_samples([ds[i] for i in idx])
+        for k, v in ref.items():
+            if torch.is_tensor(v):
+                assert got[k].numpy().tobytes() == v.numpy().tobytes(), (idx, k)
+        ptrs.append(got["input_2d"].data_ptr())
+        del got
+    assert torch.equal(view, want_view) and view.numpy().tobytes() == want_view.numpy().tobytes()
+    assert held_ptr not in ptrs and len(set(ptrs)) == 1
+
+
+@pytest.mark.parametrize("fmt", ["zarr", "webdataset"])
 def test_packed_batches_become_the_dense_batch_in_to_device(datasets, fmt):
     from occflow_data.torch_adapters import PackedBatch, read_batch, to_device
 

@@ -6,9 +6,9 @@ Real samples: the two WOMD records, rasterized to compact layers and encoded as 
 them; synthetic: the storage tests' realistic builders (dense arrays, encoded by the dense encoder). For each:
 encoded MB/sample, MB/sample on disk in each format (shard files / samples), encode CPU ms, and the read of a
 whole dataset through open_dataset in each format, as CPU ms per sample (time.process_time, median of --repeats
-passes) and samples/s per core (1000 / CPU ms): dense (every key as SPEC arrays), packed (input_2d, gt and 3D
-as the loader hands them over), occupancy only (channels="occupancy", dense and packed). Every round trip is
-checked bit for bit. The load average is printed.
+passes; the median wall ms beside it) and samples/s per core (1000 / CPU ms): dense (every key as SPEC arrays),
+packed (input_2d, gt and 3D as the loader hands them over), occupancy only (channels="occupancy", dense and
+packed). Every round trip is checked bit for bit. The load average is printed.
 """
 
 from __future__ import annotations
@@ -61,15 +61,20 @@ def _check_same(a: dict, b: dict) -> None:
             assert v == b[k], k
 
 
-def _read_ms(root: Path, repeats: int, packed=(), **kw) -> float:
-    """Median over passes of CPU ms per sample to read the whole dataset."""
+WALL: dict[str, float] = {}  # measurement name -> median wall ms per sample (printed beside the CPU figures)
+
+
+def _read_ms(root: Path, repeats: int, packed=(), name: str = "", **kw) -> float:
+    """Median over passes of CPU ms per sample to read the whole dataset (wall ms in WALL[name])."""
     ds = open_dataset(root, **kw)
-    per = []
+    per, wall = [], []
     for _ in range(repeats):
-        c = time.process_time()
+        c, w = time.process_time(), time.perf_counter()
         for i in range(len(ds)):
             ds.get(i, packed=packed)
         per.append((time.process_time() - c) / len(ds) * 1e3)
+        wall.append((time.perf_counter() - w) / len(ds) * 1e3)
+    WALL[name] = float(np.median(wall))
     return float(np.median(per))
 
 
@@ -92,15 +97,19 @@ def measure(name: str, samples: list, grid, repeats: int) -> dict:
                 _check_same(s, got)
             r = {
                 "disk_mb": disk / len(samples) / 1e6,
-                "dense_ms": _read_ms(root, repeats),
-                "packed_ms": _read_ms(root, repeats, packed=PACKED),
-                "occupancy_dense_ms": _read_ms(root, repeats, columns=["input_2d"], channels="occupancy"),
-                "occupancy_packed_ms": _read_ms(root, repeats, packed=PACKED, columns=["input_2d"], channels="occupancy"),
-                "all_2d_dense_ms": _read_ms(root, repeats, columns=["input_2d"]),
+                "dense_ms": _read_ms(root, repeats, name="dense"),
+                "packed_ms": _read_ms(root, repeats, packed=PACKED, name="packed"),
+                "occupancy_dense_ms": _read_ms(root, repeats, columns=["input_2d"], channels="occupancy",
+                                               name="occupancy_dense"),
+                "occupancy_packed_ms": _read_ms(root, repeats, packed=PACKED, columns=["input_2d"],
+                                                channels="occupancy", name="occupancy_packed"),
+                "all_2d_dense_ms": _read_ms(root, repeats, columns=["input_2d"], name="all_2d_dense"),
             }
+            r["wall_ms"] = dict(WALL)
         out[fmt] = r
-        print(f"{name:<10} {fmt:<11} {r['disk_mb']:.4f} MB/sample on disk; CPU ms per sample (samples/s per core): "
-              + ", ".join(f"{k[:-3]} {v:.1f} ({1e3 / v:.0f})" for k, v in r.items() if k.endswith("_ms")))
+        print(f"{name:<10} {fmt:<11} {r['disk_mb']:.4f} MB/sample on disk; CPU ms per sample (samples/s per core) "
+              "[wall ms]: " + ", ".join(f"{k[:-3]} {v:.1f} ({1e3 / v:.0f}) [{WALL[k[:-3]]:.1f}]"
+                                       for k, v in r.items() if k.endswith("_ms")))
     return out
 
 

@@ -105,7 +105,7 @@ def measure(name: str, samples: list, grid, repeats: int) -> dict:
                                                 channels="occupancy", name="occupancy_packed"),
                 "all_2d_dense_ms": _read_ms(root, repeats, columns=["input_2d"], name="all_2d_dense"),
             }
-            r["wall_ms"] = dict(WALL)
+            r["wall"] = dict(WALL)  # ms per sample
         out[fmt] = r
         print(f"{name:<10} {fmt:<11} {r['disk_mb']:.4f} MB/sample on disk; CPU ms per sample (samples/s per core) "
               "[wall ms]: " + ", ".join(f"{k[:-3]} {v:.1f} ({1e3 / v:.0f}) [{WALL[k[:-3]]:.1f}]"

@@ -169,8 +169,7 @@ class Dataset(Sequence):
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_handles"] = {}
-        state["_pool"] = OutputPool()
-        return state
+        return state  # (the pool pickles empty)
 
     def __len__(self) -> int:
         return len(self.manifest)

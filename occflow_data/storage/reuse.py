@@ -12,6 +12,7 @@ while the next is decoded. Used by Dataset.get and, for batches made in the trai
 from __future__ import annotations
 
 import sys
+import threading
 
 import numpy as np
 
@@ -24,10 +25,14 @@ DEPTH = 2
 class OutputPool:
     """Up to DEPTH reusable all-zero outputs per (key, shape, dtype), each with where its last decode wrote.
 
-    Not thread-safe: one pool per thread or per object used by one thread at a time."""
+    Threads may share a pool (an array is handed to one caller at a time); a pickled pool arrives empty."""
 
     def __init__(self) -> None:
         self._entries: dict[tuple, list[list]] = {}  # [array, written list]
+        self._lock = threading.Lock()
+
+    def __reduce__(self):
+        return OutputPool, ()
 
     def take(self, key: str, shape: tuple[int, ...], dtype: np.dtype, clear=clear_written,
              zeros=np.zeros) -> tuple[np.ndarray, list] | None:
@@ -40,24 +45,33 @@ class OutputPool:
         dtype = np.dtype(dtype)
         if int(np.prod(shape)) * dtype.itemsize < MIN_POOLED_BYTES:
             return None
-        entries = self._entries.setdefault((key, tuple(shape), dtype.str), [])
-        for j, entry in enumerate(entries):
-            # 2 = the list slot + getrefcount's own argument: no sample, view or tensor holds the array
-            if sys.getrefcount(entry[0]) == 2:
-                clear(entry[0], entry[1])
-                entries.append(entries.pop(j))  # most recently used last
-                return entry[0], entry[1]
-        array, written = zeros(shape, dtype), []
-        entries.append([array, written])
-        if len(entries) > DEPTH:
-            entries.pop(0)  # its array stays with whoever holds it
+        with self._lock:
+            entries = self._entries.setdefault((key, tuple(shape), dtype.str), [])
+            for j, entry in enumerate(entries):
+                # 2 = the list slot + getrefcount's own argument: no sample, view or tensor holds the array
+                if sys.getrefcount(entry[0]) == 2:
+                    entries.append(entries.pop(j))  # most recently used last
+                    array, written = entry[0], entry[1]  # (now held here: no other caller can take it)
+                    break
+            else:
+                array, written = None, []
+        if array is not None:
+            clear(array, written)
+            return array, written
+        array = zeros(shape, dtype)
+        with self._lock:
+            entries.append([array, written])
+            if len(entries) > DEPTH:
+                entries.pop(0)  # its array stays with whoever holds it
         return array, written
 
     def discard(self, key: str, array: np.ndarray) -> None:
         """Forget `array` (a decode into it failed part way: what it holds is unknown)."""
-        for entries in self._entries.values():
-            entries[:] = [e for e in entries if e[0] is not array]
+        with self._lock:
+            for entries in self._entries.values():
+                entries[:] = [e for e in entries if e[0] is not array]
 
     def clear(self) -> None:
         """Release every pooled array."""
-        self._entries = {}
+        with self._lock:
+            self._entries = {}

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import pickle
+import threading
 import weakref
 
 import numpy as np
 
 from occflow_data.storage import open_dataset
+from occflow_data.storage.reuse import OutputPool
 
 
 def _same(got: dict, expected: dict) -> None:
@@ -66,3 +69,27 @@ def test_channel_selections_and_given_buffers(dataset_dir, challenge_samples):
     mine = np.zeros_like(challenge_samples[0]["input_2d"])
     got = open_dataset(dataset_dir).get(0, out={"input_2d": mine})
     assert got["input_2d"] is mine and mine.tobytes() == challenge_samples[0]["input_2d"].tobytes()
+
+
+def test_the_pool_pickles_empty_and_hands_an_array_to_one_holder_at_a_time(dataset_dir, challenge_samples):
+    ds = open_dataset(dataset_dir)
+    first = ds[0]["input_2d"]
+    clone = pickle.loads(pickle.dumps(ds))  # (what a DataLoader worker receives)
+    got = clone[0]["input_2d"]
+    assert got is not first and got.tobytes() == first.tobytes() == challenge_samples[0]["input_2d"].tobytes()
+
+    pool = OutputPool()
+    held = []
+    barrier = threading.Barrier(6)
+
+    def grab() -> None:
+        barrier.wait()
+        for _ in range(20):
+            held.append(pool.take("k", (1 << 20,), np.uint8)[0])
+
+    threads = [threading.Thread(target=grab) for _ in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len({id(a) for a in held}) == len(held) == 120  # every array still held: none handed out twice

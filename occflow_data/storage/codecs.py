@@ -196,7 +196,8 @@ def encode_dense_group(x: np.ndarray, parts: list[bytes], codecs=("zeros", "bits
 # -- the one parser ----------------------------------------------------------------------------------------------
 
 
-def group_rows(desc: dict, parts: Parts, rows: list[int], zeros_ok: bool = False) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+def group_rows(desc: dict, parts: Parts, rows: list[int],
+               zeros_ok: bool = False) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
     """The decoded group row by row: (row, ascending pixel indices, uint32 values there); all other pixels +0.0.
 
     Values may be one uint32 scalar for all pixels (``bits``). Only the rows in `rows` (a subset of the group's)

@@ -136,7 +136,8 @@ def _select(groups: list[dict], c: int, channels: Sequence[int] | None, full: bo
 
 
 def decode_raster(header: dict, parts: list, out: np.ndarray | None = None, channels: Sequence[int] | None = None,
-                  expect_shape: Sequence[int] | None = None, full: bool = False, written: list | None = None) -> np.ndarray:
+                  expect_shape: Sequence[int] | None = None, full: bool = False,
+                  written: list | None = None) -> np.ndarray:
     """The array of a raster blob; only `channels` (of the channel axis, in that order) when given, or with
     `full` all channels with only `channels` decoded (the others +0.0).
 

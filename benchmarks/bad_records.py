@@ -4,7 +4,7 @@
    test_bad_records.py builds them): each read by `iter_scenarios` in a fresh process, reporting the CPU time, the
    peak resident memory of that process above its baseline after imports, and the reason given.
 2. The limit checks on the real records: `_count_problem` (the wire count done before parsing) per record.
-3. Input fingerprints (pipelines/rasterize.input_fingerprint: size, mtime_ns, SHA-256 of the first and last MiB)
+3. Input fingerprints (occflow_data/jobs/inputs.input_fingerprint: size, mtime_ns, SHA-256 of the first and last MiB)
    against hashing the whole file (SHA-256, CRC-32C), on a file of --file-mb MB.
 
 Usage:
@@ -79,7 +79,7 @@ def bench_crafted(tmp: Path) -> list[dict]:
             w.write(data)
         out = subprocess.run([sys.executable, "-c", _CHILD, str(path)], capture_output=True, text=True, check=True,
                              cwd=REPO)
-        n, cpu, mb, reason = eval(out.stdout.strip().splitlines()[-1])  # noqa: S307 - our own child's repr
+        n, cpu, mb, reason = eval(out.stdout.strip().splitlines()[-1])
         rows.append({"record": name, "format": fmt, "bytes": len(data), "scenarios": n, "cpu_s": round(cpu, 3),
                      "peak_mb_above_baseline": round(mb, 1), "reason": reason})
     return rows
@@ -99,7 +99,10 @@ def bench_checks() -> dict:
     from occflow_data.readers.womd import _count_problem
 
     out = {}
-    for fmt, name in (("scenario", "motion_data_one_scenario.tfrecord"), ("tf_example", "motion_data_one_example.tfrecord")):
+    for fmt, name in (
+        ("scenario", "motion_data_one_scenario.tfrecord"),
+        ("tf_example", "motion_data_one_example.tfrecord"),
+    ):
         data = next(iter_records(WOMD / name)).data
         out[fmt] = round(_min_time(lambda: _count_problem(data, fmt)) * 1e3, 3)
     return out
@@ -108,7 +111,7 @@ def bench_checks() -> dict:
 def bench_fingerprint(tmp: Path, mb: int) -> dict:
     import google_crc32c
 
-    from pipelines.rasterize import input_fingerprint
+    from occflow_data.jobs.inputs import input_fingerprint
 
     path = tmp / "big.bin"
     block = os.urandom(1 << 20)

@@ -3,7 +3,7 @@
 A real WOMD file holds about 500 scenarios (~150 MB). This script writes WOMD files of each size asked
 (--records, default 50 and 500) by repeating the real sample records with distinct scenario ids (the Scenario
 record is 950 KB, so 500 of them make a 475 MB file, three times a real one), optionally their test-split cut,
-and runs the rasterize job's per-file task (`pipelines.rasterize.run_task`, what every local or Ray worker runs)
+and runs the rasterize job's per-file task (`occflow_data.jobs.task.run_task`, what every local or Ray worker runs)
 on each in a fresh process. That process reports its peak RSS (getrusage ru_maxrss), its RSS (/proc/self/status
 VmRSS) every 25 records, and its wall and CPU time.
 
@@ -28,7 +28,10 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 WOMD = REPO / ".." / "shared" / "data" / "womd"
-SOURCES = {"scenario": WOMD / "motion_data_one_scenario.tfrecord", "tf_example": WOMD / "motion_data_one_example.tfrecord"}
+SOURCES = {
+    "scenario": WOMD / "motion_data_one_scenario.tfrecord",
+    "tf_example": WOMD / "motion_data_one_example.tfrecord",
+}
 
 
 def write_repeated(fmt: str, n: int, path: Path, test_split: bool) -> int:
@@ -60,7 +63,10 @@ def write_repeated(fmt: str, n: int, path: Path, test_split: bool) -> int:
 def worker(path: str, out_dir: str, grid: str, fmt: str) -> None:
     """Run one rasterize task in this process and print what it cost (JSON)."""
     from occflow_data.raster.config import RasterConfig
-    from pipelines.rasterize import RasterizeJobConfig, RasterizeTask, _dataset_meta, inputs_have_future, run_task
+    from occflow_data.jobs import RasterizeJobConfig
+    from occflow_data.jobs.driver import _dataset_meta
+    from occflow_data.jobs.inputs import inputs_have_future
+    from occflow_data.jobs.task import RasterizeTask, run_task
 
     config = RasterizeJobConfig(inputs=(path,), out=out_dir, format=fmt, grid=grid, progress=False)
     samples: dict[int, int] = {}
@@ -114,9 +120,16 @@ def main() -> None:
                     [sys.executable, __file__, "--grid", args.grid, "--shard-format", args.shard_format,
                      "--worker", str(path), str(Path(tmp) / f"out-{fmt}-{n}")],
                     capture_output=True, text=True, check=True, cwd=REPO)
-                row = {"format": fmt, "records": n, "file_mb": round(size / 1e6, 1), "test_split": args.test_split,
-                       "grid": args.grid, "load_before": load, "load_after": Path("/proc/loadavg").read_text().split()[:3],
-                       **json.loads(proc.stdout.strip().splitlines()[-1])}
+                row = {
+                    "format": fmt,
+                    "records": n,
+                    "file_mb": round(size / 1e6, 1),
+                    "test_split": args.test_split,
+                    "grid": args.grid,
+                    "load_before": load,
+                    "load_after": Path("/proc/loadavg").read_text().split()[:3],
+                    **json.loads(proc.stdout.strip().splitlines()[-1]),
+                }
                 rows.append(row)
                 print(f"{fmt:10s} {n:4d} records {row['file_mb']:7.1f} MB: peak RSS {row['peak_rss_mb']:7.1f} MB "
                       f"(before {row['rss_before_mb']} MB), {row['samples']} samples, {row['seconds']} s wall, "

@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import RecordFormatError
 from ..scenario.scenario import MapElements, Scenario, SourceRef, TrafficLights, Tracks
 from ..scenario.steps import HISTORY_ONLY_STEPS, history_only, is_history_only
-from ..scenario.types import MapKind, kind_of_roadgraph_type
+from ..schema.womd import MapKind, kind_of_roadgraph_type
 from .limits import LIMITS
 from .protos import example_pb2
 
@@ -288,7 +288,9 @@ def scenario_to_example(s: Scenario) -> example_pb2.Example:
         raise ValueError(f"tf.Example needs 91 (or 11) steps with current index 10, got {t_total} and "
                          f"{s.current_time_index}")
     if s.traffic_lights.num_slots > NUM_TL_SLOTS:
-        raise ValueError(f"{s.traffic_lights.num_slots} traffic-light slots do not fit the {NUM_TL_SLOTS} of tf.Example")
+        raise ValueError(
+            f"{s.traffic_lights.num_slots} traffic-light slots do not fit the {NUM_TL_SLOTS} of tf.Example"
+        )
     ex = example_pb2.Example()
     ex.features.feature["scenario/id"].bytes_list.value.append(s.scenario_id.encode())
     a = tr.num_objects

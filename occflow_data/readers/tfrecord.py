@@ -11,10 +11,12 @@ import stat
 import struct
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO, Callable, Iterator
+from typing import BinaryIO
+from collections.abc import Callable, Iterator
 
 import google_crc32c
 
+from ..atomic import replace_durably, temp_path
 from ..errors import CorruptRecordError, OccflowError, RecordFormatError
 from .limits import LIMITS
 
@@ -168,7 +170,7 @@ class TFRecordWriter:
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
-        self._tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
+        self._tmp = temp_path(self.path)
         self._file: BinaryIO | None = open(self._tmp, "wb")
         self.num_records = 0
 
@@ -200,7 +202,7 @@ class TFRecordWriter:
             raise OSError(e.errno, f"{e.strerror} (writing)", str(self.path)) from e
         self._file.close()
         self._file = None
-        os.replace(self._tmp, self.path)
+        replace_durably(self._tmp, self.path)
 
     def abort(self) -> None:
         """Discard everything written; `path` is left untouched."""
@@ -209,7 +211,7 @@ class TFRecordWriter:
             self._file = None
         self._tmp.unlink(missing_ok=True)
 
-    def __enter__(self) -> "TFRecordWriter":
+    def __enter__(self) -> TFRecordWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

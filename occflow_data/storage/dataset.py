@@ -18,6 +18,7 @@ from .encoding import INPUT_3D
 from .layout import decode_members, members_for
 from .manifest import read_manifest
 from .metadata import check_schema_version, grid_from_metadata, gt_classes_from_metadata, read_dataset_metadata
+from .names import MANIFEST_NAME, METADATA_NAME
 from .reuse import OutputPool
 from .shard import FORMATS
 
@@ -104,11 +105,11 @@ class Dataset(Sequence):
             raise ShardError("not a dataset directory" if self.root.exists() else "no such dataset directory",
                              self.root)
         self.metadata = read_dataset_metadata(self.root)
-        check_schema_version(self.metadata, self.root / "metadata.json")
+        check_schema_version(self.metadata, self.root / METADATA_NAME)
         self.format = self.metadata.get("format")
         if self.format not in FORMATS:
-            raise ShardError(f"metadata format {self.format!r} is not one of {FORMATS}", self.root / "metadata.json")
-        with _as_shard_error(self.root / "manifest.parquet", "unreadable manifest"):
+            raise ShardError(f"metadata format {self.format!r} is not one of {FORMATS}", self.root / METADATA_NAME)
+        with _as_shard_error(self.root / MANIFEST_NAME, "unreadable manifest"):
             self._index_manifest(read_manifest(self.root))
         self.columns = None if columns is None else list(columns)
         wanted = members_for(self.member_names, self.columns)
@@ -265,7 +266,7 @@ def _as_shard_error(path: Path, what: str) -> Iterator[None]:
         raise
     except MemoryError:
         raise ShardError(f"{what}: it needs more memory than there is (damaged?)", path) from None
-    except Exception as e:  # noqa: BLE001 - any failure to read these files is a fault of the files
+    except Exception as e:
         reason = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
         raise ShardError(f"{what}: {' '.join(reason.split())[:300]}", path) from e
 

@@ -136,13 +136,15 @@ def _select(groups: list[dict], c: int, channels: Sequence[int] | None, full: bo
 
 
 def decode_raster(header: dict, parts: list, out: np.ndarray | None = None, channels: Sequence[int] | None = None,
-                  expect_shape: Sequence[int] | None = None, full: bool = False) -> np.ndarray:
+                  expect_shape: Sequence[int] | None = None, full: bool = False,
+                  written: list | None = None) -> np.ndarray:
     """The array of a raster blob; only `channels` (of the channel axis, in that order) when given, or with
     `full` all channels with only `channels` decoded (the others +0.0).
 
     Args:
         out: an all-zero C-contiguous writable array of the output's dtype and shape to decode into.
         expect_shape: BlobError unless the stored shape is this (what the reader knows the array must be).
+        written: collects (row of the uint32 [C, P] view, pixel indices) of every store (storage.reuse).
     """
     shape, dtype, axis, c, p = _raster_meta(header)
     if expect_shape is not None and tuple(expect_shape) != shape:
@@ -160,10 +162,22 @@ def decode_raster(header: dict, parts: list, out: np.ndarray | None = None, chan
     x = _channels_view(out.view(np.uint32), axis)
     store = Parts(parts, p, _budget(c, p))
     wanted = set(rows)
+    stores: list | None = None if written is None else []
+    if written is not None:
+        written.append((axis, stores))
     for g in header["groups"]:
         if wanted.intersection(g["rows"]):
-            decode_group(g, store, x, rows, row_of)
+            decode_group(g, store, x, rows, row_of, stores)
     return out
+
+
+def clear_written(out: np.ndarray, written: list) -> None:
+    """Set back to +0.0 what decode_raster wrote into `out` (its `written` list): all of it is zero again."""
+    for axis, stores in written:
+        x = _channels_view(out.view(np.uint32), axis)
+        for r, pix in stores:
+            x[r][pix] = 0
+    written.clear()
 
 
 def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None, full: bool = False) -> PackedRaster:
@@ -179,18 +193,24 @@ def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None
     size = math.prod(shape)
     index_dtype = np.int32 if size < 1 << 31 else np.int64
     store = Parts(parts, p, _budget(c, p))
-    indices, values = [], []
+    found = []
     wanted = set(rows)
     for g in header["groups"]:
-        if not wanted.intersection(g["rows"]):
-            continue
-        for r, pix, vals in group_rows(g, store, rows):
-            r = r if row_of is None else row_of[r]
-            pix = pix.astype(index_dtype)
-            indices.append(pix * out_c + r if axis == -1 else pix + index_dtype(r * p))
-            values.append(np.broadcast_to(vals, pix.shape) if np.ndim(vals) == 0 else vals)
-    index = np.concatenate(indices) if indices else np.zeros(0, index_dtype)
-    vals = np.concatenate(values).astype(np.uint32, copy=False) if values else np.zeros(0, np.uint32)
+        if wanted.intersection(g["rows"]):
+            found.extend(group_rows(g, store, rows))
+    n = sum(len(pix) for _, pix, _ in found)
+    index, vals = np.empty(n, index_dtype), np.empty(n, np.uint32)
+    start = 0
+    for r, pix, v in found:  # each row's entries straight into the two outputs, in the same order as ever
+        r = r if row_of is None else row_of[r]
+        stop = start + len(pix)
+        if axis == -1:
+            np.multiply(pix, out_c, out=index[start:stop], casting="unsafe")
+            index[start:stop] += r
+        else:
+            np.add(pix, r * p, out=index[start:stop], casting="unsafe")
+        vals[start:stop] = v
+        start = stop
     return PackedRaster(shape, dtype, index, vals.view(dtype))
 
 
@@ -424,11 +444,14 @@ def _voxel_pixels(header: dict, parts: list, expect_shape: Sequence[int] | None)
     union = np.bitwise_or.reduce(agents, axis=0) | np.bitwise_or.reduce(road, axis=0)
     pixels = set_bits(union, h * w)
     byte, shift = pixels >> 3, (7 - (pixels & 7)).astype(np.uint8)
-    bit = lambda plane: (plane[byte] >> shift) & 1  # noqa: E731  (the bit of every listed pixel)
-    road_code = (bit(road[0]) << 3) | (bit(road[1]) << 4) | (bit(road[2]) << 5)
-    codes = np.empty((t_n, len(pixels)), np.uint8)
-    for t in range(t_n):
-        codes[t] = bit(agents[t]) | (bit(agents[t_n + t]) << 1) | (bit(agents[2 * t_n + t]) << 2) | road_code
+    # the bit of every listed pixel in every plane: one gather of their bytes, one shift ([3T + 3, U])
+    bits = np.concatenate([agents, road]).take(byte, axis=1)
+    bits >>= shift
+    bits &= 1
+    codes = bits[:t_n]
+    for j in range(1, 3):
+        codes |= bits[j * t_n : (j + 1) * t_n] << j
+    codes |= (bits[3 * t_n] << 3) | (bits[3 * t_n + 1] << 4) | (bits[3 * t_n + 2] << 5)
     return codes, pixels
 
 
@@ -504,7 +527,7 @@ def encode_array(key: str, value: np.ndarray, size: int | None = None) -> bytes:
 
 def decode_blob(key: str, blob: bytes | memoryview, out: np.ndarray | None = None, packed: bool = False,
                 channels: Sequence[int] | None = None, expect_shape: Sequence[int] | None = None,
-                full: bool = False) -> dict:
+                full: bool = False, written: list | None = None) -> dict:
     """The sample keys of one array blob: {key: array} ({input_3d_coords, input_3d_feats} for the 3D input, or
     {input_3d: PackedVoxels} when `packed`); raster keys come as PackedRaster when `packed`."""
     header, parts = unpack_blob(blob)
@@ -520,7 +543,7 @@ def decode_blob(key: str, blob: bytes | memoryview, out: np.ndarray | None = Non
             if expect_shape is not None and header.get("shape") != list(expect_shape):
                 raise BlobError(f"stored raster is {header.get('shape')}, expected {list(expect_shape)}")
             return {key: pack_raster(header, parts, channels, full)}
-        return {key: decode_raster(header, parts, out, channels, expect_shape, full)}
+        return {key: decode_raster(header, parts, out, channels, expect_shape, full, written)}
     if kind == "voxel_planes":
         if packed:
             return {INPUT_3D: decode_voxels(header, parts, True, expect_shape)}

@@ -97,7 +97,7 @@ def _array_json(
 
 def _write_json(path: Path, doc: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(path, json.dumps(doc, indent=1, allow_nan=False))
+    write_text_atomic(path, json.dumps(doc, separators=(",", ":"), allow_nan=False))  # compact: read by programs
 
 
 def vlen_utf8(items: list[str]) -> bytes:

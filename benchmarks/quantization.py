@@ -68,7 +68,8 @@ def main() -> None:
                         "difference": from_files[n] - in_process[n]} for n in METRIC_NAMES},
     }
     print(f"{len(ds)} scenes of {args.shards}, {args.checkpoint} (tta={args.tta}), load {load:.1f}")
-    print(f"observed probabilities in (0, 1/510), which quantize to 0: {report['share_of_observed_probabilities_below_1_510']:.1%}")
+    below = report["share_of_observed_probabilities_below_1_510"]
+    print(f"observed probabilities in (0, 1/510), which quantize to 0: {below:.1%}")
     print(f"{'metric':<36} {'in-process':>11} {'submission':>11} {'difference':>11}")
     for n, v in report["metrics"].items():
         print(f"{n:<36} {v['in_process']:11.4f} {v['submission']:11.4f} {v['difference']:+11.4f}")

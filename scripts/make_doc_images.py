@@ -6,9 +6,9 @@ preset, and a model's prediction for it (compare frame, GIF over the 8 waypoints
 The README's pictures: the repository's real sample scene and the checkpoint `make demo` leaves.
     .venv/bin/python scripts/make_doc_images.py --cheap --out /tmp/images     # what the test runs
 
---checkpoint is a hope-train checkpoint (make demo and make demo-full leave one); the scene is rasterized at the checkpoint's grid
-for the prediction and at the paper grid for the sheet. --cheap draws a synthetic scene and an untrained tiny model
-at scale 1, in seconds, to check that the script works.
+--checkpoint is a hope-train checkpoint (make demo and make demo-full leave one); the scene is rasterized at the
+checkpoint's grid for the prediction and at the paper grid for the sheet. --cheap draws a synthetic scene and an
+untrained tiny model at scale 1, in seconds, to check that the script works.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def _prediction(scenario, checkpoint: Path | None, cheap: bool) -> tuple[dict, d
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", type=Path, default=REAL_SCENE if REAL_SCENE.is_file() else None,
-                    help="a WOMD TFRecord; its first scene is drawn (default: the repository's real sample, if present)")
+                    help="a WOMD TFRecord; its first scene is drawn (default: the shared real sample, if present)")
     ap.add_argument("--checkpoint", type=Path, help="hope-train checkpoint whose prediction is drawn")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "images")
     ap.add_argument("--cheap", action="store_true", help="synthetic scene, untrained model, scale 1 (for the test)")

@@ -26,7 +26,8 @@ def _shape(shape: list) -> str:
 
 def sample_keys_table() -> str:
     paper, chal = describe_sample_keys(PAPER), describe_sample_keys(CHALLENGE)
-    rows = ["| key | dtype | shape (paper / challenge preset) | units | values | meaning |", "|---|---|---|---|---|---|"]
+    rows = ["| key | dtype | shape (paper / challenge preset) | units | values | meaning |",
+            "|---|---|---|---|---|---|"]
     for name, d in paper.items():
         shape = _shape(d["shape"])
         if chal[name]["shape"] != d["shape"]:
@@ -56,7 +57,8 @@ def render(text: str) -> str:
         pattern = re.compile(rf"(<!-- generated: {name} -->\n).*?(\n<!-- end generated: {name} -->)", re.S)
         if not pattern.search(text):
             raise SystemExit(f"{TARGET}: no '<!-- generated: {name} -->' ... '<!-- end generated: {name} -->' part")
-        text = pattern.sub(lambda m: m.group(1) + fn() + m.group(2), text)
+        part = fn()
+        text = pattern.sub(lambda m, part=part: m.group(1) + part + m.group(2), text)
     return text
 
 

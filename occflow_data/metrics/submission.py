@@ -94,7 +94,7 @@ class SubmissionInfo:
         object.__setattr__(self, "public_model_names", tuple(self.public_model_names))
 
     @classmethod
-    def placeholder(cls, method_name: str, num_model_parameters: str = "unset") -> "SubmissionInfo":
+    def placeholder(cls, method_name: str, num_model_parameters: str = "unset") -> SubmissionInfo:
         """An info with "unset" account, authors and links: enough to score locally, not to upload."""
         return cls(account_name="unset", unique_method_name=method_name, authors=("unset",), affiliation="unset",
                    description=method_name, method_link="unset", uses_lidar_data=False, uses_camera_data=False,

@@ -132,7 +132,8 @@ MANIFEST_FIELDS: dict[str, Field] = {
     "member_offsets": Field("bytes", "where each member's bytes start in its file"),
     "member_sizes": Field("bytes", "byte size of each member"),
     "member_checksums": Field("", "CRC-32C of each member"),
-    "shard_files": Field("", "JSON [[path relative to the shards directory, bytes, CRC-32C], ...] of the shard's files"),
+    "shard_files": Field("", "JSON [[path relative to the shards directory, bytes, CRC-32C], ...] of the shard's "
+                             "files"),
 }
 
 

@@ -30,7 +30,7 @@ class DatasetInfo:
     format: str | None = None
 
     @classmethod
-    def from_metadata(cls, meta: Mapping) -> "DatasetInfo":
+    def from_metadata(cls, meta: Mapping) -> DatasetInfo:
         """From a metadata.json document (ValueError if its grid or classes are unknown)."""
         g = meta.get("grid")
         if isinstance(g, str):

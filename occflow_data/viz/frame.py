@@ -29,12 +29,12 @@ class Frame:
     scale: float
 
     @classmethod
-    def output(cls, scale: float) -> "Frame":
+    def output(cls, scale: float) -> Frame:
         """The 80 m output grid."""
         return cls(OUTPUT_SIZE, 0, scale)
 
     @classmethod
-    def input(cls, grid: GridPreset, scale: float) -> "Frame":
+    def input(cls, grid: GridPreset, scale: float) -> Frame:
         """The whole input grid of `grid`."""
         return cls(OUTPUT_SIZE + 2 * grid.margin, grid.margin, scale)
 

@@ -171,7 +171,8 @@ def _categories(scene: Scene, frame: Frame, groups, prefix: str, thick: bool = F
 def road(scene: Scene, scale: float) -> list[Panel]:
     frame = _input_frame(scene, scale)
     img, entries = _categories(scene, frame, style.ROAD_TYPE_GROUPS, "road_")
-    return [Panel("road graph", finish(img, frame), [legends.swatches(frame.size, entries or [("no road", style.ROAD, "line")])])]
+    legend = legends.swatches(frame.size, entries or [("no road", style.ROAD, "line")])
+    return [Panel("road graph", finish(img, frame), [legend])]
 
 
 @_register("traffic_lights", "input", "traffic-light states on their lanes at the current step (channels 87-95)")
@@ -274,8 +275,9 @@ def gt_occupancy(scene: Scene, scale: float) -> list[Panel]:
         return []
     frame = Frame.output(scale)
     t = scene.truth
+    occluded = t.get("occluded_occupancy", [None] * NUM_WAYPOINTS)
     panels = [Panel(f"truth occupancy, t + {k + 1} s",
-                    occupancy_image(scene, frame, t["observed_occupancy"][k], t.get("occluded_occupancy", [None] * 8)[k]))
+                    occupancy_image(scene, frame, t["observed_occupancy"][k], occluded[k]))
               for k in range(NUM_WAYPOINTS)]
     panels[0].legends.append(occupancy_legend(frame.size))
     return panels

@@ -53,7 +53,7 @@ class Scene:
     _cache: dict = field(default_factory=dict, repr=False)
 
     @classmethod
-    def from_sample(cls, sample: Mapping, agent_class: str = "vehicles", grid: GridPreset | None = None) -> "Scene":
+    def from_sample(cls, sample: Mapping, agent_class: str = "vehicles", grid: GridPreset | None = None) -> Scene:
         """From a sample dict (any subset of the schema's keys)."""
         x = sample.get("input_2d")
         planes = x if isinstance(x, np.ndarray) and x.ndim == 3 and x.shape[0] == len(ch.INPUT_2D_CHANNELS) else None

@@ -6,7 +6,7 @@ yellow-green ramp (no blue, no red), the history a grey ramp (light = 1 s ago, d
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 from PIL import ImageFont
@@ -50,7 +50,7 @@ COLORMAPS: dict[str, tuple[tuple[float, str], ...]] = {
 }
 
 
-@lru_cache(maxsize=None)
+@cache
 def colormap_lut(name: str, n: int = 256) -> np.ndarray:
     """float32 [n, 3] table of colour map `name`."""
     anchors = COLORMAPS[name]
@@ -97,7 +97,7 @@ VOXEL_ROAD_COLOURS: tuple[tuple[str, str], ...] = (
     ("road centre", "#b8b8b8"), ("road edge", "#1f1f1f"), ("other road", "#e6ab02"))
 
 
-@lru_cache(maxsize=None)
+@cache
 def font(size: int = 13) -> ImageFont.ImageFont:
     """Pillow's built-in scalable font at `size` px (no system font needed)."""
     try:

@@ -82,9 +82,9 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> Path:
     truth = list(open_dataset(ws / "ds", columns=list(GT_COLUMNS)))
     (ws / "some_ids.txt").write_text("".join(t["scenario_id"] + "\n" for t in truth[:2]))
     rng = np.random.default_rng(0)
+    noise = 0.1 * rng.random((8, 256, 256))
     preds = [ScenarioPredictionArrays(t["scenario_id"],
-                                      np.clip(t["gt_vehicles_observed_occupancy"] * 0.8 + 0.1 * rng.random((8, 256, 256)),
-                                              0, 1),
+                                      np.clip(t["gt_vehicles_observed_occupancy"] * 0.8 + noise, 0, 1),
                                       t["gt_vehicles_occluded_occupancy"] * 0.5, t["gt_vehicles_flow"]) for t in truth]
     write_submission_files(ws / "sub", preds, SubmissionInfo.placeholder("docs-fixture"), num_shards=1)
     return ws
@@ -207,7 +207,8 @@ def test_the_convention_itself(tmp_path: Path):
     md.write_text("```console\n$ occflow-data validate ds \\\n    --json\n{\"ok\": true}\n```\n\n"
                   "```sh no-run\nhope-predict --checkpoint a.pt b.pt --shards t --out s\n```\n\n```\nuntagged\n```\n")
     blocks = read_blocks(md)
-    assert [(b.lang, b.flags, b.line) for b in blocks] == [("console", set(), 1), ("sh", {"no-run"}, 7), ("", set(), 11)]
+    assert [(b.lang, b.flags, b.line) for b in blocks] == [("console", set(), 1), ("sh", {"no-run"}, 7),
+                                                          ("", set(), 11)]
     assert [c.text for c in commands(blocks[0])] == ["occflow-data validate ds --json"]
     assert not blocks[1].runs and blocks[0].runs
     assert "unexpected extra argument" in check_command(simple_commands(commands(blocks[1])[0].text)[0])

@@ -10,7 +10,8 @@ from occflow_data.viz.frame import Frame, fit
 def test_sizes_follow_metres():
     assert Frame.input(PAPER, 1).size == 384 and Frame.output(1).size == 256
     assert Frame.input(PAPER, 2).size == 768 and Frame.input(CHALLENGE, 2).size == 512
-    assert Frame.input(PAPER, 1).extent_m == pytest.approx(120) and Frame.output(3).pixels_per_meter == pytest.approx(9.6)
+    assert Frame.input(PAPER, 1).extent_m == pytest.approx(120)
+    assert Frame.output(3).pixels_per_meter == pytest.approx(9.6)
 
 
 def test_sdc_and_output_region_positions():

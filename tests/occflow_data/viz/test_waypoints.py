@@ -16,8 +16,8 @@ def _rgb(c):
 def scene_and_prediction(challenge_sample):
     scene = Scene.from_sample(challenge_sample)
     t = scene.truth
-    pred = {"observed_occupancy": t["observed_occupancy"] * 0.5, "occluded_occupancy": np.zeros_like(t["occluded_occupancy"]),
-            "flow": t["flow"].copy()}
+    pred = {"observed_occupancy": t["observed_occupancy"] * 0.5,
+            "occluded_occupancy": np.zeros_like(t["occluded_occupancy"]), "flow": t["flow"].copy()}
     return scene, pred
 
 

@@ -19,11 +19,11 @@ install-test: venv
 
 # A first look: about 2 minutes of compute on 2 cores after the install (README: what each step shows).
 demo: install
-	$(BIN)/python -m pipelines.demo --out $(DEMO_OUT)
+	$(BIN)/python scripts/demo.py --out $(DEMO_OUT)
 
 # The longer variant: more scenes, 200 training steps, and examples/train_small_model.py.
 demo-full: install
-	$(BIN)/python -m pipelines.demo --full --out $(DEMO_OUT)
+	$(BIN)/python scripts/demo.py --full --out $(DEMO_OUT)
 
 test: install-test
 	$(BIN)/ruff check .

@@ -1,10 +1,10 @@
 """The intended layering, as data, checked over the real import graph (every import statement, parsed with ast,
 including the ones inside functions): no import from a lower layer to a higher one, no import circle between
-modules, torch only in the torch adapters, hope_model never reading WOMD files.
+modules, torch in occflow_data only in its torch adapters, hope_model never reading WOMD files.
 
 A unit is a package or top-level module of occflow_data (occflow_data.storage, occflow_data.errors, ...),
-hope_model, or pipelines (the demo). A unit may import its own modules and units of lower layers only; units of
-one layer are independent of each other.
+hope_model, or scripts (the demo, maintenance scripts). A unit may import its own modules and units of lower
+layers only; units of one layer are independent of each other.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("occflow_data", "hope_model", "pipelines")
+PACKAGES = ("occflow_data", "hope_model", "scripts")
 
 # Lowest first. The data flows up: WOMD files -> readers -> Scenario -> raster -> storage -> torch -> the model.
 LAYERS: tuple[tuple[str, ...], ...] = (
@@ -32,10 +32,10 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("occflow_data.cli",),  # occflow-data: thin commands over everything below
     ("occflow_data",),  # the package's own façade (occflow_data/__init__.py)
     ("hope_model",),
-    ("pipelines",),  # the demo: runs the command-line tools
+    ("scripts",),  # the demo and maintenance scripts: run the command-line tools
 )
 TORCH_MODULES = ("torch", "torchvision", "timm")
-TORCH_ALLOWED = ("occflow_data.torch_adapters", "hope_model")
+TORCH_ALLOWED = ("occflow_data.torch_adapters",)  # within occflow_data; hope_model and scripts sit above it
 
 
 def _module_name(path: Path) -> str:
@@ -165,11 +165,12 @@ def test_cycle_finder_finds_a_circle():
     assert _cycles({"a": {"b"}, "b": set()}) == []
 
 
-def test_torch_only_in_the_torch_adapters_and_the_model():
+def test_occflow_data_imports_torch_only_in_its_torch_adapters():
     mods = _modules()
     known = set(mods)
     bad = [f"{name} imports {t}" for name, path in mods.items() for t in _imports(name, path, known)
-           if t.split(".")[0] in TORCH_MODULES and not name.startswith(TORCH_ALLOWED)]
+           if t.split(".")[0] in TORCH_MODULES and name.startswith("occflow_data")
+           and not name.startswith(TORCH_ALLOWED)]
     assert not bad, bad
 
 

@@ -10,7 +10,7 @@ The convention every fenced block of README.md and docs/*.md follows (tests/docs
 - Any other language (text, json, toml, ...) is not a command and does not run.
 - "no-run" after the language (```console no-run, ```python no-run) marks a block that must not run (hours of
   training, a cluster, the network, writing into the repository); it is still checked cheaply: every command of
-  ours (occflow-data, hope-train, hope-predict, python -m hope_model.cli / pipelines.demo, torchrun -m
+  ours (occflow-data, hope-train, hope-predict, python -m hope_model.cli, torchrun -m
   hope_model.cli, make TARGET, python FILE) is parsed against the real CLI -- unknown options, bad choices or
   numbers, missing or extra arguments fail -- and a python block is compiled and its imports run.
 
@@ -209,13 +209,6 @@ def check_command(argv: list[str]) -> str | None:
                 rest = argv[argv.index("-m") + 2 :]
                 if module in ours:
                     check_click_args(ours[module], module, rest)
-                elif module == "pipelines.demo":
-                    from pipelines.demo import build_parser
-
-                    try:
-                        build_parser().parse_args(rest)
-                    except SystemExit as e:
-                        return f"python -m pipelines.demo rejects {rest}" if e.code else None
                 elif module != "pytest":
                     return f"unknown module {module!r} (teach tests/docs/_blocks.check_command about it)"
             elif prog.startswith("python") and len(argv) > 1 and argv[1].endswith(".py"):

@@ -37,7 +37,7 @@ def _run(step: str, shows: str, argv: list[str], log: Path, capture: Path | None
     with log.open("a") as f:
         f.write(f"\n== {step}\n$ {shlex.join(argv)}\n")
         f.flush()
-        proc = subprocess.run(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_ENV)
+        proc = subprocess.run(argv, capture_output=True, text=True, env=_ENV)
         f.write(proc.stdout + proc.stderr)
     if proc.returncode != 0:
         tail = "\n".join((proc.stdout + proc.stderr).strip().splitlines()[-20:])

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from PIL import Image
 
-from pipelines.demo import FULL, QUICK, build_parser
+from scripts.demo import FULL, QUICK, build_parser
 
 
 def test_quick_and_full_settings():
@@ -20,7 +20,7 @@ def test_quick_and_full_settings():
 
 def test_demo_runs_end_to_end(tmp_path: Path):
     out = tmp_path / "demo"
-    proc = subprocess.run([sys.executable, "-m", "pipelines.demo", "--out", str(out), "--scenarios", "2",
+    proc = subprocess.run([sys.executable, "scripts/demo.py", "--out", str(out), "--scenarios", "2",
                            "--steps", "1", "--workers", "1"], capture_output=True, text=True, timeout=900,
                           cwd=Path(__file__).resolve().parents[2])
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]

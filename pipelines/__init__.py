@@ -1,2 +1,0 @@
-"""The end-to-end demo (`make demo`); not installed, run from the repository root. The rasterize job lives in
-occflow_data.jobs."""

@@ -1,0 +1,1 @@
+"""Maintenance scripts and the demo (`make demo`), run from the repository root; not installed."""

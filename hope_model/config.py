@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, fields
 
-VARIANTS = ("swin", "3d")
+VARIANTS = ("swin", "3d", "regnet")  # regnet: the RegNet encoder alone (Table 2, rows 1-6)
 SPARSE_BACKENDS = ("auto", "dense", "spconv")
 LATENT_SAMPLES = ("present", "future")
 
@@ -44,7 +44,10 @@ class HopeConfig:
     regnet_group_size: int | None = None
     regnet_stem_width: int | None = None
     swin: str = "swinv2_tiny_window16_256"
+    # timm's ImageNet-1K checkpoint of `swin` (HF hub timm/swinv2_tiny_window16_256.ms_in1k, model.safetensors);
+    # timm resamples its patch embedding 4 -> swin_patch_size and adapts 3 -> 98 input channels (docs/MODEL.md).
     swin_pretrained_file: str | None = None
+    swin_pretrained_sha256: str | None = None  # if set, the file must have this SHA-256 (checked before loading)
     swin_patch_size: int = 2
     swin_window_size: int = 16
     swin_embed_dim: int | None = None  # None: the timm model's own (96 for SwinV2-T)
@@ -80,9 +83,10 @@ class HopeConfig:
     occluded_weight: float = 1.0
     traced_ce_weight: float = 1.0
     traced_focal_weight: float = 1.0
-    # The traced loss grounds the occupancy on the predicted flow; True also back-propagates it into the flow,
-    # where its unbounded -(1/W) dW/dF at the warp's edges swamps the flow loss (losses.traced_loss).
-    traced_flow_gradient: bool = False
+    # The traced loss trains the flow too (report); its per-cell gradient into the flow is bounded by a floor on the
+    # true-label probability (losses.bounded_flow_path; 0 = exact, unbounded). False detaches the flow.
+    traced_flow_gradient: bool = True
+    traced_flow_floor: float = 0.1
     focal_alpha: float = 0.25  # < 0 disables the alpha balancing
     focal_gamma: float = 2.0
 
@@ -93,6 +97,8 @@ class HopeConfig:
             raise ValueError(f"unknown latent_sample {self.latent_sample!r}; choose one of {LATENT_SAMPLES}")
         if self.sparse_backend not in SPARSE_BACKENDS:
             raise ValueError(f"unknown sparse_backend {self.sparse_backend!r}; choose one of {SPARSE_BACKENDS}")
+        if not 0.0 <= self.traced_flow_floor < 1.0:
+            raise ValueError(f"traced_flow_floor must be in [0, 1), got {self.traced_flow_floor}")
         if len(self.sparse_channels) != 5:
             raise ValueError(f"sparse_channels needs 5 stages, got {self.sparse_channels}")
         if self.decoder_channels % 2 or (self.decoder_channels // 2) % self.decoder_groups:

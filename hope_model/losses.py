@@ -8,8 +8,8 @@ All terms are means over pixels (batch x 8 waypoints x 256 x 256), which is what
 - flow: sum over (dx, dy) of smooth-L1(pred - true), weighted per pixel by w = clip(O_obs + O_occ, 0, 1),
   divided by max(sum w, 1);
 - traced: W_k = true flow-origin occupancy at k warped by the predicted flow F_k, p = W_k * clip(sigmoid(obs) +
-  sigmoid(occ), 0, 1), against clip(O_obs + O_occ, 0, 1): lambda_ce * CE(p) + lambda_f * focal(p). It trains the
-  occupancy on the predicted flow; the flow itself is trained by the flow term (see `traced_loss`);
+  sigmoid(occ), 0, 1), against clip(O_obs + O_occ, 0, 1): lambda_ce * CE(p) + lambda_f * focal(p). It trains both
+  the occupancy and (through the warp) the flow; the flow's part is bounded per cell (see `traced_loss`);
 - prob: the model's KL output (already averaged over pixels and scales).
 
 total = occ_weight * occupancy + flow_weight * flow + traced_weight * traced + prob_weight * kl.
@@ -68,19 +68,41 @@ def flow_loss(pred: torch.Tensor, true: torch.Tensor, weight: torch.Tensor) -> t
     return (per_pixel * weight).sum() / weight.sum().clamp_min(1.0)
 
 
+def bounded_flow_path(warped: torch.Tensor, p_true: torch.Tensor, floor: float) -> torch.Tensor:
+    """`warped` in value; its gradient scaled per cell by min(1, p_true / floor) (p_true detached).
+
+    p_true is the probability the traced prediction gives the true label (p where the truth is occupied, 1 - p where
+    it is empty). -log p_true, through p = W O, has d/dW = -O / p_true (+ the same for 1 - p): unbounded where the
+    flow lands just off an object (or just on one where the truth is empty). The scale turns that into
+    -O / max(p_true, floor), at most 1 / floor, and leaves every cell with p_true >= floor exact.
+    """
+    if floor <= 0:
+        return warped
+    w = warped.detach()
+    scale = (p_true.detach() / floor).clamp(max=1.0)
+    return w + (warped - w) * scale
+
+
 def traced_loss(outputs: dict, origin: torch.Tensor, true_occ: torch.Tensor, cfg: HopeConfig) -> torch.Tensor:
     """lambda_ce * CE + lambda_f * focal of warp(origin, pred flow) * pred occupancy against true occupancy.
 
-    The predicted flow is detached unless `cfg.traced_flow_gradient`: through the warp, d(-log W O)/dF =
-    -(1/W) dW/dF is unbounded where the flow lands just short of an object (W -> 0). At init a few such cells (65
-    of 2.1M carried 98% of its norm) outweighed the whole flow term 140-540x on the flow, so the flow never trained
-    (its loss stayed at the zero-flow value) and the shared decoder followed their noise.
+    The value and the occupancy's gradient are the report's. The flow's gradient, through the warp, is
+    d(-log p_true)/dF = -(1/p_true) O dW/dF, unbounded where the flow lands just short of an object (W -> 0): at
+    init ~100 of ~1M cells carried almost all of it, ~100x the flow term's (benchmarks/traced_gradient.py), which
+    stalled the flow. So on the flow path each cell's gradient is scaled by min(1, p_true / traced_flow_floor)
+    (`bounded_flow_path`); `traced_flow_gradient=False` detaches the flow instead (the loss then trains only the
+    occupancy).
     """
-    flow = outputs["flow"] if cfg.traced_flow_gradient else outputs["flow"].detach()
-    warped = warp_bilinear(origin, flow)
     pred_occ = (
         torch.sigmoid(outputs["observed_occupancy_logits"]) + torch.sigmoid(outputs["occluded_occupancy_logits"])
     ).clamp(0, 1)
+    if not cfg.traced_flow_gradient:
+        warped = warp_bilinear(origin, outputs["flow"].detach())
+    else:
+        warped = warp_bilinear(origin, outputs["flow"])
+        p = (warped.detach() * pred_occ.detach()).clamp(PROB_EPS, 1 - PROB_EPS)
+        p_true = p * true_occ + (1 - p) * (1 - true_occ)
+        warped = bounded_flow_path(warped, p_true, cfg.traced_flow_floor)
     p = warped * pred_occ
     return cfg.traced_ce_weight * probability_cross_entropy(p, true_occ) + cfg.traced_focal_weight * (
         probability_focal_loss(p, true_occ, cfg.focal_alpha, cfg.focal_gamma)

@@ -36,8 +36,8 @@ def test_report_defaults():
     assert (cfg.observed_weight, cfg.occluded_weight, cfg.traced_ce_weight, cfg.traced_focal_weight) == (1, 1, 1, 1)
     assert cfg.tta_weight == 0.25 and cfg.swin_patch_size == 2 and cfg.swin_window_size == 16
     assert cfg.regnet == "regnetx_320" and cfg.swin == "swinv2_tiny_window16_256"
-    # "sample the latent code from the current distribution" in training; the traced loss leaves the flow alone
-    assert cfg.latent_sample == "present" and cfg.traced_flow_gradient is False
+    # "sample the latent code from the current distribution" in training; the traced loss trains the flow, bounded
+    assert cfg.latent_sample == "present" and cfg.traced_flow_gradient is True and cfg.traced_flow_floor == 0.1
 
 
 def test_regnet_arch_lists_only_the_overridden_fields():

@@ -7,7 +7,15 @@ import torch
 import torch.nn.functional as F
 
 from hope_model.config import HopeConfig
-from hope_model.losses import flow_loss, hope_loss, probability_focal_loss, sigmoid_focal_loss, traced_loss
+from hope_model.losses import (
+    bounded_flow_path,
+    flow_loss,
+    hope_loss,
+    probability_focal_loss,
+    sigmoid_focal_loss,
+    traced_loss,
+)
+from hope_model.warp import warp_bilinear
 
 K, S = 8, 256
 
@@ -125,27 +133,73 @@ def _missed_warp_case():
     return origin, true_occ, flow, logits
 
 
-def test_traced_loss_trains_occupancy_not_flow_by_default():
+def _traced_grads(cfg, origin, true_occ, flow, obs_logits, occ_logits):
+    f = flow.clone().requires_grad_()
+    obs = obs_logits.clone().requires_grad_()
+    outputs = {"observed_occupancy_logits": obs, "occluded_occupancy_logits": occ_logits, "flow": f}
+    loss = traced_loss(outputs, origin, true_occ, cfg)
+    g_flow, g_obs = torch.autograd.grad(loss, [f, obs], allow_unused=True)
+    return float(loss.detach()), (torch.zeros_like(f) if g_flow is None else g_flow), g_obs
+
+
+def test_traced_flow_gradient_is_floored_exact_or_detached():
     """Regression: d(-log W O)/d(dx) = 1/W = 1000 at the missed cell (per cell of the mean: / 16) swamped the flow
-    loss; by default the traced loss leaves the flow to the flow term and still trains the occupancy."""
+    loss. Bounded (default): O / max(p_true, floor) = 0.5 / 0.1 = 5; exact with floor 0; none when detached.
+    The loss value and the occupancy's gradient are the same in all three."""
     origin, true_occ, flow, logits = _missed_warp_case()
     value = (-math.log(0.001 * 0.5) - math.log(1 - 0.5)) / 16  # the miss, and origin cell (1, 0) where W = 1, O = 0.5
-    for grad_to_flow, expected in ((False, 0.0), (True, 1000.0 / 16)):
-        f = flow.clone().requires_grad_()
-        obs = logits.clone().requires_grad_()
-        outputs = {"observed_occupancy_logits": obs, "occluded_occupancy_logits": logits - 40, "flow": f}
-        cfg = HopeConfig(traced_focal_weight=0.0, traced_flow_gradient=grad_to_flow)
-        loss = traced_loss(outputs, origin, true_occ, cfg)
-        assert float(loss.detach()) == pytest.approx(value, rel=1e-4)
-        g_flow, g_obs = torch.autograd.grad(loss, [f, obs], allow_unused=True)
-        g_dx = 0.0 if g_flow is None else float(g_flow[0, 0, 1, 2, 0])
-        assert g_dx == pytest.approx(expected, rel=1e-3)
+    assert HopeConfig().traced_flow_gradient and HopeConfig().traced_flow_floor == 0.1
+    cases = (
+        (HopeConfig(traced_focal_weight=0.0), 5.0 / 16),
+        (HopeConfig(traced_focal_weight=0.0, traced_flow_floor=0.0), 1000.0 / 16),
+        (HopeConfig(traced_focal_weight=0.0, traced_flow_gradient=False), 0.0),
+    )
+    for cfg, expected in cases:
+        loss, g_flow, g_obs = _traced_grads(cfg, origin, true_occ, flow, logits, logits - 40)
+        assert loss == pytest.approx(value, rel=1e-4)
+        assert float(g_flow[0, 0, 1, 2, 0]) == pytest.approx(expected, rel=1e-3)
         # occupancy: d(-log(W O))/d logit = -(1 - O) = -0.5 at the miss; d(-log(1 - O))/d logit = O = 0.5 at (1, 0)
         assert float(g_obs[0, 0, 1, 2]) * 16 == pytest.approx(-0.5, rel=1e-3)
         assert float(g_obs[0, 0, 1, 0]) * 16 == pytest.approx(0.5, rel=1e-3)
 
 
-def test_hope_loss_gradient_on_flow_is_the_flow_terms():
+def test_floor_bounds_false_positives_too_and_leaves_confident_cells_exact():
+    """An empty true cell where the flow lands on the object and O ~ 1: -log(1 - W O) has d/dW = O / (1 - W O),
+    ~1e4 here; the floor bounds it to O / floor. A cell whose true-label probability is above the floor is exact."""
+    origin = torch.zeros(1, 1, 4, 4)
+    origin[0, 0, 1, 0] = 1.0
+    true_occ = torch.zeros(1, 1, 4, 4)
+    flow = torch.zeros(1, 1, 4, 4, 2)
+    flow[0, 0, 1, 1, 0] = -0.9999  # samples col 0.0001 of row 1: W = 0.9999
+    flow[0, 0, 0, 2] = torch.tensor([-1.5, 1.0])  # samples (row 1, col 0.5): W = 0.5, p_true = 0.5 >= floor
+    logits = torch.full((1, 1, 4, 4), 20.0)  # O = 1
+    cfg = HopeConfig(traced_focal_weight=0.0)
+    _, exact, _ = _traced_grads(cfg.replace(traced_flow_floor=0.0), origin, true_occ, flow, logits, logits - 60)
+    _, bounded, _ = _traced_grads(cfg, origin, true_occ, flow, logits, logits - 60)
+    # d/d(dx) = O / (1 - W) * dW/dx, dW/dx = origin[1, 1] - origin[1, 0] = -1 (per cell of the mean: / 16)
+    assert float(exact[0, 0, 1, 1, 0]) * 16 == pytest.approx(-1.0 / (1 - 0.9999), rel=2e-2)
+    assert float(bounded[0, 0, 1, 1, 0]) * 16 == pytest.approx(-1.0 / 0.1, rel=1e-3)
+    assert float(bounded.abs().max()) * 16 <= 1.0 / 0.1 * (1 + 1e-4)
+    # wherever p_true >= floor the bounded gradient is the exact one
+    w = warp_bilinear(origin, flow)
+    p_true = 1 - (w * 1.0).clamp(1e-6, 1 - 1e-6)
+    confident = (p_true >= 0.1)[..., None].expand_as(exact)
+    torch.testing.assert_close(bounded[confident], exact[confident], rtol=1e-6, atol=0)
+    assert bool(confident[0, 0, 0, 2].all())
+    assert float(bounded[0, 0, 0, 2, 0]) * 16 == pytest.approx(-1.0 / (1 - 0.5), rel=1e-4)  # O / (1 - p) * dW/dx
+
+
+def test_bounded_flow_path_is_identity_in_value_with_a_scaled_gradient():
+    x = torch.tensor([0.001, 0.05, 0.3, 0.9], requires_grad=True)
+    p_true = torch.tensor([0.001, 0.05, 0.3, 0.9])
+    y = bounded_flow_path(x, p_true, 0.1)
+    assert torch.equal(y.detach(), x.detach())
+    (g,) = torch.autograd.grad(y.sum(), x)
+    assert g.tolist() == pytest.approx([0.01, 0.5, 1.0, 1.0])
+    assert bounded_flow_path(x, p_true, 0.0) is x
+
+
+def test_detached_hope_loss_gradient_on_flow_is_the_flow_terms():
     torch.manual_seed(0)
     origin, occ, flow = _moving_box()
     f = torch.randn(1, K, S, S, 2, requires_grad=True)
@@ -155,8 +209,14 @@ def test_hope_loss_gradient_on_flow_is_the_flow_terms():
         "flow": f,
         "kl": torch.tensor(0.0),
     }
-    total, parts = hope_loss(outputs, _batch(origin, occ, flow), HopeConfig())
+    detached = HopeConfig(traced_flow_gradient=False)
+    total, parts = hope_loss(outputs, _batch(origin, occ, flow), detached)
     assert parts["traced"] > 0
     (g_total,) = torch.autograd.grad(total, f)
     (g_flow,) = torch.autograd.grad(flow_loss(f, flow, occ), f)
     assert torch.allclose(g_total, g_flow, rtol=1e-6, atol=1e-12)
+    # with the default (bounded) traced gradient the traced term reaches the flow, the value is the same
+    total_b, parts_b = hope_loss(outputs, _batch(origin, occ, flow), HopeConfig())
+    assert parts_b["traced"] == pytest.approx(parts["traced"], rel=1e-6)
+    (g_b,) = torch.autograd.grad(total_b, f)
+    assert float((g_b - g_flow).abs().sum()) > 0

@@ -3,8 +3,14 @@
 Present distributions come from the features alone, future ones from the features plus the downsampled ground-truth
 future (observed and occluded occupancy, flow). Training samples the present distribution (report: "During training,
 we sample the latent code from the current distribution ... and take the mean of the distribution during inference"),
-or with sample_from="future" the future one (FIERY); otherwise the present mean is used. The KL(future || present) term sums over latent channels, averages over batch and pixels, then averages the
+or with sample_from="future" the future one (FIERY); otherwise the present mean is used. The KL(future || present)
+term sums over latent channels, averages over batch and the pixels of the output region (the 80 m the loss and the
+metrics see: `crops`, the central 2/3 of the paper grid, everything on the challenge grid), then averages the
 per-scale terms and the global term equally (report eq. (kl) with lambda_n = 1).
+
+With present sampling nothing downstream reads a future sample, so the future branch (its heads and the
+ground-truth encoding) is trained by the KL alone: it learns to be a posterior the present distribution is pulled
+towards, and the decoder only ever sees present samples (and the present mean at inference).
 """
 
 from __future__ import annotations
@@ -93,6 +99,8 @@ SAMPLE_FROM = ("present", "future")
 class MultiScaleLatent(nn.Module):
     """Fuse latent samples into L maps [B, C, H_l, W_l] (finest first): returns (P_1..P_L, kl scalar).
 
+    `crops` (one (start, stop) per level, `aggregator.level_crops`) restricts the per-pixel KL to the output region.
+
     `sample_from` picks the distribution sampled in training. "future" (FIERY) lets the decoder read the ground truth
     through the per-pixel future latents, which a KL of weight 1 (against occupancy 500) barely prices: the tiny
     overfit reached observed AUC 0.98 with the future mean but 0.88 with the present mean that inference uses
@@ -108,11 +116,15 @@ class MultiScaleLatent(nn.Module):
         global_channels: int,
         target_channels: int,
         sample_from: str = "present",
+        crops: list[tuple[int, int]] | None = None,
     ):
         super().__init__()
         if sample_from not in SAMPLE_FROM:
             raise ValueError(f"unknown sample_from {sample_from!r}; choose one of {SAMPLE_FROM}")
+        if crops is not None and len(crops) != num_levels:
+            raise ValueError(f"crops needs one (start, stop) per level: {num_levels} levels, {len(crops)} crops")
         self.sample_from = sample_from
+        self.crops = None if crops is None else [tuple(c) for c in crops]  # rows/cols [start, stop) per level
         lc, gc = latent_channels, global_channels
         self.present = nn.ModuleList(_head(channels, channels, 2 * lc) for _ in range(num_levels))
         self.future = nn.ModuleList(_head(channels + target_channels, channels, 2 * lc) for _ in range(num_levels))
@@ -144,7 +156,11 @@ class MultiScaleLatent(nn.Module):
                 zs.append(mu_p)
                 continue
             mu_f, ls_f = _split(self.future[i](torch.cat([x, ys[i]], 1)))
-            kls.append(gaussian_kl(mu_f, ls_f, mu_p, ls_p).sum(1).mean())
+            kl = gaussian_kl(mu_f, ls_f, mu_p, ls_p).sum(1)  # [B, H, W]
+            if self.crops is not None:
+                a, b = self.crops[i]
+                kl = kl[:, a:b, a:b]
+            kls.append(kl.mean())
             zs.append(self._latent((mu_f, ls_f), (mu_p, ls_p)))
         top = xs[-1]
         mu_p, ls_p = _split(self.present_global(self.present_global_conv(top).mean((2, 3))))  # [B, gc]

@@ -148,3 +148,42 @@ def test_training_samples_the_present_distribution_unless_asked_for_the_future()
         assert same != reads_targets, sample_from
     with pytest.raises(ValueError, match="sample_from"):
         MultiScaleLatent(8, 6, 3, 4, 32, sample_from="posterior")
+
+
+@torch.no_grad()
+def test_kl_is_averaged_over_the_cropped_output_region_only():
+    """Paper grid: the per-pixel KL averages the central 2/3 (the 80 m the loss and metrics see), not the margin."""
+    from hope_model.aggregator import level_crops
+
+    torch.manual_seed(0)
+    reductions = [2, 4, 8, 16, 32, 64]
+    crops = level_crops(PAPER, reductions)
+    xs = [torch.randn(1, 8, 768 // r, 768 // r) for r in reductions]
+    y = _targets(1, PAPER)
+    full = MultiScaleLatent(8, 6, 3, 4, 32).eval()
+    randomize_distribution_heads(full)
+    cropped = MultiScaleLatent(8, 6, 3, 4, 32, crops=crops).eval()
+    cropped.load_state_dict(full.state_dict())
+    _, kl_full = full(xs, y)
+    _, kl_crop = cropped(xs, y)
+    # by hand: each level's KL map over its crop, and the global term, averaged equally
+    ys = downsampled_targets(y, [x.shape[-2:] for x in xs])
+    terms = []
+    for i, (x, (a, b)) in enumerate(zip(xs, crops)):
+        mu_p, ls_p = full.present[i](x).chunk(2, 1)
+        mu_f, ls_f = full.future[i](torch.cat([x, ys[i]], 1)).chunk(2, 1)
+        kl = gaussian_kl(mu_f, ls_f.clamp(-5, 5), mu_p, ls_p.clamp(-5, 5)).sum(1)
+        terms.append(kl[:, a:b, a:b].mean())
+    mu_p, ls_p = full.present_global(full.present_global_conv(xs[-1]).mean((2, 3))).chunk(2, 1)
+    mu_f, ls_f = full.future_global(full.future_global_conv(torch.cat([xs[-1], ys[-1]], 1)).mean((2, 3))).chunk(2, 1)
+    terms.append(gaussian_kl(mu_f, ls_f.clamp(-5, 5), mu_p, ls_p.clamp(-5, 5)).sum(1).mean())
+    assert float(kl_crop) == pytest.approx(float(torch.stack(terms).mean()), rel=1e-5)
+    assert float(kl_crop) != pytest.approx(float(kl_full), rel=1e-3)  # the margin did count before
+    assert crops[0] == (64, 320) and crops[-1] == (2, 10)
+    # on the challenge grid the crop is the whole map: nothing changes
+    ch = MultiScaleLatent(8, 6, 3, 4, 32, crops=level_crops(CHALLENGE, reductions)).eval()
+    ch.load_state_dict(full.state_dict())
+    xs_c, y_c = _levels(1), _targets(1, CHALLENGE)
+    assert float(ch(xs_c, y_c)[1]) == float(full(xs_c, y_c)[1])
+    with pytest.raises(ValueError, match="one \\(start, stop\\) per level"):
+        MultiScaleLatent(8, 6, 3, 4, 32, crops=crops[:2])

@@ -77,10 +77,10 @@ class LoadedModel:
 
 def load_model(path: str | Path, device: torch.device | str = "cpu") -> LoadedModel:
     """Rebuild the model a checkpoint was trained as (its stored model_args) and load its weights."""
-    from .registry import create_model, model_config
+    from .registry import create_model, model_config, without_pretrained
 
     ckpt = load_checkpoint(path)
-    args = dict(ckpt["model_args"])
+    args = without_pretrained(ckpt["model_args"])  # the weights are the checkpoint's: no pretrained file is read
     model = create_model(**args)
     try:
         model.load_state_dict(ckpt["model"])

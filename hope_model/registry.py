@@ -73,6 +73,20 @@ def hope_3d(preset: str = "paper", grid: str = "paper", **overrides) -> HopeConf
     return _preset_config("3d", preset, grid).replace(use_swin=False, use_3d=True).replace(**overrides)
 
 
+@register_model
+def hope_regnet(preset: str = "paper", grid: str = "paper", **overrides) -> HopeConfig:
+    """RegNet alone, no second encoder: Table 2's rows before "+swin" / "+ST3D"."""
+    return _preset_config("regnet", preset, grid).replace(use_swin=False, use_3d=False).replace(**overrides)
+
+
+PRETRAINED_FIELDS = ("regnet_pretrained_file", "swin_pretrained_file", "swin_pretrained_sha256")
+
+
+def without_pretrained(model_args: dict) -> dict:
+    """`model_args` without the pretrained-weight files: for rebuilding a model whose weights a checkpoint holds."""
+    return {k: v for k, v in model_args.items() if k not in PRETRAINED_FIELDS}
+
+
 def list_models() -> list[str]:
     """Registered variant names, sorted."""
     return sorted(_VARIANTS)
@@ -89,7 +103,7 @@ def create_model(variant: str, preset: str = "paper", grid: str = "paper", **ove
     """Build a HOPE model.
 
     Args:
-        variant: "swin" (RegNet + SwinV2) or "3d" (RegNet + sparse 3D).
+        variant: "swin" (RegNet + SwinV2), "3d" (RegNet + sparse 3D) or "regnet" (RegNet alone).
         preset: "tiny" (CPU-sized) or "paper" (the report's sizes).
         grid: input grid preset, "paper" (768x768, 120 m) or "challenge" (256x256, 80 m).
         **overrides: HopeConfig fields, e.g. latent=False, regnet_pretrained_file="regnet.pth".

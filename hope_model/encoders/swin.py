@@ -27,8 +27,13 @@ class SwinEncoder(nn.Module):
         depths: tuple[int, ...] | None = None,
         num_heads: tuple[int, ...] | None = None,
         pretrained_file: str | None = None,
+        pretrained_sha256: str | None = None,
     ) -> None:
         super().__init__()
+        if pretrained_file is not None:  # timm adapts it: patch embedding 4 -> patch_size, 3 -> in_chans channels
+            from ..pretrained import check_pretrained_file
+
+            pretrained_file = str(check_pretrained_file(pretrained_file, pretrained_sha256))
         arch = {k: v for k, v in dict(embed_dim=embed_dim, depths=depths, num_heads=num_heads).items() if v is not None}
         self.body = timm.create_model(
             name,

@@ -7,7 +7,9 @@ from hope_model.registry import register_model
 
 
 def test_variants_and_their_encoders():
-    assert list_models() == ["3d", "swin"]
+    assert list_models() == ["3d", "regnet", "swin"]
+    alone = model_config("regnet", "tiny", "challenge")
+    assert not alone.use_swin and not alone.use_3d and alone.variant == "regnet"
     swin = model_config("swin", "paper", "paper")
     assert swin.use_swin and not swin.use_3d and swin.variant == "swin"
     three = model_config("3d", "tiny", "challenge")
@@ -22,7 +24,7 @@ def test_overrides_apply_last():
 @pytest.mark.parametrize(
     "args, message",
     [
-        (("vit", "tiny", "challenge"), "unknown model variant 'vit'; choose one of \\['3d', 'swin'\\]"),
+        (("vit", "tiny", "challenge"), "unknown model variant 'vit'; choose one of \\['3d', 'regnet', 'swin'\\]"),
         (("swin", "huge", "challenge"), "unknown preset 'huge'"),
         (("swin", "tiny", "moon"), "unknown grid preset 'moon'"),
     ],

@@ -16,7 +16,15 @@ from occflow_data.schema.channels import (
 )
 from occflow_data.schema.grids import NUM_WAYPOINTS, get_grid
 
-from .aggregator import BiFPN, CentralCrop, MultiScaleLatent, ScaleFusion, future_target_channels, future_targets
+from .aggregator import (
+    BiFPN,
+    CentralCrop,
+    MultiScaleLatent,
+    ScaleFusion,
+    future_target_channels,
+    future_targets,
+    level_crops,
+)
 from .config import HopeConfig
 from .decoder import FPN3d, ConvLSTMRefiner, PlainHead, SharedHeads
 from .encoders import RegNetEncoder, Sparse3DEncoder, SwinEncoder
@@ -62,6 +70,7 @@ class HopeModel(nn.Module):
                 cfg.swin_depths,
                 cfg.swin_num_heads,
                 cfg.swin_pretrained_file,
+                cfg.swin_pretrained_sha256,
             )
             encoders.append(self.swin)
         if cfg.use_3d:
@@ -80,6 +89,7 @@ class HopeModel(nn.Module):
                 cfg.latent_global_channels,
                 future_target_channels(NUM_WAYPOINTS),
                 cfg.latent_sample,
+                level_crops(grid, reductions),  # the KL over the 80 m output region only
             )
         self.crop = CentralCrop(grid, reductions)
         if cfg.st_decoder:
@@ -95,6 +105,17 @@ class HopeModel(nn.Module):
             self.heads = SharedHeads(cfg.lstm_channels, cfg.head_channels, cfg.flow_output_scale)
         else:
             self.heads = PlainHead(cfg.fpn_channels, cfg.head_channels, flow_scale=cfg.flow_output_scale)
+
+    def to_channels_last(self) -> "HopeModel":
+        """Convolution kernels in channels_last (2D) / channels_last_3d (3D) memory format, for GPU convolutions.
+
+        `nn.Module.to(memory_format=...)` refuses models with 5-D weights, so each kernel is converted by its rank.
+        """
+        formats = {4: torch.channels_last, 5: torch.channels_last_3d}
+        for p in self.parameters():
+            if p.dim() in formats:
+                p.data = p.data.contiguous(memory_format=formats[p.dim()])
+        return self
 
     def encode(self, batch: dict) -> list[torch.Tensor]:
         """The six aggregated maps P1..P6 (before the latent and the crop), [B, C, H/r, W/r] for r = 2..64."""

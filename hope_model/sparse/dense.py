@@ -80,7 +80,9 @@ class SparseBatchNorm(nn.BatchNorm1d):
     """
 
     def forward(self, x: DenseVolume) -> DenseVolume:  # type: ignore[override]
-        feats, mask = x.features, x.mask
+        # In float32 like nn.BatchNorm under autocast: bf16 sums over ~1e5 sites lose the statistics (and the
+        # float32 running buffers cannot take a bf16 update).
+        feats, mask = x.features.float(), x.mask
         n = int(mask.sum())
         if n == 0:
             return x

@@ -121,3 +121,23 @@ def test_gradients_reach_weights_and_features():
     conv(SubMConv3d(3, 3)(vol)).features.sum().backward()
     assert feats.grad is not None and bool(feats.grad.abs().sum() > 0)
     assert conv.weight.grad.shape == (2, 3, 3, 3, 3)
+
+
+def test_batch_norm_under_bf16_autocast_keeps_float32_statistics():
+    """Regression: under bf16 autocast the conv gives bf16 features; the running-statistics update (float32
+    buffers) failed with 'expected dtype float for `end`'. The statistics are taken in float32, as nn.BatchNorm's."""
+    from hope_model.sparse import SparseBatchNorm, SubMConv3d, dense_volume_from_coords
+
+    torch.manual_seed(0)
+    coords = torch.tensor([[0, 0, 1, 1], [0, 1, 2, 2], [0, 2, 3, 0], [0, 3, 0, 3]])
+    feats = torch.randn(4, 3)
+    conv, bn = SubMConv3d(3, 4, 3), SparseBatchNorm(4)
+    ref_bn = SparseBatchNorm(4)
+    vol = dense_volume_from_coords(coords, feats, 1, (4, 4, 4))
+    y = conv(vol)
+    y = type(y)(y.features.to(torch.bfloat16), y.mask)  # what an autocast conv hands on (CUDA: bf16 conv3d)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = bn(y)
+    assert out.features.dtype == torch.float32 and bn.running_mean.dtype == torch.float32
+    ref = ref_bn(type(y)(y.features.float(), y.mask))  # the same bf16 features, normalised in float32
+    assert torch.equal(out.features, ref.features) and torch.equal(bn.running_var, ref_bn.running_var)

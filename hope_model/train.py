@@ -5,7 +5,8 @@ learning rate as a pure function of the step, forward + loss under autocast, bac
 periodic validation under no_grad with the challenge metrics; atomic checkpoints; then the optional SWA phase
 (`swa.epochs` more epochs at a constant lower rate, greedy weight averaging on validation).
 
-Run directory: RUN/config.json (resolved config), RUN/metrics.jsonl (one JSON object per logged step, eval and SWA
+Run directory: RUN/config.json (resolved config), RUN/metrics.jsonl (one JSON object per logging interval — the
+means of the loss parts over it, samples/s, steps/s, peak memory (`hope_model.interval`) — and per eval and SWA
 event), RUN/last.pt (+ best.pt on a new best validation score, swa.pt after SWA). Distributed runs use torchrun's
 environment (RANK, WORLD_SIZE, LOCAL_RANK): gloo on CPU, NCCL on GPU; only rank 0 writes files.
 """
@@ -17,7 +18,6 @@ import hashlib
 import json
 import logging
 import os
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,25 +27,34 @@ from torch import nn
 from torch.utils.data import DataLoader, Subset
 
 from occflow_data._version import __version__
-from occflow_data.errors import SchemaMismatchError
-from occflow_data.schema import SCHEMA_VERSION, gt_key
-from occflow_data.torch_adapters import ShardBatchStream, ShardDataset, collate_samples, to_device
+from occflow_data.schema import gt_key
+from occflow_data.torch_adapters import ShardDataset, collate_samples, to_device
 
 from .checkpoint import capture_rng, load_checkpoint, restore_rng, save_checkpoint
+from .interval import IntervalMeans
 from .schedule import LrSchedule, lr_at
+from .shards import MultiShardBatchStream, check_grid, check_shard_dirs, dataset_grid, shard_dirs  # noqa: F401
 from .swa import GreedySwa, swapped_weights
+from .validation import evaluate
 
 log = logging.getLogger(__name__)
 
 PRIMARY_METRIC = "vehicles_flow_warped_occupancy_auc"
+DEFAULT_MAX_STEPS = 1000
 
 
 @dataclass
 class DataConfig:
-    """Where the samples come from and how they batch."""
+    """Where the samples come from and how they batch.
 
-    shards: str = ""
+    shards: one dataset directory or a list of them (read as one dataset, `hope_model.shards`).
+    fraction: train on this deterministic share of the scenarios (Table 2: 0.1), chosen by `subset_seed`.
+    """
+
+    shards: str | list[str] = ""
     val_shards: str | None = None
+    fraction: float = 1.0
+    subset_seed: int = 0
     batch_size: int = 2
     num_workers: int = 0
     max_eval_samples: int | None = None  # validate on the first N samples only
@@ -58,6 +67,7 @@ class ModelConfig:
 
     variant: str = "swin"
     preset: str = "tiny"
+    grid: str | None = None  # if set, the shards must be at this grid preset (Table 2: "challenge", 80 m inputs)
     overrides: dict = field(default_factory=dict)  # HopeConfig fields
 
 
@@ -70,7 +80,8 @@ class OptimConfig:
     betas: tuple[float, float] = (0.9, 0.999)
     warmup_steps: int = 0
     min_lr: float = 0.0
-    grad_clip: float = 1.0  # max gradient norm; 0 disables clipping
+    grad_clip: float = 1.0  # max gradient norm; 0 disables clipping (not in the report: off in its configs)
+    decay_norms_and_biases: bool = False  # False: no weight decay on biases and norm scales (not in the report)
 
 
 @dataclass
@@ -87,7 +98,8 @@ class TrainConfig:
     """Everything a training run depends on; written resolved to RUN/config.json and into every checkpoint."""
 
     out: str = ""
-    max_steps: int = 1000
+    max_steps: int | None = None  # optimizer steps of the main phase; None: `epochs`, or DEFAULT_MAX_STEPS
+    epochs: int | None = None  # or the main phase in passes over the training data (not with max_steps)
     data: DataConfig = field(default_factory=DataConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
@@ -100,8 +112,25 @@ class TrainConfig:
     ckpt_every: int = 100
     resume: bool = False  # continue from RUN/last.pt if it exists
     deterministic: bool = False  # torch.use_deterministic_algorithms(True)
+    channels_last: bool = False  # model and input_2d in channels_last memory format (GPU convolutions)
     progress: bool = True
     best_metric: str = PRIMARY_METRIC
+
+    def __post_init__(self) -> None:
+        if self.max_steps is not None and self.epochs is not None:
+            raise ValueError(f"give max_steps ({self.max_steps}) or epochs ({self.epochs}), not both")
+        for name in ("max_steps", "epochs"):
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                raise ValueError(f"{name} must be at least 1, got {value}")
+
+    def main_steps(self, steps_per_epoch: int) -> int:
+        """Optimizer steps of the main (cosine) phase."""
+        if self.max_steps is not None:
+            return self.max_steps
+        if self.epochs is not None:
+            return self.epochs * steps_per_epoch
+        return DEFAULT_MAX_STEPS
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -180,35 +209,6 @@ def setup_distributed(device: str) -> DistInfo:
     return DistInfo(rank, world, local, dev)
 
 
-def dataset_grid(path: str | Path) -> str:
-    """The grid preset name of a rasterized dataset; raises SchemaMismatchError for another schema version."""
-    from occflow_data.storage import read_dataset_metadata
-
-    meta = read_dataset_metadata(Path(path))
-    version = meta.get("schema_version")
-    where = str(Path(path) / "metadata.json")
-    if version != SCHEMA_VERSION:
-        raise SchemaMismatchError(
-            f"dataset has schema version {version!r}, this code reads version {SCHEMA_VERSION}; re-rasterize it",
-            path=where,
-        )
-    grid = meta.get("grid")
-    name = grid.get("name") if isinstance(grid, dict) else grid
-    if not isinstance(name, str):
-        raise SchemaMismatchError("metadata.json names no grid preset", path=where)
-    return name
-
-
-def check_grid(path: str | Path, expected: str, what: str) -> None:
-    """Raise SchemaMismatchError if the dataset at `path` is not at grid preset `expected` (the model's)."""
-    grid = dataset_grid(path)
-    if grid != expected:
-        raise SchemaMismatchError(
-            f"dataset is at grid preset {grid!r} but {what} is at {expected!r}; use shards of the same preset",
-            path=str(Path(path) / "metadata.json"),
-        )
-
-
 def model_columns(hope_cfg) -> list[str]:
     """Sample keys the model and its loss read (the sparse 3D input only for models with the 3D encoder)."""
     cols = ["scenario_id", "input_2d"]
@@ -218,7 +218,10 @@ def model_columns(hope_cfg) -> list[str]:
 
 
 def build_optimizer(model: nn.Module, cfg: OptimConfig) -> torch.optim.AdamW:
-    """AdamW with weight decay on weight matrices and kernels only (not on biases and norm scales)."""
+    """AdamW; weight decay on weight matrices and kernels only, or with `decay_norms_and_biases` on everything."""
+    if cfg.decay_norms_and_biases:
+        params = [p for p in model.parameters() if p.requires_grad]
+        return torch.optim.AdamW(params, lr=cfg.lr, betas=tuple(cfg.betas), weight_decay=cfg.weight_decay)
     decay = [p for p in model.parameters() if p.requires_grad and p.dim() >= 2]
     no_decay = [p for p in model.parameters() if p.requires_grad and p.dim() < 2]
     groups = [{"params": decay, "weight_decay": cfg.weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
@@ -267,47 +270,7 @@ class JsonlLog:
 
 
 # ----------------------------------------------------------------------------------------------------------------
-# Evaluation
-
-
-def truth_of(batch: dict, agent_class: str = "vehicles") -> dict[str, np.ndarray]:
-    """The ground truth of a batch as the metrics take it (numpy arrays [B, 8, 256, 256(, 2)])."""
-    return {
-        f: batch[gt_key(agent_class, f)].detach().cpu().numpy()
-        for f in ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")
-    }
-
-
-@torch.no_grad()
-def evaluate(model: nn.Module, loader, dist: DistInfo, autocast) -> dict[str, float]:
-    """Mean per-scenario challenge metrics (SPEC §4 names) over the loader, summed across ranks."""
-    from occflow_data.metrics import compute_per_scenario_metrics
-
-    from .tta import probabilities
-
-    was_training = model.training
-    model.eval()
-    sums: dict[str, float] = {}
-    count = 0
-    for batch in loader:
-        batch = to_device(batch, dist.device)
-        with autocast():
-            pred = probabilities(model(batch))
-        pred = {k: v.float().cpu().numpy() for k, v in pred.items()}
-        for row in compute_per_scenario_metrics(truth_of(batch), pred):
-            for k, v in row.items():
-                if isinstance(v, (int, float)) and not isinstance(v, bool):
-                    sums[k] = sums.get(k, 0.0) + float(v)
-            count += 1
-    model.train(was_training)
-    names = sorted(_all_gather(sorted(sums), dist)[0])
-    totals = torch.tensor([sums.get(k, 0.0) for k in names] + [count], dtype=torch.float64)
-    if dist.enabled:
-        torch.distributed.all_reduce(totals)
-    n = max(1.0, totals[-1].item())
-    out = {k: totals[i].item() / n for i, k in enumerate(names)}
-    out["num_scenarios"] = int(totals[-1].item())
-    return out
+# Data
 
 
 def _packed_keys(columns: list[str]) -> list[str]:
@@ -334,8 +297,8 @@ def _eval_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str]) -> DataLo
 
 
 def _train_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str], epoch: int, start_batch: int):
-    stream = ShardBatchStream(
-        cfg.data.shards,
+    stream = MultiShardBatchStream(
+        shard_dirs(cfg.data.shards),
         batch_size=cfg.data.batch_size,
         rank=dist.rank,
         world_size=dist.world_size,
@@ -344,6 +307,8 @@ def _train_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str], epoch: i
         start_batch=start_batch,
         columns=columns,
         packed=_packed_keys(columns),  # non-zero entries cross from workers; to_device makes them dense on the device
+        fraction=cfg.data.fraction,
+        subset_seed=cfg.data.subset_seed,
     )
     workers = cfg.data.num_workers
     loader = DataLoader(
@@ -377,7 +342,8 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
         ValueError: bad options.
     """
     from .losses import hope_loss
-    from .registry import create_model, model_config
+    from .pretrained import warn_if_not_pretrained
+    from .registry import create_model, model_config, without_pretrained
 
     # ---- setup
     dist = setup_distributed(cfg.device)
@@ -390,7 +356,10 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
         torch.use_deterministic_algorithms(True)
     if cfg.swa.epochs and not cfg.data.val_shards:
         raise ValueError("--swa-epochs needs --val-shards: greedy SWA keeps a snapshot only if validation holds")
-    grid = dataset_grid(cfg.data.shards)
+    train_dirs = shard_dirs(cfg.data.shards)
+    grid = check_shard_dirs(train_dirs)
+    if cfg.model.grid is not None:
+        check_grid(train_dirs[0], cfg.model.grid, "the config (model.grid)")
 
     ckpt_path = run / "last.pt"
     ckpt = load_checkpoint(ckpt_path) if cfg.resume and ckpt_path.is_file() else None
@@ -398,19 +367,23 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
         log.info("resuming from %s at step %d" if ckpt else "no %s yet: starting a new run",
                  *((ckpt_path, ckpt["step"]) if ckpt else (ckpt_path,)))
     if ckpt is not None:
-        model_args = dict(ckpt["model_args"])
+        model_args = without_pretrained(ckpt["model_args"])  # the weights are the checkpoint's
         _check_resumable(ckpt, cfg, dist)
     else:
         model_args = dict(variant=cfg.model.variant, preset=cfg.model.preset, grid=grid, **cfg.model.overrides)
-    check_grid(cfg.data.shards, model_args["grid"], "the model")
-    if cfg.data.val_shards:
-        check_grid(cfg.data.val_shards, model_args["grid"], "the model")
+    for d in train_dirs + ([cfg.data.val_shards] if cfg.data.val_shards else []):
+        check_grid(d, model_args["grid"], "the model")
     hope_cfg = model_config(**model_args)
     columns = model_columns(hope_cfg)
+    check_shard_dirs(train_dirs, columns)
+    if ckpt is None and dist.is_main:
+        warn_if_not_pretrained(hope_cfg)
 
     torch.manual_seed(cfg.seed)  # identical initial weights on every rank
     np.random.seed(cfg.seed)
     model = create_model(**model_args).to(dist.device)
+    if cfg.channels_last:
+        model.to_channels_last()
     optimizer = build_optimizer(model, cfg.optim)
     amp_dtype = None
     if cfg.amp and dist.device.type == "cuda":
@@ -439,9 +412,10 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
 
     _, probe = _train_loader(cfg, dist, columns, 0, 0)
     steps_per_epoch = probe.dataset.plan.num_batches
-    total_steps = cfg.max_steps + cfg.swa.epochs * steps_per_epoch
+    main_steps = cfg.main_steps(steps_per_epoch)
+    total_steps = main_steps + cfg.swa.epochs * steps_per_epoch
     swa_every = max(1, steps_per_epoch // max(1, cfg.swa.snapshots_per_epoch))
-    schedule = LrSchedule(cfg.optim.lr, cfg.max_steps, cfg.optim.warmup_steps, cfg.optim.min_lr, cfg.swa.lr)
+    schedule = LrSchedule(cfg.optim.lr, main_steps, cfg.optim.warmup_steps, cfg.optim.min_lr, cfg.swa.lr)
     eval_loader = _eval_loader(cfg, dist, columns)
     metrics_log = JsonlLog(run / "metrics.jsonl", dist.is_main)
     if dist.is_main:
@@ -479,7 +453,9 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
         if eval_loader is None:
             return None
         sync_buffers(model, dist)
-        return evaluate(model, eval_loader, dist, autocast)
+        return evaluate(model, eval_loader, dist.device, autocast, tta=hope_cfg.tta, tta_weight=hope_cfg.tta_weight,
+                        input_size=model.grid.input_size,
+                        all_reduce=torch.distributed.all_reduce if dist.enabled else None)
 
     # ---- loop
     from tqdm import tqdm
@@ -487,7 +463,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
     bar = tqdm(total=total_steps, initial=step, disable=not (cfg.progress and dist.is_main), desc="hope-train")
     last_eval = None
     done_here = 0
-    t0, window_steps = time.perf_counter(), 0
+    interval = IntervalMeans(dist.device, cfg.data.batch_size * dist.world_size)
     model.train()
     while step < total_steps:
         epoch, start_batch = divmod(step, steps_per_epoch)
@@ -498,6 +474,8 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
                 group["lr"] = lr
             samples_log.write({"step": step, "epoch": epoch, "batch": batch["_batch_index"], "scenario_id": batch["scenario_id"]})
             batch = to_device(batch, dist.device)
+            if cfg.channels_last:
+                batch["input_2d"] = batch["input_2d"].contiguous(memory_format=torch.channels_last)
             with autocast():
                 outputs = train_model(batch)
                 loss, parts = hope_loss(outputs, batch, hope_cfg)
@@ -510,32 +488,28 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
             optimizer.zero_grad(set_to_none=True)
             step += 1
             done_here += 1
-            window_steps += 1
+            interval.add(parts)
             bar.update(1)
 
             if step % cfg.log_every == 0 or step == total_steps:
-                loss_value = _mean_across_ranks(loss.detach().float(), dist)
-                dt = time.perf_counter() - t0
-                record = {"step": step, "epoch": epoch, "loss": loss_value, **_floats(parts), "lr": lr}
-                record["samples_per_s"] = window_steps * cfg.data.batch_size * dist.world_size / max(dt, 1e-9)
+                record = {"step": step, "epoch": epoch, **interval.flush(lambda m: _mean_across_ranks(m, dist)), "lr": lr}
                 metrics_log.write(record)
-                bar.set_postfix(loss=f"{loss_value:.4g}", lr=f"{lr:.2e}")
-                t0, window_steps = time.perf_counter(), 0
+                bar.set_postfix(loss=f"{record['loss']:.4g}", lr=f"{lr:.2e}")
 
-            end_of_main = step == cfg.max_steps
+            end_of_main = step == main_steps
             if eval_loader is not None and (end_of_main or (cfg.eval_every and step % cfg.eval_every == 0)):
                 last_eval = validate()
                 metrics_log.write({"step": step, "event": "eval", **last_eval})
                 score = last_eval.get(cfg.best_metric)
-                if step <= cfg.max_steps and score is not None and (best is None or score > best["score"]):
+                if step <= main_steps and score is not None and (best is None or score > best["score"]):
                     best = {"metric": cfg.best_metric, "score": score, "step": step}
                     checkpoint(run / "best.pt")
                 if end_of_main and cfg.swa.epochs and swa is None:
                     swa = GreedySwa(model.state_dict(), score)
                     metrics_log.write({"step": step, "event": "swa_start", "score": score})
 
-            in_swa = step > cfg.max_steps and swa is not None
-            if in_swa and ((step - cfg.max_steps) % swa_every == 0 or step == total_steps):
+            in_swa = step > main_steps and swa is not None
+            if in_swa and ((step - main_steps) % swa_every == 0 or step == total_steps):
                 candidate = swa.candidate(model.state_dict())
                 with swapped_weights(model, candidate):
                     result = validate()
@@ -581,16 +555,15 @@ def _check_resumable(ckpt: dict, cfg: TrainConfig, dist: DistInfo) -> None:
             )
 
 
-def _mean_across_ranks(x: torch.Tensor, dist: DistInfo) -> float:
-    if dist.enabled:
-        x = x.clone()
-        torch.distributed.all_reduce(x)
-        x /= dist.world_size
-    return float(x.item())
-
-
-def _floats(parts: dict) -> dict:
-    return {k: float(v.item() if torch.is_tensor(v) else v) for k, v in parts.items()}
+def _mean_across_ranks(values: dict[str, float], dist: DistInfo) -> dict[str, float]:
+    """The mean over ranks of each value (every rank has the same keys: the loss parts)."""
+    if not dist.enabled:
+        return values
+    keys = sorted(values)
+    x = torch.tensor([values[k] for k in keys], dtype=torch.float64, device=dist.device)
+    torch.distributed.all_reduce(x)
+    x /= dist.world_size
+    return dict(zip(keys, x.tolist()))
 
 
 def _write_json(path: Path, obj: dict) -> None:

@@ -134,3 +134,51 @@ def test_weights_hash_sees_every_change():
     with torch.no_grad():
         m.bias[0] += 1e-6
     assert weights_sha256(m) != h
+
+
+def test_epochs_over_several_directories_log_interval_means(data, tmp_path):
+    """--epochs 1 over two directories (3 zarr + 2 webdataset scenes) = 5 steps of batch 1; a line every 2 steps
+    carries the mean of those steps (the same run logged every step gives the values), throughput and memory."""
+    both = {"shards": [str(data["train"]), str(data["val"])]}
+    every = train(_cfg(data, tmp_path / "every", max_steps=None, epochs=1, data=both))
+    pairs = train(_cfg(data, tmp_path / "pairs", max_steps=None, epochs=1, log_every=2, data=both))
+    assert every.step == pairs.step == 5 and every.weights_sha256 == pairs.weights_sha256
+    a = {r["step"]: r for r in _lines(tmp_path / "every") if "loss" in r}
+    b = {r["step"]: r for r in _lines(tmp_path / "pairs") if "loss" in r}
+    assert sorted(a) == [1, 2, 3, 4, 5] and sorted(b) == [2, 4, 5]
+    for key in ("loss", "occupancy", "flow", "traced", "kl", "observed_occupancy"):
+        assert b[2][key] == pytest.approx((a[1][key] + a[2][key]) / 2, rel=1e-9), key
+        assert b[4][key] == pytest.approx((a[3][key] + a[4][key]) / 2, rel=1e-9), key
+        assert b[5][key] == pytest.approx(a[5][key], rel=1e-12), key
+    assert a[1]["loss"] != a[2]["loss"]  # so the mean is not one step's value
+    assert [b[s]["steps_in_interval"] for s in (2, 4, 5)] == [2, 2, 1]
+    for r in b.values():
+        assert r["samples_per_s"] == pytest.approx(r["steps_per_s"]) and r["steps_per_s"] > 0
+        assert r["memory_measure"] == "cpu_peak_rss" and r["peak_memory_mb"] > 100
+    from occflow_data.storage import read_manifest
+
+    seen = {s for x in (tmp_path / "every" / "samples-rank0.jsonl").read_text().splitlines()
+            for s in json.loads(x)["scenario_id"]}
+    ids = read_manifest(data["train"]).column("scenario_id").to_pylist() + read_manifest(data["val"]).column(
+        "scenario_id").to_pylist()
+    assert seen == set(ids)
+
+
+def test_resume_and_predict_never_read_the_pretrained_file(data, tmp_path):
+    """The checkpoint holds the weights: a pretrained file named in model_args (gone since) is not needed."""
+    from hope_model.checkpoint import save_checkpoint
+    from hope_model.predict import load_model
+
+    run = tmp_path / "r"
+    train(_cfg(data, run, max_steps=2), halt_after=1)
+    ck = load_checkpoint(run / "last.pt")
+    ck["model_args"]["swin_pretrained_file"] = str(tmp_path / "gone.safetensors")
+    save_checkpoint(run / "last.pt", ck)
+    assert train(_cfg(data, run, max_steps=2, resume=True)).step == 2
+    ck = load_checkpoint(run / "last.pt")
+    assert ck["model_args"] == {"variant": "swin", "preset": "tiny", "grid": "challenge"}
+    ck["model_args"]["swin_pretrained_file"] = str(tmp_path / "gone.safetensors")
+    save_checkpoint(run / "last.pt", ck)
+    loaded = load_model(run / "last.pt")  # hope-predict's loader
+    assert loaded.model_args == {"variant": "swin", "preset": "tiny", "grid": "challenge"}
+    assert all(torch.equal(v, ck["model"][k]) for k, v in loaded.model.state_dict().items())

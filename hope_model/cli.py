@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 import logging
 import sys
-import tomllib
-from pathlib import Path
 
 import click
 
@@ -16,6 +14,7 @@ from .train import TrainConfig, config_from_dict
 _TRAIN_FLAGS = {
     "shards": ("data", "shards"),
     "val_shards": ("data", "val_shards"),
+    "data_fraction": ("data", "fraction"),
     "batch_size": ("data", "batch_size"),
     "num_workers": ("data", "num_workers"),
     "max_eval_samples": ("data", "max_eval_samples"),
@@ -30,6 +29,8 @@ _TRAIN_FLAGS = {
     "swa_lr": ("swa", "lr"),
     "out": (None, "out"),
     "max_steps": (None, "max_steps"),
+    "epochs": (None, "epochs"),
+    "channels_last": (None, "channels_last"),
     "seed": (None, "seed"),
     "device": (None, "device"),
     "amp": (None, "amp"),
@@ -41,13 +42,13 @@ _TRAIN_FLAGS = {
 }
 
 
-def _load_config_file(path: str) -> dict:
-    p = Path(path)
-    text = p.read_text()
+def _load_config_file(name_or_path: str) -> dict:
+    from .config_files import load_config
+
     try:
-        return tomllib.loads(text) if p.suffix == ".toml" else json.loads(text)
-    except (ValueError, tomllib.TOMLDecodeError) as e:
-        raise click.BadParameter(f"{p}: not valid {'TOML' if p.suffix == '.toml' else 'JSON'}: {e}") from e
+        return load_config(name_or_path)
+    except ValueError as e:
+        raise click.BadParameter(str(e), param_hint="--config") from e
 
 
 def _parse_override(text: str) -> tuple[str, object]:
@@ -60,9 +61,21 @@ def _parse_override(text: str) -> tuple[str, object]:
         return key.strip(), value
 
 
-def resolve_train_config(config_file: str | None, flags: dict, model_options: tuple[str, ...] = ()) -> TrainConfig:
-    """Config file (JSON, or TOML by suffix) first, then every flag that was given on top of it."""
+def resolve_train_config(
+    config_file: str | None, flags: dict, model_options: tuple[str, ...] = (), pretrained: str | None = None
+) -> TrainConfig:
+    """Config file (a packaged name or a JSON / TOML path) first, then every flag that was given on top of it.
+
+    A --max-steps flag replaces the file's epochs and an --epochs flag its max_steps; several --shards make a list.
+    """
     d = _load_config_file(config_file) if config_file else {}
+    if flags.get("max_steps") is not None:
+        d.pop("epochs", None)
+    if flags.get("epochs") is not None:
+        d.pop("max_steps", None)
+    if isinstance(flags.get("shards"), (tuple, list)):
+        shards = list(flags["shards"])
+        flags = {**flags, "shards": (shards[0] if len(shards) == 1 else shards) if shards else None}
     for flag, value in flags.items():
         if value is None:
             continue
@@ -74,6 +87,8 @@ def resolve_train_config(config_file: str | None, flags: dict, model_options: tu
     for text in model_options:
         key, value = _parse_override(text)
         d.setdefault("model", {}).setdefault("overrides", {})[key] = value
+    if pretrained:
+        d.setdefault("model", {}).setdefault("overrides", {})["swin_pretrained_file"] = pretrained
     cfg = config_from_dict(d)
     missing = [n for n, v in (("--shards", cfg.data.shards), ("--out", cfg.out)) if not v]
     if missing:
@@ -86,11 +101,20 @@ def _setup_logging(quiet: bool) -> None:
 
 
 @click.command("train", context_settings={"help_option_names": ["-h", "--help"]})
-@click.option("--shards", help="Training dataset directory (occflow-data rasterize output, zarr or webdataset).")
+@click.option("--shards", multiple=True,
+              help="Training dataset directory (occflow-data rasterize output, zarr or webdataset); repeat to "
+                   "train on several as one (same grid and schema), e.g. WOMD training and validation.")
 @click.option("--val-shards", help="Validation dataset directory (challenge metrics, best.pt, greedy SWA).")
-@click.option("--variant", type=click.Choice(["swin", "3d"]), help="HOPE-Swin or HOPE-3D.  [default: swin]")
+@click.option("--variant", type=click.Choice(["swin", "3d", "regnet"]),
+              help="HOPE-Swin, HOPE-3D or RegNet alone (Table 2's early rows).  [default: swin]")
 @click.option("--preset", type=click.Choice(["tiny", "paper"]), help="Model size.  [default: tiny]")
 @click.option("--max-steps", type=int, help="Optimizer steps of the main (cosine) phase.  [default: 1000]")
+@click.option("--epochs", type=int, help="Or the main phase in epochs (passes over the training data).")
+@click.option("--data-fraction", type=float,
+              help="Train on this fixed share of the scenarios (Table 2: 0.1), chosen by a hash of their ids.")
+@click.option("--pretrained", type=click.Path(exists=True, dir_okay=False),
+              help="SwinV2-T ImageNet-1K checkpoint file (timm/swinv2_tiny_window16_256.ms_in1k model.safetensors); "
+                   "nothing is downloaded.")
 @click.option("--out", help="Run directory: config.json, metrics.jsonl, last.pt, best.pt, swa.pt.")
 @click.option("--batch-size", type=int, help="Samples per rank and step.  [default: 2]")
 @click.option("--num-workers", type=int, help="DataLoader worker processes per rank.  [default: 0]")
@@ -100,13 +124,15 @@ def _setup_logging(quiet: bool) -> None:
 @click.option("--grad-clip", type=float, help="Max gradient norm, 0 = off.  [default: 1.0]")
 @click.option("--swa-epochs", type=int, help="Epochs of greedy SWA after the main phase (needs --val-shards).")
 @click.option("--swa-lr", type=float, help="Constant learning rate of the SWA phase.  [default: 2.5e-5]")
-@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
-              help="JSON or .toml file with TrainConfig sections; flags override it.")
+@click.option("--config", "config_file", metavar="NAME|FILE",
+              help="A packaged config (paper-hope-swin, paper-hope-3d, table2-1-baseline ... table2-9-tta) or a "
+                   "JSON / .toml file with TrainConfig sections; flags override it.")
 @click.option("--model-option", "model_options", multiple=True, metavar="KEY=VALUE",
               help="HopeConfig override, VALUE as JSON (repeatable), e.g. --model-option latent=false.")
 @click.option("--resume/--no-resume", default=None, help="Continue from OUT/last.pt if it exists.")
 @click.option("--device", help="auto, cpu, cuda or cuda:N.  [default: auto]")
 @click.option("--amp/--no-amp", default=None, help="Mixed precision on GPU (bf16, or fp16 with loss scaling).")
+@click.option("--channels-last/--no-channels-last", default=None, help="channels_last memory format (GPU convolutions).")
 @click.option("--log-every", type=int, help="Steps between metrics.jsonl lines.  [default: 10]")
 @click.option("--eval-every", type=int, help="Steps between validations, 0 = end of main phase only.")
 @click.option("--ckpt-every", type=int, help="Steps between last.pt checkpoints.  [default: 100]")
@@ -116,12 +142,14 @@ def _setup_logging(quiet: bool) -> None:
 @click.option("--record-samples/--no-record-samples", default=None,
               help="Each rank logs its batches' scenario ids to OUT/samples-rank<r>.jsonl.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar, errors only.")
-def train_main(config_file, model_options, quiet, **flags) -> None:
+def train_main(config_file, model_options, pretrained, quiet, **flags) -> None:
     """Train a HOPE model on rasterized shards.
 
     \b
     Examples:
       hope-train --shards ds --variant swin --preset tiny --max-steps 20 --out runs/tiny
+      hope-train --config paper-hope-swin --shards train --shards val --val-shards heldout \\
+          --pretrained swinv2_tiny_window16_256.safetensors --out runs/swin
       hope-train --shards ds --val-shards val --max-steps 5000 --eval-every 500 --swa-epochs 1 --out runs/a
       hope-train --config runs/a/config.json --resume --out runs/a
       torchrun --nproc_per_node=2 -m hope_model.cli train --shards ds --max-steps 100 --out runs/ddp
@@ -129,7 +157,7 @@ def train_main(config_file, model_options, quiet, **flags) -> None:
     from .train import train
 
     _setup_logging(quiet)
-    cfg = resolve_train_config(config_file, flags, model_options)
+    cfg = resolve_train_config(config_file, flags, model_options, pretrained)
     if quiet:
         cfg.progress = False
     result = train(cfg)

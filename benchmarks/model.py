@@ -117,7 +117,7 @@ def main() -> None:
     ap.add_argument("--grid", default="paper")
     ap.add_argument("--iters", type=int, default=2)
     ap.add_argument("--batch", type=int, default=1)
-    ap.add_argument("--variants", nargs="*", default=list_models())
+    ap.add_argument("--variants", nargs="*", default=["swin", "3d"], choices=list_models())
     ap.add_argument("--no-cpu", action="store_true", help="skip the CPU timing (GPU only)")
     ap.add_argument("--grad", action="store_true", help="also time a training step (forward + loss + backward)")
     ap.add_argument("--max-memory-gb", type=float, help="address-space cap of this process (RLIMIT_AS)")

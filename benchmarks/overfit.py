@@ -11,6 +11,8 @@ statistics converge to that batch's statistics). Metrics are `occflow_data.metri
 of the eval-mode model (BatchNorm running statistics, the latent's present mean: what inference does), and, to show
 the latent's train/eval gap, of the same model using the future (posterior) mean, which sees the ground truth.
 Also times the training steps. Covers the slow test tests/hope_model/test_overfit.py (observed AUC > 0.9).
+`--set traced_flow_gradient=false` trains with the traced loss detached from the flow (the default lets it reach
+the flow, bounded per cell by `traced_flow_floor`).
 """
 
 from __future__ import annotations
@@ -109,6 +111,7 @@ def run_overfit(
                 observed_auc=round(final["vehicles_observed_auc"], 4),
                 observed_iou=round(final["vehicles_observed_iou"], 4),
                 flow_warped_auc=round(final["vehicles_flow_warped_occupancy_auc"], 4),
+                flow_epe=round(final["vehicles_flow_epe"], 3),
                 observed_auc_posterior=round(final_post["vehicles_observed_auc"], 4),
                 seconds_per_step=round(float(np.median(step_s[-log_every:])), 3),
             )

@@ -170,11 +170,11 @@ def test_resume_and_predict_never_read_the_pretrained_file(data, tmp_path):
     from hope_model.predict import load_model
 
     run = tmp_path / "r"
-    train(_cfg(data, run, max_steps=2), halt_after=1)
+    train(_cfg(data, run, max_steps=2, ckpt_every=1), halt_after=1)
     ck = load_checkpoint(run / "last.pt")
     ck["model_args"]["swin_pretrained_file"] = str(tmp_path / "gone.safetensors")
     save_checkpoint(run / "last.pt", ck)
-    assert train(_cfg(data, run, max_steps=2, resume=True)).step == 2
+    assert train(_cfg(data, run, max_steps=2, ckpt_every=1, resume=True)).step == 2
     ck = load_checkpoint(run / "last.pt")
     assert ck["model_args"] == {"variant": "swin", "preset": "tiny", "grid": "challenge"}
     ck["model_args"]["swin_pretrained_file"] = str(tmp_path / "gone.safetensors")

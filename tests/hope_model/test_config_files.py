@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import importlib.util
 import json
 import subprocess
@@ -100,6 +101,9 @@ def test_each_switch_does_what_its_row_says(make_batch):
     assert p1["observed_occupancy"] == pytest.approx(float(F.binary_cross_entropy_with_logits(out["observed_occupancy_logits"], obs)))
     assert p2["observed_occupancy"] == pytest.approx(float(sigmoid_focal_loss(out["observed_occupancy_logits"], obs)))
     assert p2["traced"] == 0.0 and p3["traced"] > 0 and p1["kl"] == 0.0
+    _, p4 = hope_loss(out, batch, cfgs[4])
+    _, p5 = hope_loss(out, batch, cfgs[5])
+    assert p4["kl"] == 0.0 and p5["kl"] == pytest.approx(cfgs[5].prob_weight * 0.5)  # the latent row adds the KL
     models = {}
     for r in (3, 4, 5, 6, 7, 8):
         torch.manual_seed(0)
@@ -119,6 +123,13 @@ def test_each_switch_does_what_its_row_says(make_batch):
     assert models[6].swin is None and models[6].sparse3d is None
     assert models[7].swin is not None and models[7].sparse3d is None
     assert models[8].sparse3d is not None and models[8].swin is None
+    # the encoder a row adds feeds the prediction: shifting its weights changes the flow
+    for r, part in ((7, "swin"), (8, "sparse3d")):
+        shifted = copy.deepcopy(models[r])
+        with torch.no_grad():
+            for p in getattr(shifted, part).parameters():
+                p.add_(0.05)
+            assert not shifted(batch)["flow"].equal(models[r](batch)["flow"])
     # TTA: row 9 is row 8's model predicted with test-time augmentation (hope-predict and validation read cfg.tta)
     from hope_model.predict import LoadedModel, predict_batches
     from hope_model.tta import combine_tta, probabilities, rotate_batch

@@ -25,13 +25,16 @@ def config_path(name_or_path: str | Path, relative_to: Path | None = None) -> Pa
     """The file of a packaged config name, or an existing path (tried relative to `relative_to` first).
 
     Raises:
-        ValueError: neither a file nor a packaged name; the message lists the names.
+        ValueError: a path that exists but is not a regular file (a FIFO would block the read), or neither a file
+            nor a packaged name; the message lists the names.
     """
     p = Path(name_or_path)
     candidates = ([relative_to / p] if relative_to is not None and not p.is_absolute() else []) + [p]
     for c in candidates:
         if c.is_file():
             return c
+        if c.exists():
+            raise ValueError(f"config {str(c)!r}: not a regular file")
     packaged = CONFIG_DIR / f"{name_or_path}.json"
     if packaged.is_file():
         return packaged

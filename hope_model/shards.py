@@ -21,7 +21,7 @@ from torch.utils.data import IterableDataset, get_worker_info
 
 from occflow_data.errors import SchemaMismatchError
 from occflow_data.schema import SCHEMA_VERSION
-from occflow_data.torch_adapters import collate_samples, plan_epoch, read_batch, shard_sizes
+from occflow_data.torch_adapters import _LazyStore, collate_samples, plan_epoch, read_batch, shard_sizes
 
 
 def shard_dirs(value: str | Sequence[str]) -> list[str]:
@@ -90,24 +90,6 @@ def subset_rank_keys(scenario_ids: Sequence[str], subset_seed: int) -> np.ndarra
     return keys
 
 
-class _Lazy:
-    """A dataset directory opened on first use in each process (DataLoader workers reopen it)."""
-
-    def __init__(self, root: str, columns: Sequence[str] | None):
-        self.root, self.columns = Path(root), None if columns is None else list(columns)
-        self._ds, self._pid = None, None
-
-    def get(self):
-        if self._ds is None or self._pid != os.getpid():
-            from occflow_data.storage import open_dataset
-
-            self._ds, self._pid = open_dataset(self.root, columns=self.columns), os.getpid()
-        return self._ds
-
-    def __getstate__(self) -> dict:
-        return {"root": self.root, "columns": self.columns, "_ds": None, "_pid": None}
-
-
 def _shard_runs(shard_of: np.ndarray) -> list[int]:
     """Lengths of the runs of equal values (the samples per shard, in sample order)."""
     if len(shard_of) == 0:
@@ -123,6 +105,7 @@ class MultiShardBatchStream(IterableDataset):
         roots: dataset directories, read as one dataset in this order.
         fraction: keep this share of the scenarios (deterministic, see the module docstring); 1 keeps all.
         subset_seed: seed of that choice (not of the shuffle, which is `seed`).
+        channels, zero_others: the input_2d channels to read, as storage.open_dataset takes them.
         The other arguments are ShardBatchStream's.
     """
 
@@ -140,11 +123,13 @@ class MultiShardBatchStream(IterableDataset):
         packed: Sequence[str] = (),
         fraction: float = 1.0,
         subset_seed: int = 0,
+        channels: Sequence[int] | None = None,
+        zero_others: bool = False,
     ):
         if not 0.0 < fraction <= 1.0:
             raise ValueError(f"data fraction must be in (0, 1], got {fraction}")
         self.roots = [str(r) for r in roots]
-        self._stores = [_Lazy(r, columns) for r in self.roots]
+        self._stores = [_LazyStore(Path(r), columns, channels, zero_others) for r in self.roots]
         self.packed = tuple(packed)
         which, local, shard, ids = [], [], [], []
         shards_before = 0

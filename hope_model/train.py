@@ -217,6 +217,16 @@ def model_columns(hope_cfg) -> list[str]:
     return cols + [gt_key("vehicles", f) for f in ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")]
 
 
+def model_channels(hope_cfg) -> list[int] | None:
+    """input_2d channels the model reads (None: all 98); without enriched inputs only occupancy and road_all,
+    so the loaders read and decode only those channel groups (the others stay +0.0)."""
+    if getattr(hope_cfg, "enriched_inputs", True):
+        return None
+    from .hope import basic_input_mask
+
+    return [int(c) for c in torch.nonzero(basic_input_mask()).flatten().tolist()]
+
+
 def build_optimizer(model: nn.Module, cfg: OptimConfig) -> torch.optim.AdamW:
     """AdamW; weight decay on weight matrices and kernels only, or with `decay_norms_and_biases` on everything."""
     if cfg.decay_norms_and_biases:
@@ -279,10 +289,11 @@ def _packed_keys(columns: list[str]) -> list[str]:
     return keys + (["input_3d"] if "input_3d_coords" in columns else [])
 
 
-def _eval_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str]) -> DataLoader | None:
+def _eval_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str], channels: list[int] | None = None) -> DataLoader | None:
     if not cfg.data.val_shards:
         return None
-    ds = ShardDataset(cfg.data.val_shards, columns=columns, packed=_packed_keys(columns))
+    ds = ShardDataset(cfg.data.val_shards, columns=columns, packed=_packed_keys(columns), channels=channels,
+                      zero_others=True)
     n = len(ds) if cfg.data.max_eval_samples is None else min(len(ds), cfg.data.max_eval_samples)
     mine = list(range(dist.rank, n, dist.world_size))  # no padding: metric sums are all-reduced, no duplicates
     return DataLoader(
@@ -296,7 +307,8 @@ def _eval_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str]) -> DataLo
     )
 
 
-def _train_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str], epoch: int, start_batch: int):
+def _train_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str], epoch: int, start_batch: int,
+                  channels: list[int] | None = None):
     stream = MultiShardBatchStream(
         shard_dirs(cfg.data.shards),
         batch_size=cfg.data.batch_size,
@@ -309,6 +321,8 @@ def _train_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str], epoch: i
         packed=_packed_keys(columns),  # non-zero entries cross from workers; to_device makes them dense on the device
         fraction=cfg.data.fraction,
         subset_seed=cfg.data.subset_seed,
+        channels=channels,  # only the channel groups the model reads are decoded; all 98 kept, the others +0.0
+        zero_others=True,
     )
     workers = cfg.data.num_workers
     loader = DataLoader(
@@ -339,6 +353,8 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
 
     Raises:
         SchemaMismatchError: shards of another schema version, or train/val/checkpoint grids that differ.
+        NoGroundTruthError: training or validation shards without ground truth (test split).
+        ShardError: a dataset directory without a readable metadata.json.
         ValueError: bad options.
     """
     from .losses import hope_loss
@@ -346,6 +362,10 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
     from .registry import create_model, model_config, without_pretrained
 
     # ---- setup
+    from occflow_data.storage.metadata import require_ground_truth
+
+    for shards in shard_dirs(cfg.data.shards) + ([cfg.data.val_shards] if cfg.data.val_shards else []):
+        require_ground_truth(shards, "hope-train")  # before anything is started or written
     dist = setup_distributed(cfg.device)
     run = Path(cfg.out)
     if dist.is_main:
@@ -378,6 +398,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
     check_shard_dirs(train_dirs, columns)
     if ckpt is None and dist.is_main:
         warn_if_not_pretrained(hope_cfg)
+    channels = model_channels(hope_cfg)
 
     torch.manual_seed(cfg.seed)  # identical initial weights on every rank
     np.random.seed(cfg.seed)
@@ -410,13 +431,13 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
         ids = [dist.device.index] if dist.device.type == "cuda" else None
         train_model = nn.parallel.DistributedDataParallel(model, device_ids=ids, find_unused_parameters=True)
 
-    _, probe = _train_loader(cfg, dist, columns, 0, 0)
+    _, probe = _train_loader(cfg, dist, columns, 0, 0, channels)
     steps_per_epoch = probe.dataset.plan.num_batches
     main_steps = cfg.main_steps(steps_per_epoch)
     total_steps = main_steps + cfg.swa.epochs * steps_per_epoch
     swa_every = max(1, steps_per_epoch // max(1, cfg.swa.snapshots_per_epoch))
     schedule = LrSchedule(cfg.optim.lr, main_steps, cfg.optim.warmup_steps, cfg.optim.min_lr, cfg.swa.lr)
-    eval_loader = _eval_loader(cfg, dist, columns)
+    eval_loader = _eval_loader(cfg, dist, columns, channels)
     metrics_log = JsonlLog(run / "metrics.jsonl", dist.is_main)
     if dist.is_main:
         _write_json(run / "config.json", cfg.to_dict())  # feeds back as --config
@@ -467,7 +488,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
     model.train()
     while step < total_steps:
         epoch, start_batch = divmod(step, steps_per_epoch)
-        _, loader = _train_loader(cfg, dist, columns, epoch, start_batch)
+        _, loader = _train_loader(cfg, dist, columns, epoch, start_batch, channels)
         for batch in loader:
             lr = lr_at(step, schedule)
             for group in optimizer.param_groups:

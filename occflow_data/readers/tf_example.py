@@ -6,6 +6,11 @@ steps are concatenated to 91. Values of invalid states (-1 in the record) become
 samples (valid ones) are grouped into map elements by consecutive runs of the same id, kind from the type id.
 Traffic lights come from the [steps x 16] arrays. Timestamps come from the agents' timestamp_micros (per step,
 from any valid agent), else from the traffic lights' per-step timestamps, else are interpolated at 0.1 s.
+
+Test split: a record whose 80 future steps are all invalid (no slot valid at any of them, as in WOMD's `testing`
+tf.Examples, where every future field is -1 with valid 0) has no future to read: it becomes the history-only scene
+of 11 steps (scenario/steps.py), exactly what the test split's Scenario protos give. Writing such a scene puts
+back the 91-step layout with every future field -1 (valid 0, timestamps -1).
 """
 
 from __future__ import annotations
@@ -14,7 +19,9 @@ import numpy as np
 
 from ..errors import RecordFormatError
 from ..scenario.scenario import MapElements, Scenario, SourceRef, TrafficLights, Tracks
-from ..scenario.types import kind_of_roadgraph_type
+from ..scenario.steps import HISTORY_ONLY_STEPS, history_only, is_history_only
+from ..scenario.types import MapKind, kind_of_roadgraph_type
+from .limits import LIMITS
 from .protos import example_pb2
 
 NUM_SLOTS = 128
@@ -23,10 +30,19 @@ MAX_ROADGRAPH_POINTS = 20000
 PARTS = (("past", 10), ("current", 1), ("future", 80))
 _STATE_FLOAT = ("x", "y", "z", "bbox_yaw", "length", "width", "height", "velocity_x", "velocity_y")
 _STEP_DT = 0.1
+MAX_FEATURE_VALUES = 3 * LIMITS.map_points  # the largest WOMD feature is roadgraph_samples/xyz (3 per sample)
+
+
+_KIND_OF = {"i": "int64_list", "u": "int64_list", "f": "float_list"}
 
 
 class _Features:
-    """Typed access to an Example's feature map with errors that name the key."""
+    """Typed access to an Example's feature map with errors that name the key.
+
+    A feature must hold the list kind its values have in WOMD (int64_list for ids, types, flags and times,
+    float_list for coordinates and sizes): a float list where an int list belongs (NaN valid flags) is refused,
+    not cast. Sizes are checked before any value is copied.
+    """
 
     def __init__(self, example: example_pb2.Example):
         self._map = example.features.feature
@@ -34,7 +50,8 @@ class _Features:
     def __contains__(self, key: str) -> bool:
         return key in self._map
 
-    def get(self, key: str, dtype, required: bool = True) -> np.ndarray | None:
+    def get(self, key: str, dtype, required: bool = True, shape: tuple[int, ...] | None = None) -> np.ndarray | None:
+        """The values of `key` as `dtype`, reshaped to `shape` if given (checked before the values are copied)."""
         f = self._map.get(key)
         if f is None:
             if required:
@@ -42,10 +59,26 @@ class _Features:
             return None
         kind = f.WhichOneof("kind")
         if kind is None:
-            return np.zeros(0, dtype)
-        if kind == "bytes_list":
-            raise RecordFormatError(f"tf.Example feature '{key}' is bytes, expected numbers")
-        return np.array(getattr(f, kind).value, dtype=dtype)
+            values = ()
+        else:
+            want = _KIND_OF[np.dtype(dtype).kind]
+            if kind != want:
+                raise RecordFormatError(f"tf.Example feature '{key}' is a {kind}, expected a {want}")
+            values = getattr(f, kind).value
+        if shape is not None and len(values) != int(np.prod(shape)):
+            raise RecordFormatError(f"tf.Example feature '{key}' has {len(values)} values, expected "
+                                    + " x ".join(map(str, shape)))
+        if len(values) > MAX_FEATURE_VALUES:
+            raise RecordFormatError(f"tf.Example feature '{key}' has {len(values)} values, more than the limit of "
+                                    f"{MAX_FEATURE_VALUES}")
+        v = np.array(values, dtype=dtype)
+        return v if shape is None else v.reshape(shape)
+
+    def length(self, key: str) -> int:
+        """How many values `key` holds (0 if absent), without copying them."""
+        f = self._map.get(key)
+        kind = None if f is None else f.WhichOneof("kind")
+        return 0 if kind is None else len(getattr(f, kind).value)
 
     def bytes(self, key: str) -> bytes:
         f = self._map.get(key)
@@ -58,13 +91,10 @@ def _per_step(feats: _Features, prefix: str, name: str, rows: int, dtype, requir
     """[rows, 91] from the past/current/future features `{prefix}/{part}/{name}` (row-major [rows, steps])."""
     parts = []
     for part, steps in PARTS:
-        key = f"{prefix}/{part}/{name}"
-        v = feats.get(key, dtype, required)
+        v = feats.get(f"{prefix}/{part}/{name}", dtype, required, shape=(rows, steps))
         if v is None:
             return None
-        if v.size != rows * steps:
-            raise RecordFormatError(f"tf.Example feature '{key}' has {v.size} values, expected {rows} x {steps}")
-        parts.append(v.reshape(rows, steps))
+        parts.append(v)
     return np.concatenate(parts, axis=1)
 
 
@@ -72,19 +102,16 @@ def _steps_major(feats: _Features, prefix: str, name: str, slots: int, dtype, re
     """[91, slots] from the past/current/future features `{prefix}/{part}/{name}` (row-major [steps, slots])."""
     parts = []
     for part, steps in PARTS:
-        key = f"{prefix}/{part}/{name}"
-        v = feats.get(key, dtype, required)
+        v = feats.get(f"{prefix}/{part}/{name}", dtype, required, shape=(steps, slots))
         if v is None:
             return None
-        if v.size != steps * slots:
-            raise RecordFormatError(f"tf.Example feature '{key}' has {v.size} values, expected {steps} x {slots}")
-        parts.append(v.reshape(steps, slots))
+        parts.append(v)
     return np.concatenate(parts, axis=0)
 
 
 def _timestamps(feats: _Features, agent_micros: np.ndarray, valid: np.ndarray) -> np.ndarray:
     num_steps = valid.shape[1]
-    micros = np.where(valid, agent_micros, -1).max(axis=0).astype(np.float64)
+    micros = np.where(valid, agent_micros, -1).max(axis=0, initial=-1).astype(np.float64)
     known = micros >= 0
     tl = _steps_major(feats, "traffic_light_state", "timestamp_micros", 1, np.int64, required=False)
     if tl is not None:
@@ -103,25 +130,35 @@ def _timestamps(feats: _Features, agent_micros: np.ndarray, valid: np.ndarray) -
     return seconds
 
 
+_KIND_OF_TYPE = np.array([int(kind_of_roadgraph_type(t)) for t in range(21)], np.int8)  # roadgraph type -> MapKind
+
+
 def _map(feats: _Features) -> MapElements:
+    n = feats.length("roadgraph_samples/id")
+    if n > LIMITS.map_points:
+        raise RecordFormatError(f"{n} roadgraph samples, more than the limit of {LIMITS.map_points}")
     ids = feats.get("roadgraph_samples/id", np.int64, required=False)
     if ids is None or ids.size == 0:
         return MapElements.empty()
-    n = ids.size
+    sizes = {k: feats.length(f"roadgraph_samples/{k}") for k in ("type", "valid", "xyz")}
+    if sizes["type"] != n or sizes["valid"] != n or sizes["xyz"] != 3 * n:
+        raise RecordFormatError(
+            f"roadgraph_samples sizes disagree: id {n}, type {sizes['type']}, valid {sizes['valid']}, "
+            f"xyz {sizes['xyz']} (3 x id)"
+        )
     types = feats.get("roadgraph_samples/type", np.int64)
     valid = feats.get("roadgraph_samples/valid", np.int64)
-    xyz = feats.get("roadgraph_samples/xyz", np.float32)
-    if types.size != n or valid.size != n or xyz.size != 3 * n:
-        raise RecordFormatError(
-            f"roadgraph_samples sizes disagree: id {n}, type {types.size}, valid {valid.size}, xyz {xyz.size} (3 x id)"
-        )
+    xyz = feats.get("roadgraph_samples/xyz", np.float32, shape=(n, 3))
     keep = np.flatnonzero(valid > 0)
-    ids, types, xyz = ids[keep], types[keep], xyz.reshape(n, 3)[keep]
+    if keep.size == 0:  # every sample invalid: a scene without a map
+        return MapElements.empty()
+    ids, types, xyz = ids[keep], types[keep], xyz[keep]
     starts = np.flatnonzero(np.r_[True, (ids[1:] != ids[:-1]) | (np.diff(keep) != 1)])
     elem_types = types[starts]
+    known = (elem_types >= 0) & (elem_types < len(_KIND_OF_TYPE))
     return MapElements(
         ids=ids[starts],
-        kinds=np.array([int(kind_of_roadgraph_type(int(t))) for t in elem_types], dtype=np.int8),
+        kinds=np.where(known, _KIND_OF_TYPE[np.where(known, elem_types, 0)], int(MapKind.UNKNOWN)).astype(np.int8),
         types=np.where((elem_types >= 1) & (elem_types <= 20), elem_types, 0).astype(np.int16),
         offsets=np.r_[starts, keep.size].astype(np.int64),
         points=xyz.astype(np.float64),
@@ -131,8 +168,9 @@ def _map(feats: _Features) -> MapElements:
 def _traffic_lights(feats: _Features) -> TrafficLights | None:
     if "traffic_light_state/current/state" not in feats:
         return None
-    cur = feats.get("traffic_light_state/current/state", np.int64)
-    slots = cur.size
+    slots = feats.length("traffic_light_state/current/state")
+    if slots > LIMITS.light_slots:
+        raise RecordFormatError(f"{slots} traffic-light slots, more than the limit of {LIMITS.light_slots}")
     get = lambda name, dtype: _steps_major(feats, "traffic_light_state", name, slots, dtype)  # noqa: E731
     state, valid, lane = get("state", np.int64), get("valid", np.int64) > 0, get("id", np.int64)
     xyz = np.stack([get(c, np.float32) for c in ("x", "y", "z")], axis=-1).astype(np.float64)
@@ -152,15 +190,24 @@ def scenario_from_example(example: example_pb2.Example, source: SourceRef | None
         source: where it was read from, kept on the result.
 
     Returns:
-        The scenario (tracks as the module docstring says; `sdc_index` -1 if no kept slot has is_sdc).
+        The scenario (tracks as the module docstring says; `sdc_index` -1 if no kept slot has is_sdc); 11 steps
+        (history only) when no slot is valid at any future step.
 
     Raises:
         RecordFormatError: a required feature is missing or has the wrong number of values.
     """
     feats = _Features(example)
-    scenario_id = feats.bytes("scenario/id").decode("utf-8", errors="replace")
+    raw_id = feats.bytes("scenario/id")
+    try:
+        scenario_id = raw_id.decode("utf-8")
+    except UnicodeDecodeError:
+        raise RecordFormatError(f"tf.Example feature 'scenario/id' {raw_id[:40]!r} is not UTF-8 text") from None
+    n = feats.length("state/id")
+    if n > LIMITS.tracks:
+        raise RecordFormatError(f"tf.Example has {n} agent slots, more than the limit of {LIMITS.tracks}")
     slot_ids = feats.get("state/id", np.float32)
-    n = slot_ids.size
+    if not np.isfinite(slot_ids).all():
+        raise RecordFormatError("tf.Example feature 'state/id' holds non-finite values")
     valid = _per_step(feats, "state", "valid", n, np.int64) > 0
     keep = np.flatnonzero((slot_ids != -1) | valid.any(axis=1))
     valid = valid[keep]
@@ -169,17 +216,10 @@ def scenario_from_example(example: example_pb2.Example, source: SourceRef | None
         v[~valid] = 0.0
 
     def slot_flags(key: str) -> np.ndarray:
-        v = feats.get(key, np.int64, required=False)
-        if v is None:
-            return np.zeros(keep.size, np.int64)
-        if v.size != n:
-            raise RecordFormatError(f"tf.Example feature '{key}' has {v.size} values, expected {n}")
-        return v[keep]
+        v = feats.get(key, np.int64, required=False, shape=(n,))
+        return np.zeros(keep.size, np.int64) if v is None else v[keep]
 
-    types = feats.get("state/type", np.float32)
-    if types.size != n:
-        raise RecordFormatError(f"tf.Example feature 'state/type' has {types.size} values, expected {n}")
-    types = types[keep]
+    types = feats.get("state/type", np.float32, shape=(n,))[keep]
     tracks = Tracks(
         ids=slot_ids[keep].astype(np.int64),
         object_types=np.where((types >= 0) & (types <= 4), types, 0).astype(np.int8),
@@ -203,7 +243,7 @@ def scenario_from_example(example: example_pb2.Example, source: SourceRef | None
         else np.arange(valid.shape[1], dtype=np.float64) * _STEP_DT
     )
     lights = _traffic_lights(feats)
-    return Scenario(
+    scenario = Scenario(
         scenario_id=scenario_id,
         timestamps=timestamps,
         current_time_index=PARTS[0][1],
@@ -216,6 +256,7 @@ def scenario_from_example(example: example_pb2.Example, source: SourceRef | None
         traffic_lights=lights if lights is not None else TrafficLights.empty(valid.shape[1]),
         source=source,
     )
+    return scenario if valid[:, HISTORY_ONLY_STEPS:].any() else history_only(scenario)
 
 
 def _put(example: example_pb2.Example, key: str, values: np.ndarray) -> None:
@@ -232,15 +273,20 @@ def scenario_to_example(s: Scenario) -> example_pb2.Example:
     Tracks fill slots 0..A-1 (A <= 128), empty slots hold -1; invalid states hold -1; speed and vel_yaw are
     derived from the velocity. Map elements are written point by point (at most 20,000 points, the rest
     dropped), direction = unit vector to the next point of the element. Traffic lights fill slots 0..L-1 (L <= 16).
+    A history-only scene (11 steps, the test split) is written in the 91-step layout with an all-invalid future.
 
     Raises:
-        ValueError: more than 128 tracks or 16 traffic-light slots, or not 91 steps with current index 10.
+        ValueError: more than 128 tracks or 16 traffic-light slots, or not 91 (or 11) steps with current index 10.
     """
+    test_split = is_history_only(s)
+    if test_split:
+        s = _with_invalid_future(s)
     tr, t_total = s.tracks, s.num_steps
     if tr.num_objects > NUM_SLOTS:
         raise ValueError(f"{tr.num_objects} tracks do not fit the {NUM_SLOTS} tf.Example slots")
     if t_total != sum(steps for _, steps in PARTS) or s.current_time_index != PARTS[0][1]:
-        raise ValueError(f"tf.Example needs 91 steps with current index 10, got {t_total} and {s.current_time_index}")
+        raise ValueError(f"tf.Example needs 91 (or 11) steps with current index 10, got {t_total} and "
+                         f"{s.current_time_index}")
     if s.traffic_lights.num_slots > NUM_TL_SLOTS:
         raise ValueError(f"{s.traffic_lights.num_slots} traffic-light slots do not fit the {NUM_TL_SLOTS} of tf.Example")
     ex = example_pb2.Example()
@@ -271,6 +317,8 @@ def scenario_to_example(s: Scenario) -> example_pb2.Example:
         "speed": speed,
     }
     micros = np.round(s.timestamps * 1e6).astype(np.int64)
+    if test_split:
+        micros[HISTORY_ONLY_STEPS:] = -1
     start = 0
     for part, steps in PARTS:
         sl = slice(start, start + steps)
@@ -284,6 +332,25 @@ def scenario_to_example(s: Scenario) -> example_pb2.Example:
     _put_map(ex, s.map)
     _put_traffic_lights(ex, s.traffic_lights, micros)
     return ex
+
+
+def _with_invalid_future(s: Scenario) -> Scenario:
+    """A history-only scene padded to 91 steps: future states invalid (zeros), no traffic lights there."""
+    total = sum(steps for _, steps in PARTS)
+    pad = total - s.num_steps
+
+    def padded(a: np.ndarray, axis: int) -> np.ndarray:
+        widths = [(0, 0)] * a.ndim
+        widths[axis] = (0, pad)
+        return np.pad(a, widths)
+
+    tr, tl = s.tracks, s.traffic_lights
+    tracks = Tracks(**{name: padded(getattr(tr, name), 1) if getattr(tr, name).ndim == 2 else getattr(tr, name)
+                       for name in Tracks.__dataclass_fields__})
+    lights = TrafficLights(**{name: padded(getattr(tl, name), 0) for name in TrafficLights.__dataclass_fields__})
+    timestamps = np.r_[s.timestamps, s.timestamps[-1] + _STEP_DT * np.arange(1, pad + 1)]
+    return Scenario(**{**{name: getattr(s, name) for name in Scenario.__dataclass_fields__},
+                       "timestamps": timestamps, "tracks": tracks, "traffic_lights": lights})
 
 
 def _put_map(ex: example_pb2.Example, m: MapElements) -> None:

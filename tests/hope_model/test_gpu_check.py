@@ -30,5 +30,5 @@ def test_cpu_rehearsal_trains_both_variants_in_bf16_runs_ddp_and_predicts_with_t
     if not parts["env"]["spconv"]:
         assert "spconv is not importable" in parts["spconv_vs_dense"]["skipped"]
     assert parts["ddp"]["backend"] == "gloo" and parts["ddp"]["equal_weights"] and parts["ddp"]["steps"] == 2
-    assert parts["predict_tta"]["files"] == ["occupancy_flow_submission.binproto-00000-of-00001"]
+    assert parts["predict_tta"]["files"] == ["occupancy_flow_submission.binproto-00000-of-00001", "submission.tar.gz"]
     assert not torch.cuda.is_available() or parts["env"]["gpu"]

@@ -182,3 +182,13 @@ def test_resume_and_predict_never_read_the_pretrained_file(data, tmp_path):
     loaded = load_model(run / "last.pt")  # hope-predict's loader
     assert loaded.model_args == {"variant": "swin", "preset": "tiny", "grid": "challenge"}
     assert all(torch.equal(v, ck["model"][k]) for k, v in loaded.model.state_dict().items())
+
+
+def test_without_enriched_inputs_the_loaders_read_only_occupancy_and_road_all():
+    from hope_model.config import HopeConfig
+    from hope_model.hope import basic_input_mask
+    from hope_model.train import model_channels
+
+    assert model_channels(HopeConfig()) is None  # all 98 channels
+    basic = model_channels(HopeConfig(enriched_inputs=False))
+    assert basic == torch.nonzero(basic_input_mask()).flatten().tolist() == list(range(22)) + [69]

@@ -29,12 +29,12 @@ from occflow_data.errors import SchemaMismatchError, ShardError
 from occflow_data.schema import gt_key
 from occflow_data.schema.ids import id_for_log
 from occflow_data.schema.grids import get_grid
+from occflow_data.storage.metadata import dataset_grid
 from occflow_data.torch_adapters import ShardDataset, collate_samples, to_device
 
 from . import ensemble as ens
 from . import tta as tta_mod
 from .checkpoint import load_checkpoint
-from .train import dataset_grid
 
 log = logging.getLogger(__name__)
 

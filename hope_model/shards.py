@@ -20,7 +20,7 @@ import numpy as np
 from torch.utils.data import IterableDataset, get_worker_info
 
 from occflow_data.errors import SchemaMismatchError
-from occflow_data.schema import SCHEMA_VERSION
+from occflow_data.storage.metadata import dataset_grid
 from occflow_data.torch_adapters import _LazyStore, collate_samples, plan_epoch, read_batch, shard_sizes
 
 
@@ -28,35 +28,6 @@ def shard_dirs(value: str | Sequence[str]) -> list[str]:
     """The dataset directories of a `data.shards` value (one path, or a list of paths)."""
     dirs = [value] if isinstance(value, (str, os.PathLike)) else list(value)
     return [str(d) for d in dirs if str(d)]
-
-
-def dataset_grid(path: str | Path) -> str:
-    """The grid preset name of a rasterized dataset; raises SchemaMismatchError for another schema version."""
-    from occflow_data.storage import read_dataset_metadata
-
-    meta = read_dataset_metadata(Path(path))
-    version = meta.get("schema_version")
-    where = str(Path(path) / "metadata.json")
-    if version != SCHEMA_VERSION:
-        raise SchemaMismatchError(
-            f"dataset has schema version {version!r}, this code reads version {SCHEMA_VERSION}; re-rasterize it",
-            path=where,
-        )
-    grid = meta.get("grid")
-    name = grid.get("name") if isinstance(grid, dict) else grid
-    if not isinstance(name, str):
-        raise SchemaMismatchError("metadata.json names no grid preset", path=where)
-    return name
-
-
-def check_grid(path: str | Path, expected: str, what: str) -> None:
-    """Raise SchemaMismatchError if the dataset at `path` is not at grid preset `expected` (the model's)."""
-    grid = dataset_grid(path)
-    if grid != expected:
-        raise SchemaMismatchError(
-            f"dataset is at grid preset {grid!r} but {what} is at {expected!r}; use shards of the same preset",
-            path=str(Path(path) / "metadata.json"),
-        )
 
 
 def check_shard_dirs(dirs: Sequence[str], columns: Sequence[str] | None = None) -> str:

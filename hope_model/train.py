@@ -28,12 +28,13 @@ from torch.utils.data import DataLoader, Subset
 
 from occflow_data._version import __version__
 from occflow_data.schema import gt_key
+from occflow_data.storage.metadata import check_grid
 from occflow_data.torch_adapters import ShardDataset, collate_samples, to_device
 
 from .checkpoint import capture_rng, load_checkpoint, restore_rng, save_checkpoint
 from .interval import IntervalMeans
 from .schedule import LrSchedule, lr_at
-from .shards import MultiShardBatchStream, check_grid, check_shard_dirs, dataset_grid, shard_dirs  # noqa: F401
+from .shards import MultiShardBatchStream, check_shard_dirs, shard_dirs
 from .swa import GreedySwa, swapped_weights
 from .validation import evaluate
 

@@ -93,6 +93,33 @@ def grid_from_metadata(meta: dict) -> GridPreset:
     return GridPreset(name=g["name"], supersample=int(g["supersample"]), margin=int(g["margin"]))
 
 
+def dataset_grid(directory: str | Path) -> str:
+    """The grid preset name of a dataset directory, read from its metadata.json.
+
+    Raises:
+        ShardError: no readable metadata.json.
+        SchemaMismatchError: another schema version, or metadata that names no grid preset.
+    """
+    meta = read_dataset_metadata(Path(directory))
+    where = Path(directory) / METADATA_NAME
+    check_schema_version(meta, where)
+    grid = meta.get("grid")
+    name = grid.get("name") if isinstance(grid, dict) else grid
+    if not isinstance(name, str):
+        raise SchemaMismatchError("metadata.json names no grid preset", where)
+    return name
+
+
+def check_grid(directory: str | Path, expected: str, what: str) -> None:
+    """SchemaMismatchError unless the dataset at `directory` is at grid preset `expected` (e.g. a model's)."""
+    grid = dataset_grid(directory)
+    if grid != expected:
+        raise SchemaMismatchError(
+            f"dataset is at grid preset {grid!r} but {what} is at {expected!r}; use shards of the same preset",
+            Path(directory) / METADATA_NAME,
+        )
+
+
 def has_ground_truth_from_metadata(meta: dict) -> bool:
     """Whether the dataset's samples carry ground truth (False: test split, inputs only; absent = True)."""
     value = meta.get("has_ground_truth", True)

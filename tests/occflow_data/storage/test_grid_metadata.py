@@ -1,0 +1,29 @@
+"""The grid preset a dataset was rasterized at, as its metadata.json records it (read by hope-train and hope-predict)."""
+
+import shutil
+
+import pytest
+
+from occflow_data.errors import SchemaMismatchError, ShardError
+from occflow_data.storage import read_dataset_metadata, write_dataset_metadata
+from occflow_data.storage.metadata import check_grid, dataset_grid
+
+
+def test_dataset_grid_and_check_grid(dataset_dir, tmp_path):
+    assert dataset_grid(dataset_dir) == "challenge"
+    check_grid(dataset_dir, "challenge", "the model")  # the same preset: no error
+    with pytest.raises(SchemaMismatchError, match="grid preset 'challenge' but the model is at 'paper'") as e:
+        check_grid(dataset_dir, "paper", "the model")
+    assert e.value.path == str(dataset_dir / "metadata.json")
+
+    bad = tmp_path / "bad"
+    shutil.copytree(dataset_dir, bad)
+    meta = read_dataset_metadata(bad)
+    write_dataset_metadata(bad, {**meta, "grid": {"supersample": 1}})
+    with pytest.raises(SchemaMismatchError, match="names no grid preset"):
+        dataset_grid(bad)
+    write_dataset_metadata(bad, {**meta, "schema_version": 999})
+    with pytest.raises(SchemaMismatchError, match="schema version 999"):
+        dataset_grid(bad)
+    with pytest.raises(ShardError, match="no metadata.json"):
+        dataset_grid(tmp_path)

@@ -30,7 +30,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo's packages, also from a bare checkout
 
-from hope_model.train import config_from_dict, train  # noqa: E402
+from hope_model.train import train  # noqa: E402
+from hope_model.train_config import config_from_dict  # noqa: E402
 from occflow_data.raster.config import RasterConfig  # noqa: E402
 from occflow_data.raster.sample import rasterize_sample  # noqa: E402
 from occflow_data.schema.grids import CHALLENGE  # noqa: E402

@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo's packa
 from hope_model import create_model  # noqa: E402
 from hope_model.losses import hope_loss  # noqa: E402
 from hope_model.schedule import LrSchedule, lr_at  # noqa: E402
-from hope_model.train import OptimConfig  # noqa: E402
+from hope_model.train_config import OptimConfig  # noqa: E402
 from occflow_data.metrics import compute_occupancy_flow_metrics  # noqa: E402
 from occflow_data.raster.sample import rasterize_sample  # noqa: E402
 from occflow_data.schema.grids import CHALLENGE  # noqa: E402

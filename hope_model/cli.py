@@ -10,7 +10,7 @@ import click
 
 from occflow_data.cli.errors import Command, Group, debug_option
 
-from .train import TrainConfig, config_from_dict
+from .train_config import TrainConfig, config_from_dict
 
 
 class HopeCommand(Command):

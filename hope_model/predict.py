@@ -235,7 +235,7 @@ def iter_predictions(
     if with_truth:
         columns += [gt_key("vehicles", f) for f in truth_keys]
     packed = ["input_2d", "input_3d"] + [c for c in columns if c.startswith("gt_")]  # made dense by to_device
-    from .train import model_channels
+    from .loaders import model_channels
 
     wanted = [model_channels(m.hope_cfg) for m in models]
     channels = None if any(w is None for w in wanted) else sorted({c for w in wanted for c in w})

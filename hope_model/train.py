@@ -8,157 +8,37 @@ periodic validation under no_grad with the challenge metrics; atomic checkpoints
 Run directory: RUN/config.json (resolved config), RUN/metrics.jsonl (one JSON object per logging interval — the
 means of the loss parts over it, samples/s, steps/s, peak memory (`hope_model.interval`) — and per eval and SWA
 event), RUN/last.pt (+ best.pt on a new best validation score, swa.pt after SWA). Distributed runs use torchrun's
-environment (RANK, WORLD_SIZE, LOCAL_RANK): gloo on CPU, NCCL on GPU; only rank 0 writes files.
+environment (`hope_model.distributed`); only rank 0 writes files. The configuration is `hope_model.train_config`,
+the data `hope_model.loaders`, validation `hope_model.validation`.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
 import json
 import logging
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
-from torch.utils.data import DataLoader, Subset
 
 from occflow_data._version import __version__
-from occflow_data.schema import gt_key
 from occflow_data.storage.metadata import check_grid
-from occflow_data.torch_adapters import ShardDataset, collate_samples, to_device
+from occflow_data.torch_adapters import to_device
 
 from .checkpoint import capture_rng, load_checkpoint, restore_rng, save_checkpoint
+from .distributed import DistInfo, all_gather, barrier, mean_across_ranks, setup_distributed, sync_buffers, weights_sha256
 from .interval import IntervalMeans
+from .loaders import make_eval_loader, make_train_loader, model_channels, model_columns, train_stream
 from .schedule import LrSchedule, lr_at
-from .shards import MultiShardBatchStream, check_shard_dirs, shard_dirs
+from .shards import check_shard_dirs, shard_dirs
 from .swa import GreedySwa, swapped_weights
+from .train_config import OptimConfig, TrainConfig
 from .validation import evaluate
 
 log = logging.getLogger(__name__)
-
-PRIMARY_METRIC = "vehicles_flow_warped_occupancy_auc"
-DEFAULT_MAX_STEPS = 1000
-
-
-@dataclass
-class DataConfig:
-    """Where the samples come from and how they batch.
-
-    shards: one dataset directory or a list of them (read as one dataset, `hope_model.shards`).
-    fraction: train on this deterministic share of the scenarios (Table 2: 0.1), chosen by `subset_seed`.
-    """
-
-    shards: str | list[str] = ""
-    val_shards: str | None = None
-    fraction: float = 1.0
-    subset_seed: int = 0
-    batch_size: int = 2
-    num_workers: int = 0
-    max_eval_samples: int | None = None  # validate on the first N samples only
-    record_samples: bool = False  # each rank appends its batches' scenario ids to RUN/samples-rank<r>.jsonl
-
-
-@dataclass
-class ModelConfig:
-    """What `hope_model.create_model` is called with (the grid comes from the shards)."""
-
-    variant: str = "swin"
-    preset: str = "tiny"
-    grid: str | None = None  # if set, the shards must be at this grid preset (Table 2: "challenge", 80 m inputs)
-    overrides: dict = field(default_factory=dict)  # HopeConfig fields
-
-
-@dataclass
-class OptimConfig:
-    """AdamW and the cosine schedule (HOPE report: lr 2.5e-4, weight decay 0.01)."""
-
-    lr: float = 2.5e-4
-    weight_decay: float = 0.01
-    betas: tuple[float, float] = (0.9, 0.999)
-    warmup_steps: int = 0
-    min_lr: float = 0.0
-    grad_clip: float = 1.0  # max gradient norm; 0 disables clipping (not in the report: off in its configs)
-    decay_norms_and_biases: bool = False  # False: no weight decay on biases and norm scales (not in the report)
-
-
-@dataclass
-class SwaConfig:
-    """Greedy SWA after the main phase: `epochs` more epochs at `lr`, a snapshot `snapshots_per_epoch` times each."""
-
-    epochs: int = 0
-    lr: float = 2.5e-5
-    snapshots_per_epoch: int = 4
-
-
-@dataclass
-class TrainConfig:
-    """Everything a training run depends on; written resolved to RUN/config.json and into every checkpoint."""
-
-    out: str = ""
-    max_steps: int | None = None  # optimizer steps of the main phase; None: `epochs`, or DEFAULT_MAX_STEPS
-    epochs: int | None = None  # or the main phase in passes over the training data (not with max_steps)
-    data: DataConfig = field(default_factory=DataConfig)
-    model: ModelConfig = field(default_factory=ModelConfig)
-    optim: OptimConfig = field(default_factory=OptimConfig)
-    swa: SwaConfig = field(default_factory=SwaConfig)
-    seed: int = 0
-    device: str = "auto"  # auto | cpu | cuda | cuda:N
-    amp: bool = False  # bf16 autocast on GPUs that have it, else fp16 with a GradScaler; ignored on CPU
-    log_every: int = 10
-    eval_every: int = 0  # 0: validate only at the end of the main phase
-    ckpt_every: int = 100
-    resume: bool = False  # continue from RUN/last.pt if it exists
-    deterministic: bool = False  # torch.use_deterministic_algorithms(True)
-    channels_last: bool = False  # model and input_2d in channels_last memory format (GPU convolutions)
-    progress: bool = True
-    best_metric: str = PRIMARY_METRIC
-
-    def __post_init__(self) -> None:
-        if self.max_steps is not None and self.epochs is not None:
-            raise ValueError(f"give max_steps ({self.max_steps}) or epochs ({self.epochs}), not both")
-        for name in ("max_steps", "epochs"):
-            value = getattr(self, name)
-            if value is not None and value < 1:
-                raise ValueError(f"{name} must be at least 1, got {value}")
-
-    def main_steps(self, steps_per_epoch: int) -> int:
-        """Optimizer steps of the main (cosine) phase."""
-        if self.max_steps is not None:
-            return self.max_steps
-        if self.epochs is not None:
-            return self.epochs * steps_per_epoch
-        return DEFAULT_MAX_STEPS
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-
-_SECTIONS = {"data": DataConfig, "model": ModelConfig, "optim": OptimConfig, "swa": SwaConfig}
-
-
-def config_from_dict(d: dict) -> TrainConfig:
-    """Build a TrainConfig from nested dicts (a --config file or a checkpoint); unknown keys raise ValueError."""
-    top = {f.name for f in dataclasses.fields(TrainConfig)}
-    unknown = sorted(set(d) - top)
-    if unknown:
-        raise ValueError(f"unknown config keys {unknown}; valid keys are {sorted(top)}")
-    kwargs = {}
-    for k, v in d.items():
-        if k in _SECTIONS:
-            cls = _SECTIONS[k]
-            names = {f.name for f in dataclasses.fields(cls)}
-            bad = sorted(set(v) - names)
-            if bad:
-                raise ValueError(f"unknown config keys {bad} in section {k!r}; valid keys are {sorted(names)}")
-            v = cls(**v)
-            if isinstance(v, OptimConfig):
-                v.betas = tuple(v.betas)
-        kwargs[k] = v
-    return TrainConfig(**kwargs)
 
 
 @dataclass
@@ -172,62 +52,6 @@ class TrainResult:
     weights_sha256: list[str]
 
 
-# ----------------------------------------------------------------------------------------------------------------
-# Setup helpers
-
-
-@dataclass(frozen=True)
-class DistInfo:
-    rank: int
-    world_size: int
-    local_rank: int
-    device: torch.device
-
-    @property
-    def enabled(self) -> bool:
-        return self.world_size > 1
-
-    @property
-    def is_main(self) -> bool:
-        return self.rank == 0
-
-
-def setup_distributed(device: str) -> DistInfo:
-    """Read torchrun's environment; start the process group (NCCL on GPU, gloo on CPU) when WORLD_SIZE > 1."""
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    rank = int(os.environ.get("RANK", "0"))
-    local = int(os.environ.get("LOCAL_RANK", "0"))
-    if device == "auto":
-        device = "cuda" if torch.cuda.is_available() else "cpu"
-    dev = torch.device(device)
-    if dev.type == "cuda":
-        if not torch.cuda.is_available():
-            raise ValueError(f"--device {device} asked for, but torch sees no CUDA device")
-        dev = torch.device("cuda", local if world > 1 else (dev.index or 0))
-        torch.cuda.set_device(dev)
-    if world > 1 and not torch.distributed.is_initialized():
-        torch.distributed.init_process_group(backend="nccl" if dev.type == "cuda" else "gloo")
-    return DistInfo(rank, world, local, dev)
-
-
-def model_columns(hope_cfg) -> list[str]:
-    """Sample keys the model and its loss read (the sparse 3D input only for models with the 3D encoder)."""
-    cols = ["scenario_id", "input_2d"]
-    if hope_cfg.use_3d:
-        cols += ["input_3d_coords", "input_3d_feats"]
-    return cols + [gt_key("vehicles", f) for f in ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")]
-
-
-def model_channels(hope_cfg) -> list[int] | None:
-    """input_2d channels the model reads (None: all 98); without enriched inputs only occupancy and road_all,
-    so the loaders read and decode only those channel groups (the others stay +0.0)."""
-    if getattr(hope_cfg, "enriched_inputs", True):
-        return None
-    from .hope import basic_input_mask
-
-    return [int(c) for c in torch.nonzero(basic_input_mask()).flatten().tolist()]
-
-
 def build_optimizer(model: nn.Module, cfg: OptimConfig) -> torch.optim.AdamW:
     """AdamW; weight decay on weight matrices and kernels only, or with `decay_norms_and_biases` on everything."""
     if cfg.decay_norms_and_biases:
@@ -237,35 +61,6 @@ def build_optimizer(model: nn.Module, cfg: OptimConfig) -> torch.optim.AdamW:
     no_decay = [p for p in model.parameters() if p.requires_grad and p.dim() < 2]
     groups = [{"params": decay, "weight_decay": cfg.weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
     return torch.optim.AdamW(groups, lr=cfg.lr, betas=tuple(cfg.betas))
-
-
-def weights_sha256(model: nn.Module) -> str:
-    """Hash of every parameter and buffer, to check that ranks (or runs) hold identical weights."""
-    h = hashlib.sha256()
-    for k, v in sorted(model.state_dict().items()):
-        h.update(k.encode())
-        h.update(v.detach().cpu().contiguous().numpy().tobytes())
-    return h.hexdigest()
-
-
-def _all_gather(obj, dist: DistInfo) -> list:
-    if not dist.enabled:
-        return [obj]
-    out = [None] * dist.world_size
-    torch.distributed.all_gather_object(out, obj)
-    return out
-
-
-def sync_buffers(model: nn.Module, dist: DistInfo) -> None:
-    """Give every rank rank 0's buffers (BatchNorm running statistics drift apart between DDP's forward syncs)."""
-    if dist.enabled:
-        for b in model.buffers():
-            torch.distributed.broadcast(b, src=0)
-
-
-def _barrier(dist: DistInfo) -> None:
-    if dist.enabled:
-        torch.distributed.barrier()
 
 
 class JsonlLog:
@@ -278,63 +73,6 @@ class JsonlLog:
         if self.enabled:
             with open(self.path, "a") as f:
                 f.write(json.dumps(record) + "\n")
-
-
-# ----------------------------------------------------------------------------------------------------------------
-# Data
-
-
-def _packed_keys(columns: list[str]) -> list[str]:
-    """What the loaders hand over packed: the raster keys among `columns` (input_2d, gt_*) and the 3D input."""
-    keys = [c for c in columns if c == "input_2d" or c.startswith("gt_")]
-    return keys + (["input_3d"] if "input_3d_coords" in columns else [])
-
-
-def _eval_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str], channels: list[int] | None = None) -> DataLoader | None:
-    if not cfg.data.val_shards:
-        return None
-    ds = ShardDataset(cfg.data.val_shards, columns=columns, packed=_packed_keys(columns), channels=channels,
-                      zero_others=True)
-    n = len(ds) if cfg.data.max_eval_samples is None else min(len(ds), cfg.data.max_eval_samples)
-    mine = list(range(dist.rank, n, dist.world_size))  # no padding: metric sums are all-reduced, no duplicates
-    return DataLoader(
-        Subset(ds, mine),
-        batch_size=cfg.data.batch_size,
-        shuffle=False,
-        num_workers=cfg.data.num_workers,
-        collate_fn=collate_samples,
-        pin_memory=dist.device.type == "cuda",
-        generator=torch.Generator().manual_seed(cfg.seed),  # never draws from the global RNG
-    )
-
-
-def _train_loader(cfg: TrainConfig, dist: DistInfo, columns: list[str], epoch: int, start_batch: int,
-                  channels: list[int] | None = None):
-    stream = MultiShardBatchStream(
-        shard_dirs(cfg.data.shards),
-        batch_size=cfg.data.batch_size,
-        rank=dist.rank,
-        world_size=dist.world_size,
-        seed=cfg.seed,
-        epoch=epoch,
-        start_batch=start_batch,
-        columns=columns,
-        packed=_packed_keys(columns),  # non-zero entries cross from workers; to_device makes them dense on the device
-        fraction=cfg.data.fraction,
-        subset_seed=cfg.data.subset_seed,
-        channels=channels,  # only the channel groups the model reads are decoded; all 98 kept, the others +0.0
-        zero_others=True,
-    )
-    workers = cfg.data.num_workers
-    loader = DataLoader(
-        stream,
-        batch_size=None,
-        num_workers=workers,
-        pin_memory=dist.device.type == "cuda",
-        prefetch_factor=2 if workers else None,
-        generator=torch.Generator().manual_seed(cfg.seed + epoch),  # never draws from the global RNG
-    )
-    return stream, loader
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -371,7 +109,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
     run = Path(cfg.out)
     if dist.is_main:
         run.mkdir(parents=True, exist_ok=True)
-    _barrier(dist)
+    barrier(dist)
     if cfg.deterministic:
         os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
         torch.use_deterministic_algorithms(True)
@@ -432,13 +170,12 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
         ids = [dist.device.index] if dist.device.type == "cuda" else None
         train_model = nn.parallel.DistributedDataParallel(model, device_ids=ids, find_unused_parameters=True)
 
-    _, probe = _train_loader(cfg, dist, columns, 0, 0, channels)
-    steps_per_epoch = probe.dataset.plan.num_batches
+    steps_per_epoch = train_stream(cfg.data, cfg.seed, dist, columns, channels, 0, 0).plan.num_batches
     main_steps = cfg.main_steps(steps_per_epoch)
     total_steps = main_steps + cfg.swa.epochs * steps_per_epoch
     swa_every = max(1, steps_per_epoch // max(1, cfg.swa.snapshots_per_epoch))
     schedule = LrSchedule(cfg.optim.lr, main_steps, cfg.optim.warmup_steps, cfg.optim.min_lr, cfg.swa.lr)
-    eval_loader = _eval_loader(cfg, dist, columns, channels)
+    eval_loader = make_eval_loader(cfg.data, cfg.seed, dist, columns, channels)
     metrics_log = JsonlLog(run / "metrics.jsonl", dist.is_main)
     if dist.is_main:
         _write_json(run / "config.json", cfg.to_dict())  # feeds back as --config
@@ -446,7 +183,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
 
     def checkpoint(path: Path) -> None:
         sync_buffers(model, dist)
-        rng = _all_gather(capture_rng(), dist)
+        rng = all_gather(capture_rng(), dist)
         if dist.is_main:
             epoch, batch_in_epoch = divmod(step, steps_per_epoch)
             state = {
@@ -469,7 +206,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
                 "swa": swa.state_dict() if swa is not None else None,
             }
             save_checkpoint(path, state)
-        _barrier(dist)
+        barrier(dist)
 
     def validate() -> dict | None:
         if eval_loader is None:
@@ -489,8 +226,8 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
     model.train()
     while step < total_steps:
         epoch, start_batch = divmod(step, steps_per_epoch)
-        _, loader = _train_loader(cfg, dist, columns, epoch, start_batch, channels)
-        for batch in loader:
+        stream = train_stream(cfg.data, cfg.seed, dist, columns, channels, epoch, start_batch)
+        for batch in make_train_loader(stream, cfg.data, cfg.seed, dist, epoch):
             lr = lr_at(step, schedule)
             for group in optimizer.param_groups:
                 group["lr"] = lr
@@ -514,7 +251,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
             bar.update(1)
 
             if step % cfg.log_every == 0 or step == total_steps:
-                record = {"step": step, "epoch": epoch, **interval.flush(lambda m: _mean_across_ranks(m, dist)), "lr": lr}
+                record = {"step": step, "epoch": epoch, **interval.flush(lambda m: mean_across_ranks(m, dist)), "lr": lr}
                 metrics_log.write(record)
                 bar.set_postfix(loss=f"{record['loss']:.4g}", lr=f"{lr:.2e}")
 
@@ -546,7 +283,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
             if halt_after is not None and done_here >= halt_after:
                 bar.close()
                 sync_buffers(model, dist)
-                return TrainResult(step, ckpt_path, best, last_eval, _all_gather(weights_sha256(model), dist))
+                return TrainResult(step, ckpt_path, best, last_eval, all_gather(weights_sha256(model), dist))
             if step >= total_steps:
                 break
     bar.close()
@@ -560,9 +297,9 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
              "code_version": __version__,
              "swa": {"count": swa.count, "best": swa.best}, "best": best},
         )
-    _barrier(dist)
+    barrier(dist)
     sync_buffers(model, dist)
-    hashes = _all_gather(weights_sha256(model), dist)
+    hashes = all_gather(weights_sha256(model), dist)
     metrics_log.write({"step": step, "event": "done", "weights_sha256": hashes, "best": best})
     return TrainResult(step, ckpt_path, best, last_eval, hashes)
 
@@ -575,17 +312,6 @@ def _check_resumable(ckpt: dict, cfg: TrainConfig, dist: DistInfo) -> None:
                 f"cannot resume: the checkpoint was written with {key}={data[key]}, this run has {key}={now}; "
                 "the data position would not map onto the same sample order"
             )
-
-
-def _mean_across_ranks(values: dict[str, float], dist: DistInfo) -> dict[str, float]:
-    """The mean over ranks of each value (every rank has the same keys: the loss parts)."""
-    if not dist.enabled:
-        return values
-    keys = sorted(values)
-    x = torch.tensor([values[k] for k in keys], dtype=torch.float64, device=dist.device)
-    torch.distributed.all_reduce(x)
-    x /= dist.world_size
-    return dict(zip(keys, x.tolist()))
 
 
 def _write_json(path: Path, obj: dict) -> None:

@@ -18,7 +18,7 @@ from hope_model.cli import resolve_train_config
 from hope_model.config_files import config_path, describe, list_configs, load_config, merge
 from hope_model.losses import hope_loss, sigmoid_focal_loss
 from hope_model.registry import model_config
-from hope_model.train import config_from_dict
+from hope_model.train_config import config_from_dict
 
 ROOT = Path(__file__).resolve().parents[2]
 ROWS = {1: "table2-1-baseline", 2: "table2-2-focal", 3: "table2-3-traced", 4: "table2-4-enriched",

@@ -47,7 +47,8 @@ def test_swa_phase_of_a_real_run_averages_greedily(tmp_path):
     from pathlib import Path
 
     from hope_model.checkpoint import load_checkpoint
-    from hope_model.train import config_from_dict, train
+    from hope_model.train import train
+    from hope_model.train_config import config_from_dict
 
     spec = importlib.util.spec_from_file_location("occflow_train_data", Path(__file__).with_name("_train_data.py"))
     h = importlib.util.module_from_spec(spec)

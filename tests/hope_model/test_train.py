@@ -12,7 +12,9 @@ from click.testing import CliRunner
 
 from hope_model.checkpoint import load_checkpoint
 from hope_model.cli import resolve_train_config, train_main
-from hope_model.train import TrainConfig, config_from_dict, train, weights_sha256
+from hope_model.distributed import weights_sha256
+from hope_model.train import train
+from hope_model.train_config import TrainConfig, config_from_dict
 from occflow_data.errors import SchemaMismatchError
 from occflow_data.storage import read_dataset_metadata, write_dataset_metadata
 
@@ -187,7 +189,7 @@ def test_resume_and_predict_never_read_the_pretrained_file(data, tmp_path):
 def test_without_enriched_inputs_the_loaders_read_only_occupancy_and_road_all():
     from hope_model.config import HopeConfig
     from hope_model.hope import basic_input_mask
-    from hope_model.train import model_channels
+    from hope_model.loaders import model_channels
 
     assert model_channels(HopeConfig()) is None  # all 98 channels
     basic = model_channels(HopeConfig(enriched_inputs=False))

@@ -12,7 +12,8 @@ import torch
 
 from hope_model import create_model
 from hope_model.checkpoint import load_checkpoint
-from hope_model.train import config_from_dict, train
+from hope_model.train import train
+from hope_model.train_config import config_from_dict
 from hope_model.tta import predict
 from hope_model.validation import evaluate
 from occflow_data.metrics import METRIC_NAMES, compute_per_scenario_metrics

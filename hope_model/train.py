@@ -14,6 +14,7 @@ the data `hope_model.loaders`, validation `hope_model.validation`.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
@@ -152,8 +153,8 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
         log.warning("--amp is ignored on %s (mixed precision is for GPUs)", dist.device)
     scaler = torch.amp.GradScaler("cuda", enabled=amp_dtype == torch.float16)
 
-    def autocast():
-        return torch.autocast(dist.device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None)
+    autocast = functools.partial(torch.autocast, dist.device.type, dtype=amp_dtype or torch.float32,
+                                 enabled=amp_dtype is not None)
 
     step, best, swa = 0, None, None
     if ckpt is not None:
@@ -181,40 +182,8 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
         _write_json(run / "config.json", cfg.to_dict())  # feeds back as --config
     samples_log = JsonlLog(run / f"samples-rank{dist.rank}.jsonl", cfg.data.record_samples)
 
-    def checkpoint(path: Path) -> None:
-        sync_buffers(model, dist)
-        rng = all_gather(capture_rng(), dist)
-        if dist.is_main:
-            epoch, batch_in_epoch = divmod(step, steps_per_epoch)
-            state = {
-                "model": model.state_dict(),
-                "model_args": model_args,
-                "config": cfg.to_dict(),
-                "code_version": __version__,
-                "optimizer": optimizer.state_dict(),
-                "scaler": scaler.state_dict(),
-                "step": step,
-                "data": {
-                    "epoch": epoch,
-                    "batch_in_epoch": batch_in_epoch,
-                    "seed": cfg.seed,
-                    "batch_size": cfg.data.batch_size,
-                    "world_size": dist.world_size,
-                },
-                "rng": rng,
-                "best": best,
-                "swa": swa.state_dict() if swa is not None else None,
-            }
-            save_checkpoint(path, state)
-        barrier(dist)
-
-    def validate() -> dict | None:
-        if eval_loader is None:
-            return None
-        sync_buffers(model, dist)
-        return evaluate(model, eval_loader, dist.device, autocast, tta=hope_cfg.tta, tta_weight=hope_cfg.tta_weight,
-                        input_size=model.grid.input_size,
-                        all_reduce=torch.distributed.all_reduce if dist.enabled else None)
+    run_state = _RunState(model, optimizer, scaler, model_args, cfg, dist, steps_per_epoch)
+    validate = functools.partial(_validate, model, eval_loader, dist, autocast, hope_cfg)
 
     # ---- loop
     from tqdm import tqdm
@@ -262,7 +231,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
                 score = last_eval.get(cfg.best_metric)
                 if step <= main_steps and score is not None and (best is None or score > best["score"]):
                     best = {"metric": cfg.best_metric, "score": score, "step": step}
-                    checkpoint(run / "best.pt")
+                    save_state(run / "best.pt", run_state, step, best, swa)
                 if end_of_main and cfg.swa.epochs and swa is None:
                     swa = GreedySwa(model.state_dict(), score)
                     metrics_log.write({"step": step, "event": "swa_start", "score": score})
@@ -279,7 +248,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
                 )
 
             if step % cfg.ckpt_every == 0 or step == total_steps or end_of_main:
-                checkpoint(ckpt_path)
+                save_state(ckpt_path, run_state, step, best, swa)
             if halt_after is not None and done_here >= halt_after:
                 bar.close()
                 sync_buffers(model, dist)
@@ -302,6 +271,57 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
     hashes = all_gather(weights_sha256(model), dist)
     metrics_log.write({"step": step, "event": "done", "weights_sha256": hashes, "best": best})
     return TrainResult(step, ckpt_path, best, last_eval, hashes)
+
+
+@dataclass(frozen=True)
+class _RunState:
+    """What a training checkpoint is written from, besides the step, the best score and the SWA state."""
+
+    model: nn.Module
+    optimizer: torch.optim.Optimizer
+    scaler: torch.amp.GradScaler
+    model_args: dict
+    cfg: TrainConfig
+    dist: DistInfo
+    steps_per_epoch: int
+
+
+def save_state(path: Path, run: _RunState, step: int, best: dict | None, swa: GreedySwa | None) -> None:
+    """Write a resumable checkpoint (rank 0; every rank syncs buffers and hands over its RNG state first)."""
+    sync_buffers(run.model, run.dist)
+    rng = all_gather(capture_rng(), run.dist)
+    if run.dist.is_main:
+        epoch, batch_in_epoch = divmod(step, run.steps_per_epoch)
+        save_checkpoint(path, {
+            "model": run.model.state_dict(),
+            "model_args": run.model_args,
+            "config": run.cfg.to_dict(),
+            "code_version": __version__,
+            "optimizer": run.optimizer.state_dict(),
+            "scaler": run.scaler.state_dict(),
+            "step": step,
+            "data": {
+                "epoch": epoch,
+                "batch_in_epoch": batch_in_epoch,
+                "seed": run.cfg.seed,
+                "batch_size": run.cfg.data.batch_size,
+                "world_size": run.dist.world_size,
+            },
+            "rng": rng,
+            "best": best,
+            "swa": swa.state_dict() if swa is not None else None,
+        })
+    barrier(run.dist)
+
+
+def _validate(model: nn.Module, eval_loader, dist: DistInfo, autocast, hope_cfg) -> dict | None:
+    """The challenge metrics on the validation loader (None without one), every rank's buffers rank 0's."""
+    if eval_loader is None:
+        return None
+    sync_buffers(model, dist)
+    return evaluate(model, eval_loader, dist.device, autocast, tta=hope_cfg.tta, tta_weight=hope_cfg.tta_weight,
+                    input_size=model.grid.input_size,
+                    all_reduce=torch.distributed.all_reduce if dist.enabled else None)
 
 
 def _check_resumable(ckpt: dict, cfg: TrainConfig, dist: DistInfo) -> None:

@@ -29,12 +29,12 @@ from occflow_data.errors import SchemaMismatchError, ShardError
 from occflow_data.schema import gt_key
 from occflow_data.schema.ids import id_for_log
 from occflow_data.schema.grids import get_grid
+from occflow_data.storage.metadata import dataset_grid
 from occflow_data.torch_adapters import ShardDataset, collate_samples, to_device
 
 from . import ensemble as ens
 from . import tta as tta_mod
 from .checkpoint import load_checkpoint
-from .train import dataset_grid
 
 log = logging.getLogger(__name__)
 
@@ -146,10 +146,10 @@ class LoadedModel:
 
 def load_model(path: str | Path, device: torch.device | str = "cpu") -> LoadedModel:
     """Rebuild the model a checkpoint was trained as (its stored model_args) and load its weights."""
-    from .registry import create_model, model_config
+    from .registry import create_model, model_config, without_pretrained
 
     ckpt = load_checkpoint(path)
-    args = dict(ckpt["model_args"])
+    args = without_pretrained(ckpt["model_args"])  # the weights are the checkpoint's: no pretrained file is read
     model = create_model(**args)
     try:
         model.load_state_dict(ckpt["model"])
@@ -237,7 +237,7 @@ def iter_predictions(
     if with_truth:
         columns += [gt_key("vehicles", f) for f in truth_keys]
     packed = ["input_2d", "input_3d"] + [c for c in columns if c.startswith("gt_")]  # made dense by to_device
-    from .train import model_channels
+    from .loaders import model_channels
 
     wanted = [model_channels(m.hope_cfg) for m in models]
     channels = None if any(w is None for w in wanted) else sorted({c for w in wanted for c in w})

@@ -45,7 +45,8 @@ def test_swa_phase_of_a_real_run_averages_greedily(tmp_path):
     import shutil
 
     from hope_model.checkpoint import load_checkpoint
-    from hope_model.train import config_from_dict, train
+    from hope_model.train import train
+    from hope_model.train_config import config_from_dict
 
     from occflow_testing import train_data as h
 

@@ -11,7 +11,9 @@ from click.testing import CliRunner
 
 from hope_model.checkpoint import load_checkpoint
 from hope_model.cli import resolve_train_config, train_main
-from hope_model.train import TrainConfig, config_from_dict, train, weights_sha256
+from hope_model.distributed import weights_sha256
+from hope_model.train import train
+from hope_model.train_config import TrainConfig, config_from_dict
 from occflow_data.errors import SchemaMismatchError
 from occflow_data.storage import read_dataset_metadata, write_dataset_metadata
 
@@ -131,10 +133,58 @@ def test_weights_hash_sees_every_change():
     assert weights_sha256(m) != h
 
 
+def test_epochs_over_several_directories_log_interval_means(data, tmp_path):
+    """--epochs 1 over two directories (3 zarr + 2 webdataset scenes) = 5 steps of batch 1; a line every 2 steps
+    carries the mean of those steps (the same run logged every step gives the values), throughput and memory."""
+    both = {"shards": [str(data["train"]), str(data["val"])]}
+    every = train(_cfg(data, tmp_path / "every", max_steps=None, epochs=1, data=both))
+    pairs = train(_cfg(data, tmp_path / "pairs", max_steps=None, epochs=1, log_every=2, data=both))
+    assert every.step == pairs.step == 5 and every.weights_sha256 == pairs.weights_sha256
+    a = {r["step"]: r for r in _lines(tmp_path / "every") if "loss" in r}
+    b = {r["step"]: r for r in _lines(tmp_path / "pairs") if "loss" in r}
+    assert sorted(a) == [1, 2, 3, 4, 5] and sorted(b) == [2, 4, 5]
+    for key in ("loss", "occupancy", "flow", "traced", "kl", "observed_occupancy"):
+        assert b[2][key] == pytest.approx((a[1][key] + a[2][key]) / 2, rel=1e-9), key
+        assert b[4][key] == pytest.approx((a[3][key] + a[4][key]) / 2, rel=1e-9), key
+        assert b[5][key] == pytest.approx(a[5][key], rel=1e-12), key
+    assert a[1]["loss"] != a[2]["loss"]  # so the mean is not one step's value
+    assert [b[s]["steps_in_interval"] for s in (2, 4, 5)] == [2, 2, 1]
+    for r in b.values():
+        assert r["samples_per_s"] == pytest.approx(r["steps_per_s"]) and r["steps_per_s"] > 0
+        assert r["memory_measure"] == "cpu_peak_rss" and r["peak_memory_mb"] > 100
+    from occflow_data.storage import read_manifest
+
+    seen = {s for x in (tmp_path / "every" / "samples-rank0.jsonl").read_text().splitlines()
+            for s in json.loads(x)["scenario_id"]}
+    ids = read_manifest(data["train"]).column("scenario_id").to_pylist() + read_manifest(data["val"]).column(
+        "scenario_id").to_pylist()
+    assert seen == set(ids)
+
+
+def test_resume_and_predict_never_read_the_pretrained_file(data, tmp_path):
+    """The checkpoint holds the weights: a pretrained file named in model_args (gone since) is not needed."""
+    from hope_model.checkpoint import save_checkpoint
+    from hope_model.predict import load_model
+
+    run = tmp_path / "r"
+    train(_cfg(data, run, max_steps=2, ckpt_every=1), halt_after=1)
+    ck = load_checkpoint(run / "last.pt")
+    ck["model_args"]["swin_pretrained_file"] = str(tmp_path / "gone.safetensors")
+    save_checkpoint(run / "last.pt", ck)
+    assert train(_cfg(data, run, max_steps=2, ckpt_every=1, resume=True)).step == 2
+    ck = load_checkpoint(run / "last.pt")
+    assert ck["model_args"] == {"variant": "swin", "preset": "tiny", "grid": "challenge"}
+    ck["model_args"]["swin_pretrained_file"] = str(tmp_path / "gone.safetensors")
+    save_checkpoint(run / "last.pt", ck)
+    loaded = load_model(run / "last.pt")  # hope-predict's loader
+    assert loaded.model_args == {"variant": "swin", "preset": "tiny", "grid": "challenge"}
+    assert all(torch.equal(v, ck["model"][k]) for k, v in loaded.model.state_dict().items())
+
+
 def test_without_enriched_inputs_the_loaders_read_only_occupancy_and_road_all():
     from hope_model.config import HopeConfig
     from hope_model.hope import basic_input_mask
-    from hope_model.train import model_channels
+    from hope_model.loaders import model_channels
 
     assert model_channels(HopeConfig()) is None  # all 98 channels
     basic = model_channels(HopeConfig(enriched_inputs=False))

@@ -112,14 +112,24 @@ def part_train(variant: str, args, device: torch.device, samples: list[dict]) ->
             losses.append(parts["total"])
     mem, measure = peak_memory_mb(device)
     step_s = statistics.median(times)
-    out = {"preset": preset, "grid": grid, "batch": args.batch, "amp": None if amp_dtype is None else str(amp_dtype).replace("torch.", ""),
-           "channels_last": args.channels_last, "steps_timed": len(times), "step_s_median": round(step_s, 4),
-           "step_s_min": round(min(times), 4), "samples_per_s": round(args.batch / step_s, 3),
-           "peak_memory_mb": round(mem, 1), "memory_measure": measure,
-           "parameters_m": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
-           "sparse_backend": getattr(model.sparse3d, "backend", None), "losses": [round(x, 3) for x in losses],
-           "losses_finite": all(x == x and abs(x) != float("inf") for x in losses),
-           "pretrained": bool(overrides)}
+    out = {
+        "preset": preset,
+        "grid": grid,
+        "batch": args.batch,
+        "amp": None if amp_dtype is None else str(amp_dtype).replace("torch.", ""),
+        "channels_last": args.channels_last,
+        "steps_timed": len(times),
+        "step_s_median": round(step_s, 4),
+        "step_s_min": round(min(times), 4),
+        "samples_per_s": round(args.batch / step_s, 3),
+        "peak_memory_mb": round(mem, 1),
+        "memory_measure": measure,
+        "parameters_m": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
+        "sparse_backend": getattr(model.sparse3d, "backend", None),
+        "losses": [round(x, 3) for x in losses],
+        "losses_finite": all(x == x and abs(x) != float("inf") for x in losses),
+        "pretrained": bool(overrides),
+    }
     state = {"model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
              "model_args": {"variant": variant, "preset": preset, "grid": grid}, "step": len(times) + args.warmup}
     if not out["losses_finite"]:
@@ -223,7 +233,7 @@ def _run(name: str, fn, report: dict) -> object:
         report["parts"][name] = {"ok": True, **result, "part_wall_s": round(time.perf_counter() - t0, 1)}
         print(f"{name}: {json.dumps(report['parts'][name])[:400]}", flush=True)
         return extra
-    except Exception as e:  # noqa: BLE001 - every part reports, the run goes on
+    except Exception as e:
         report["parts"][name] = {"ok": False, "error": f"{type(e).__name__}: {e}"[:3000],
                                  "traceback": traceback.format_exc()[-3000:]}
         print(f"{name}: FAILED {type(e).__name__}: {str(e)[:400]}", flush=True)

@@ -30,13 +30,13 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo's packages, also from a bare checkout
 
-from hope_model.train import train  # noqa: E402
-from hope_model.train_config import config_from_dict  # noqa: E402
-from occflow_data.raster.config import RasterConfig  # noqa: E402
-from occflow_data.raster.sample import rasterize_sample  # noqa: E402
-from occflow_data.schema.grids import CHALLENGE  # noqa: E402
-from occflow_data.storage import write_dataset  # noqa: E402
-from occflow_data.synth import generate_scenarios  # noqa: E402
+from hope_model.train import train
+from hope_model.train_config import config_from_dict
+from occflow_data.raster.config import RasterConfig
+from occflow_data.raster.sample import rasterize_sample
+from occflow_data.schema.grids import CHALLENGE
+from occflow_data.storage import write_dataset
+from occflow_data.synth import generate_scenarios
 
 WOMD_DIR = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "womd"
 MODES = {"bounded": {}, "detached": {"traced_flow_gradient": False}}
@@ -59,7 +59,9 @@ def write_split(root: Path, num_synthetic: int, train_real: int) -> dict:
     out = {}
     for name, scenes in (("train", train_scenes), ("heldout", held_scenes)):
         samples = [rasterize_sample(s, CHALLENGE, RasterConfig()) for s in scenes]
-        out[name] = str(write_dataset(root / name, "zarr", samples, CHALLENGE, RasterConfig().to_metadata(), 4, "bench"))
+        out[name] = str(
+            write_dataset(root / name, "zarr", samples, CHALLENGE, RasterConfig().to_metadata(), 4, "bench")
+        )
         out[f"{name}_ids"] = [s.scenario_id for s in scenes]
     out["real_records"] = len(real)
     return out

@@ -27,13 +27,13 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo's packages, also from a bare checkout
 
-from hope_model import create_model  # noqa: E402
-from hope_model.losses import flow_loss, traced_loss  # noqa: E402
-from occflow_data.raster.sample import rasterize_sample  # noqa: E402
-from occflow_data.schema.grids import CHALLENGE  # noqa: E402
-from occflow_data.schema.sample import gt_key  # noqa: E402
-from occflow_data.synth import generate_scenarios  # noqa: E402
-from occflow_data.torch_adapters import collate_samples  # noqa: E402
+from hope_model import create_model
+from hope_model.losses import flow_loss, traced_loss
+from occflow_data.raster.sample import rasterize_sample
+from occflow_data.schema.grids import CHALLENGE
+from occflow_data.schema.sample import gt_key
+from occflow_data.synth import generate_scenarios
+from occflow_data.torch_adapters import collate_samples
 
 WOMD_DIR = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "womd"
 

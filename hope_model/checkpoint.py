@@ -1,9 +1,9 @@
 """Training checkpoints: one dict written atomically (temp file + os.replace), read back without arbitrary pickles.
 
 A checkpoint holds `model` (state dict), `model_args` (what `hope_model.create_model` was called with),
-`config` (the resolved TrainConfig as a dict), `code_version`, `optimizer`, `scaler`, `step`, `data` (epoch, batch in epoch, seed,
-batch size, world size), `rng` (per-rank RNG states), `best` (best validation metric and its step) and `swa`
-(the greedy-average state, or None). Loading uses `torch.load(weights_only=True)`: only tensors and plain
+`config` (the resolved TrainConfig as a dict), `code_version`, `optimizer`, `scaler`, `step`, `data` (epoch, batch
+in epoch, seed, batch size, world size), `rng` (per-rank RNG states), `best` (best validation metric and its step)
+and `swa` (the greedy-average state, or None). Loading uses `torch.load(weights_only=True)`: only tensors and plain
 containers, so a checkpoint cannot run code.
 """
 

@@ -152,7 +152,9 @@ _VERBOSE_HELP = "Log INFO messages (-vv: DEBUG); the default is warnings and err
 @click.option("--resume/--no-resume", default=None, help="Continue from OUT/last.pt if it exists.")
 @click.option("--device", help="auto, cpu, cuda or cuda:N.  [default: auto]")
 @click.option("--amp/--no-amp", default=None, help="Mixed precision on GPU (bf16, or fp16 with loss scaling).")
-@click.option("--channels-last/--no-channels-last", default=None, help="channels_last memory format (GPU convolutions).")
+@click.option(
+    "--channels-last/--no-channels-last", default=None, help="channels_last memory format (GPU convolutions)."
+)
 @click.option("--log-every", type=int, help="Steps between metrics.jsonl lines.  [default: 10]")
 @click.option("--eval-every", type=int, help="Steps between validations, 0 = end of main phase only.")
 @click.option("--ckpt-every", type=int, help="Steps between last.pt checkpoints.  [default: 100]")
@@ -206,7 +208,9 @@ def train_main(config_file, model_options, pretrained, quiet, verbose, **flags) 
                    "--affiliation and --method-link.")
 @click.option("--allow-missing-ids", is_flag=True,
               help="With --scenario-ids: write a partial submission when listed ids are not in --shards (debugging).")
-@click.option("--archive", help="Upload archive to write (.tar.gz of the submission files) [default: OUT/submission.tar.gz].")
+@click.option(
+    "--archive", help="Upload archive to write (.tar.gz of the submission files) [default: OUT/submission.tar.gz]."
+)
 @click.option("--weights", help="Ensemble weights, one per checkpoint, e.g. 0.6,0.4 (normalized).")
 @click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
 @click.option("--batch-size", default=2, show_default=True, type=int)

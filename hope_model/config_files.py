@@ -38,7 +38,9 @@ def config_path(name_or_path: str | Path, relative_to: Path | None = None) -> Pa
     packaged = CONFIG_DIR / f"{name_or_path}.json"
     if packaged.is_file():
         return packaged
-    raise ValueError(f"config {str(name_or_path)!r} is neither a file nor a packaged config; packaged: {list_configs()}")
+    raise ValueError(
+        f"config {str(name_or_path)!r} is neither a file nor a packaged config; packaged: {list_configs()}"
+    )
 
 
 def _read(path: Path) -> dict:

@@ -47,7 +47,8 @@ class HopeModel(nn.Module):
     - kl: float scalar, KL(future || present) of the latent variables (0 without latent or ground truth)
 
     batch: input_2d float [B, 98, H, W]; with use_3d, input_3d_coords int [N, 4] (batch, t, row, col) and
-    input_3d_feats float [N, 6]; in training with latent, gt_vehicles_{observed,occluded}_occupancy and gt_vehicles_flow.
+    input_3d_feats float [N, 6]; in training with latent, gt_vehicles_{observed,occluded}_occupancy and
+    gt_vehicles_flow.
     """
 
     def __init__(self, cfg: HopeConfig) -> None:
@@ -106,7 +107,7 @@ class HopeModel(nn.Module):
         else:
             self.heads = PlainHead(cfg.fpn_channels, cfg.head_channels, flow_scale=cfg.flow_output_scale)
 
-    def to_channels_last(self) -> "HopeModel":
+    def to_channels_last(self) -> HopeModel:
         """Convolution kernels in channels_last (2D) / channels_last_3d (3D) memory format, for GPU convolutions.
 
         `nn.Module.to(memory_format=...)` refuses models with 5-D weights, so each kernel is converted by its rank.

@@ -28,7 +28,9 @@ def model_columns(hope_cfg) -> list[str]:
     cols = ["scenario_id", "input_2d"]
     if hope_cfg.use_3d:
         cols += ["input_3d_coords", "input_3d_feats"]
-    return cols + [gt_key("vehicles", f) for f in ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")]
+    return cols + [
+        gt_key("vehicles", f) for f in ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")
+    ]
 
 
 def model_channels(hope_cfg) -> list[int] | None:

@@ -140,5 +140,7 @@ def hope_loss(outputs: dict, batch: dict, cfg: HopeConfig) -> tuple[torch.Tensor
     terms["kl"] = cfg.prob_weight * outputs["kl"] if cfg.latent else true_occ.new_zeros(())
     total = sum(terms.values())
     parts = {k: float(v.detach()) for k, v in terms.items()}
-    parts.update(total=float(total.detach()), observed_occupancy=float(l_obs.detach()), occluded_occupancy=float(l_occ.detach()))
+    parts.update(
+        total=float(total.detach()), observed_occupancy=float(l_obs.detach()), occluded_occupancy=float(l_occ.detach())
+    )
     return total, parts

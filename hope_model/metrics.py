@@ -75,7 +75,7 @@ def _axis_query(index: torch.Tensor, offset: torch.Tensor, size_padded: int) -> 
 
 
 def warp_flow_origin_torch(origin: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
-    """Bilinear sample of origin [..., H, W] at (col + dx, row + dy), zeros outside; flow [..., H, W, 2] -> [..., H, W]."""
+    """Bilinear sample of origin [..., H, W] at (col + dx, row + dy), zeros outside; flow [..., H, W, 2]."""
     *lead, h, w = origin.shape
     n = math.prod(lead)
     hp, wp = h + 2 * _PAD, w + 2 * _PAD
@@ -141,13 +141,17 @@ def per_scenario_metrics_torch(
     for name, (value, valid) in waypoint_metrics_torch(true, pred).items():
         total = torch.where(valid, value, torch.zeros_like(value)).sum(-1)
         count = valid.sum(-1)
-        out[name] = torch.where(count > 0, total.double() / count.clamp_min(1), torch.zeros_like(total, dtype=torch.float64))
+        out[name] = torch.where(
+            count > 0, total.double() / count.clamp_min(1), torch.zeros_like(total, dtype=torch.float64)
+        )
     assert tuple(out) == METRIC_NAMES
     return out
 
 
 @torch.no_grad()
-def occupancy_flow_metrics_torch(true: Mapping[str, torch.Tensor], pred: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+def occupancy_flow_metrics_torch(
+    true: Mapping[str, torch.Tensor], pred: Mapping[str, torch.Tensor]
+) -> dict[str, torch.Tensor]:
     """SPEC §4 metrics, the mean over the batch of per-scenario metrics, as float64 scalar tensors.
 
     Args:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterator
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import torch
@@ -156,7 +156,8 @@ def load_model(path: str | Path, device: torch.device | str = "cpu") -> LoadedMo
     except RuntimeError as e:
         raise ValueError(
             f"{path}: its weights do not fit the model {args} builds with this code version "
-            f"(written by another hope_model version, {ckpt.get('code_version', 'unknown')}?): {' '.join(str(e).split())[:400]}"
+            f"(written by another hope_model version, {ckpt.get('code_version', 'unknown')}?): "
+            f"{' '.join(str(e).split())[:400]}"
         ) from e
     model.to(device).eval()
     return LoadedModel(Path(path), model, args, model_config(**args))

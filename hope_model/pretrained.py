@@ -31,7 +31,9 @@ def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
-def check_pretrained_file(path: str | Path, expected_sha256: str | None = None, what: str = "swin_pretrained_file") -> Path:
+def check_pretrained_file(
+    path: str | Path, expected_sha256: str | None = None, what: str = "swin_pretrained_file"
+) -> Path:
     """The path of an existing pretrained file, its SHA-256 checked when `expected_sha256` is given.
 
     Raises:

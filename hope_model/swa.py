@@ -9,7 +9,7 @@ averaged; integer buffers (`num_batches_tracked`) are taken from the newest acce
 from __future__ import annotations
 
 import contextlib
-from typing import Iterator
+from collections.abc import Iterator
 
 import torch
 from torch import nn
@@ -49,7 +49,7 @@ class GreedySwa:
         return {"average": self.average, "count": self.count, "best": self.best}
 
     @classmethod
-    def from_state_dict(cls, state: dict) -> "GreedySwa":
+    def from_state_dict(cls, state: dict) -> GreedySwa:
         swa = cls.__new__(cls)
         swa.average = dict(state["average"])
         swa.count = int(state["count"])

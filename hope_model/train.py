@@ -30,7 +30,15 @@ from occflow_data.storage.metadata import check_grid
 from occflow_data.torch_adapters import to_device
 
 from .checkpoint import capture_rng, load_checkpoint, restore_rng, save_checkpoint
-from .distributed import DistInfo, all_gather, barrier, mean_across_ranks, setup_distributed, sync_buffers, weights_sha256
+from .distributed import (
+    DistInfo,
+    all_gather,
+    barrier,
+    mean_across_ranks,
+    setup_distributed,
+    sync_buffers,
+    weights_sha256,
+)
 from .interval import IntervalMeans
 from .loaders import make_eval_loader, make_train_loader, model_channels, model_columns, train_stream
 from .schedule import LrSchedule, lr_at
@@ -200,7 +208,9 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
             lr = lr_at(step, schedule)
             for group in optimizer.param_groups:
                 group["lr"] = lr
-            samples_log.write({"step": step, "epoch": epoch, "batch": batch["_batch_index"], "scenario_id": batch["scenario_id"]})
+            samples_log.write(
+                {"step": step, "epoch": epoch, "batch": batch["_batch_index"], "scenario_id": batch["scenario_id"]}
+            )
             batch = to_device(batch, dist.device)
             if cfg.channels_last:
                 batch["input_2d"] = batch["input_2d"].contiguous(memory_format=torch.channels_last)
@@ -220,7 +230,12 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
             bar.update(1)
 
             if step % cfg.log_every == 0 or step == total_steps:
-                record = {"step": step, "epoch": epoch, **interval.flush(lambda m: mean_across_ranks(m, dist)), "lr": lr}
+                record = {
+                    "step": step,
+                    "epoch": epoch,
+                    **interval.flush(lambda m: mean_across_ranks(m, dist)),
+                    "lr": lr,
+                }
                 metrics_log.write(record)
                 bar.set_postfix(loss=f"{record['loss']:.4g}", lr=f"{lr:.2e}")
 

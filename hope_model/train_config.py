@@ -1,4 +1,4 @@
-"""hope-train's configuration: TrainConfig and its sections, as RUN/config.json, --config files and checkpoints hold it."""
+"""hope-train's configuration: TrainConfig and its sections, as RUN/config.json, --config files and checkpoints hold."""
 
 from __future__ import annotations
 

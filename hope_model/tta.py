@@ -72,7 +72,7 @@ def rotate_batch(batch: dict, input_size: int) -> dict:
 
 
 def probabilities(outputs: dict) -> dict[str, torch.Tensor]:
-    """Model outputs (logits) -> predictions: observed/occluded occupancy in [0, 1] [B, 8, H, W], flow [B, 8, H, W, 2]."""
+    """Logits -> predictions: observed/occluded occupancy [B, 8, H, W] in [0, 1], flow [B, 8, H, W, 2]."""
     return {
         "observed_occupancy": torch.sigmoid(outputs["observed_occupancy_logits"].float()),
         "occluded_occupancy": torch.sigmoid(outputs["occluded_occupancy_logits"].float()),

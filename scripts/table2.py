@@ -17,7 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo's packages, also from a bare checkout
 
-from hope_model.config_files import describe, list_configs, load_config  # noqa: E402
+from hope_model.config_files import describe, list_configs, load_config
 
 SWITCHES = ("focal", "traced", "enriched_inputs", "latent", "st_decoder", "use_swin", "use_3d", "tta")
 
@@ -63,7 +63,9 @@ def main(argv: list[str]) -> int:
         print(f"Error: {e}", file=sys.stderr)
         return 2
     on = [s for s, v in switches(name).items() if v]
-    print(f"Table 2 row {name}: {describe(name)}\n  switches on: {', '.join(on) or 'none'}", file=sys.stderr, flush=True)
+    print(
+        f"Table 2 row {name}: {describe(name)}\n  switches on: {', '.join(on) or 'none'}", file=sys.stderr, flush=True
+    )
     cmd = [sys.executable, "-m", "hope_model.cli", "train", "--config", name, *argv[1:]]
     return subprocess.run(cmd).returncode
 

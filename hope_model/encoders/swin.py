@@ -47,7 +47,9 @@ class SwinEncoder(nn.Module):
         )
         self._nhwc = str(getattr(self.body, "output_fmt", "NCHW")).endswith("NHWC")
         c4 = self.body.feature_info.channels()[-1]
-        self.c5 = nn.Sequential(nn.Conv2d(c4, 2 * c4, 3, stride=2, padding=1, bias=False), nn.BatchNorm2d(2 * c4), nn.GELU())
+        self.c5 = nn.Sequential(
+            nn.Conv2d(c4, 2 * c4, 3, stride=2, padding=1, bias=False), nn.BatchNorm2d(2 * c4), nn.GELU()
+        )
 
     def channels(self) -> list[int]:
         ch = list(self.body.feature_info.channels())

@@ -1,4 +1,4 @@
-"""Weight layouts of 3D sparse convolutions: spconv 2.x keeps [out, kT, kH, kW, in] (KRSC), torch [out, in, kT, kH, kW]."""
+"""Weight layouts of 3D sparse convolutions: spconv 2.x [out, kT, kH, kW, in] (KRSC), torch [out, in, kT, kH, kW]."""
 
 from __future__ import annotations
 

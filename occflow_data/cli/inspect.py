@@ -149,7 +149,9 @@ def render(sample: dict, out: Path, view: str, panels: list[str] | None, scale: 
 @click.option("--scale", type=click.FloatRange(min=0.25, max=8), default=None,
               help="Image pixels per output cell (1 m = 3.2 x SCALE px).  [default: 1 for sheet and filmstrip, 2 "
                    "for overlay and compare]")
-@click.option("--index", type=click.IntRange(min=0), default=None, help="Sample to draw (manifest order).  [default: 0]")
+@click.option(
+    "--index", type=click.IntRange(min=0), default=None, help="Sample to draw (manifest order).  [default: 0]"
+)
 @click.option("--scenario-id", help="Draw this scenario instead of --index.")
 @click.option("--waypoint", type=click.IntRange(1, 8), default=1, show_default=True,
               help="Seconds ahead, for a .png of the overlay or compare view.")
@@ -187,7 +189,7 @@ def inspect(paths: tuple[Path, ...], stats: bool, max_samples: int | None, rende
                  waypoint, predictions)
     except (OccflowError, click.ClickException, OSError, MemoryError):
         raise
-    except Exception as e:  # noqa: BLE001 - the zarr / tar / numpy layers tripping over a damaged shard
+    except Exception as e:
         raise ShardError(f"cannot read: {type(e).__name__}: {e}", shard or dataset) from e
 
 

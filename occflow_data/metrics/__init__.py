@@ -1,4 +1,4 @@
-"""Official-parity occupancy-flow metrics (SPEC §4) and challenge submission files, in numpy (no TensorFlow, no torch)."""
+"""Official-parity occupancy-flow metrics and challenge submission files, in numpy (no TensorFlow, no torch)."""
 
 from .auc import NUM_THRESHOLDS, pr_auc
 from .evaluate import GT_COLUMNS, EvaluationResult, evaluate_dataset, evaluate_submissions, score_scenario

@@ -91,7 +91,9 @@ def compute_waypoint_metrics(
     return {n: builtin[n] if n in builtin else get_metric(n)(x) for n in names}
 
 
-def compute_per_scenario_metrics(true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray]) -> list[dict[str, float]]:
+def compute_per_scenario_metrics(
+    true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray]
+) -> list[dict[str, float]]:
     """The SPEC §4 metrics of each scenario of the batch (each one as the official code scores a batch of one).
 
     Args, Raises: as `compute_occupancy_flow_metrics`.

@@ -32,7 +32,16 @@ from ..scenario.steps import has_future
 from . import drawing
 from .config import RasterConfig
 from .ground_truth import ground_truth_with_fractions
-from .inputs_2d import AGENT_CLASSES, InputLayers, LaneSegments, agent_boxes, agent_frame, draw_road, lane_segments, road_geometry
+from .inputs_2d import (
+    AGENT_CLASSES,
+    InputLayers,
+    LaneSegments,
+    agent_boxes,
+    agent_frame,
+    draw_road,
+    lane_segments,
+    road_geometry,
+)
 from .inputs_3d import input_3d_from_layers
 from ..scratch import scratch
 
@@ -218,7 +227,9 @@ class _ClearOnFirstUse:
         return self.masks[k]
 
 
-def rasterize_compact(scenario: Scenario, grid: GridPreset, config: RasterConfig = RasterConfig(), reuse: bool = False) -> CompactSample:
+def rasterize_compact(
+    scenario: Scenario, grid: GridPreset, config: RasterConfig = RasterConfig(), reuse: bool = False
+) -> CompactSample:
     """The sample of `scenario` as compact layers (rasterize_sample's arrays, not yet dense; see to_dense).
 
     Args:
@@ -232,7 +243,9 @@ def rasterize_compact(scenario: Scenario, grid: GridPreset, config: RasterConfig
     agents = _draw_agents(scenario, grid, reuse) if with_inputs else None
     road = _draw_road(scenario, grid, config, reuse) if with_inputs else None
     # a scene without a future (the test split) gives an input-only sample, as rasterize_sample
-    gt, fractions = ground_truth_with_fractions(scenario, classes=config.gt_classes) if has_future(scenario) else ({}, {})
+    gt, fractions = (
+        ground_truth_with_fractions(scenario, classes=config.gt_classes) if has_future(scenario) else ({}, {})
+    )
     return CompactSample(
         scenario_id=scenario.scenario_id, sdc_pose=scenario.sdc_pose(), size=grid.input_size, agents=agents,
         road=road, with_input_2d=config.with_input_2d, with_input_3d=config.with_input_3d, ground_truth=gt,

@@ -45,7 +45,7 @@ def smallest_uint(max_value: int) -> np.dtype:
 
 def smallest_int(lo: int, hi: int) -> np.dtype:
     """int8/16/32 that holds [lo, hi]."""
-    for n, dt in _NUM_DTYPES.items():
+    for dt in _NUM_DTYPES.values():
         if np.iinfo(dt).min <= lo and hi <= np.iinfo(dt).max:
             return dt
     raise ValueError(f"integers in [{lo}, {hi}] do not fit int32")
@@ -83,7 +83,9 @@ class Parts:
         got = self._arrays.get(key)
         if got is None:
             b = self.raw(i, dtype.itemsize * count)
-            got = unshuffle_bytes(b, dtype, count) if shuffled and dtype.itemsize > 1 else np.frombuffer(b, dtype, count)
+            got = (
+                unshuffle_bytes(b, dtype, count) if shuffled and dtype.itemsize > 1 else np.frombuffer(b, dtype, count)
+            )
             self._arrays[key] = got
         return got
 

@@ -16,10 +16,9 @@ from collections.abc import Collection, Iterable, Sequence
 
 import numpy as np
 
-from ..lazy_zeros import lazy_zeros
 from ..schema import channels as ch
 from ..schema.grids import NUM_HISTORY_STEPS
-from ..schema.voxels import CODE_FEATURES, NUM_FEATURES, voxels_from_codes
+from ..schema.voxels import NUM_FEATURES, voxels_from_codes
 from .blob import BlobError, compress, pack_blob, shuffle_bytes, unpack_blob
 from .codecs import (
     ONE_BITS,
@@ -32,7 +31,7 @@ from .codecs import (
     smallest_int,
     smallest_uint,
 )
-from .packed import PackedRaster, PackedVoxels, pack_voxel_codes
+from .packed import PackedRaster, pack_voxel_codes
 
 ENCODING_NAME = "occflow-ofb"
 ENCODING_VERSION = 2
@@ -122,7 +121,9 @@ def _budget(c: int, p: int) -> int:
     return 8 * c * p + (1 << 16)
 
 
-def _select(groups: list[dict], c: int, channels: Sequence[int] | None, full: bool = False) -> tuple[list[int], dict[int, int] | None]:
+def _select(
+    groups: list[dict], c: int, channels: Sequence[int] | None, full: bool = False
+) -> tuple[list[int], dict[int, int] | None]:
     """(stored rows to decode, stored row -> output row or None for the identity: all rows, or `full` layout)."""
     for g in groups:
         rows = g.get("rows") if isinstance(g, dict) else None
@@ -298,7 +299,9 @@ def encode_input_2d_compact(compact, occupancy: np.ndarray | None = None) -> byt
                    "planes": list(range(len(drawn))), "nplanes": len(drawn)})
     parts.append(compress(road, 3))
     if r.lane is not None:
-        groups.append(id_group([ch.LANE_DIR_COS, ch.LANE_DIR_SIN], r.lane.ids, np.stack([r.lane.cos, r.lane.sin]), True))
+        groups.append(
+            id_group([ch.LANE_DIR_COS, ch.LANE_DIR_SIN], r.lane.ids, np.stack([r.lane.cos, r.lane.sin]), True)
+        )
     header = {"kind": "raster", "dtype": "<f4", "shape": [len(ch.INPUT_2D_CHANNELS), size, size], "channel_axis": 0,
               "groups": groups}
     return pack_blob(header, parts)
@@ -346,7 +349,10 @@ def encode_gt(key: str, value: np.ndarray, fractions=None) -> bytes:
         return encode_raster(value, channel_axis=-1)
     x = _channels_view(np.ascontiguousarray(value).view(np.uint32), 0 if value.ndim == 3 else None)
     parts: list[bytes] = []
-    group = {"rows": list(range(x.shape[0])), **encode_dense_group(x, parts, ("zeros", "bits", "sparse"), first_fit=True)}
+    group = {
+        "rows": list(range(x.shape[0])),
+        **encode_dense_group(x, parts, ("zeros", "bits", "sparse"), first_fit=True),
+    }
     header = {"kind": "raster", "dtype": value.dtype.str, "shape": list(value.shape),
               "channel_axis": 0 if value.ndim == 3 else None, "groups": [group]}
     return pack_blob(header, parts)
@@ -482,7 +488,12 @@ def decode_voxel_table(header: dict, parts: list) -> tuple[np.ndarray, np.ndarra
             dtype, shape = np.dtype(header[key][0]), tuple(header[key][1])
         except (KeyError, TypeError, IndexError, ValueError):
             raise BlobError(f"voxel table lacks a {key} dtype and shape") from None
-        if len(shape) != 2 or dtype.hasobject or not all(isinstance(n, int) and n >= 0 for n in shape) or math.prod(shape) > MAX_ELEMENTS:
+        if (
+            len(shape) != 2
+            or dtype.hasobject
+            or not all(isinstance(n, int) and n >= 0 for n in shape)
+            or math.prod(shape) > MAX_ELEMENTS
+        ):
             raise BlobError(f"voxel table {key} {dtype}{list(shape)} is not stored this way")
         n = math.prod(shape)
         out.append(store.array(i, dtype, n, shuffled=True).reshape(shape).copy())
@@ -494,7 +505,9 @@ def decode_voxel_table(header: dict, parts: list) -> tuple[np.ndarray, np.ndarra
 
 def encode_raw(a: np.ndarray) -> bytes:
     """Any numeric array, its C-order bytes."""
-    return pack_blob({"kind": "raw", "dtype": a.dtype.str, "shape": list(a.shape)}, [compress(np.ascontiguousarray(a), 3)])
+    return pack_blob(
+        {"kind": "raw", "dtype": a.dtype.str, "shape": list(a.shape)}, [compress(np.ascontiguousarray(a), 3)]
+    )
 
 
 def decode_raw(header: dict, parts: list) -> np.ndarray:

@@ -40,7 +40,9 @@ def _schema_lines(meta: dict) -> list[str]:
     keys = describe_sample_keys(grid_from_metadata(meta), gt_classes_from_metadata(meta))
     lines = ["schema (docs/SCHEMA.md):"]
     for k, v in keys.items():
-        shape = "" if v.get("dtype") == "str" else " [" + ", ".join("N" if d is None else str(d) for d in v["shape"]) + "]"
+        shape = (
+            "" if v.get("dtype") == "str" else " [" + ", ".join("N" if d is None else str(d) for d in v["shape"]) + "]"
+        )
         units = f"  ({v['units']})" if v.get("units") else ""
         lines.append(f"  {k}: {v.get('dtype')}{shape}{units}")
     return lines
@@ -63,10 +65,15 @@ def summarize(path: Path, max_samples: int | None = None, stats: bool = False,
             f"encoding {meta.get('encoding', {}).get('name')} v{meta.get('encoding', {}).get('version')}",
             f"grid: {g.get('name')} {g.get('input_size')}x{g.get('input_size')} px at {g.get('pixels_per_meter')} px/m"
             f" ({g.get('extent_m')} m); ground truth 256x256 at 3.2 px/m (80 m)"
-            if isinstance(g, dict) else f"grid: {g}",
+            if isinstance(g, dict)
+            else f"grid: {g}",
             f"samples: {len(ds)} in {len(ds.shards)} shards; counts {meta.get('counts')}",
-            "ground truth: " + (", ".join(meta.get("gt_classes") or ["vehicles"]) if has_ground_truth_from_metadata(meta)
-                                else "none (test split: inputs only)"),
+            "ground truth: "
+            + (
+                ", ".join(meta.get("gt_classes") or ["vehicles"])
+                if has_ground_truth_from_metadata(meta)
+                else "none (test split: inputs only)"
+            ),
         ]
         sizes = ds.manifest["byte_size"].to_numpy()
         disk = sum(f[1] for s in ds.shards for f in shard_files(path / s))

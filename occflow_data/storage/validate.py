@@ -219,12 +219,14 @@ def validate_dataset(root: Path, progress: Callable[[int, int], None] | None = N
         except (OccflowError, ValueError) as e:
             report.faults.append(Fault(getattr(e, "reason", str(e)), *where))
             continue
-        except Exception as e:  # noqa: BLE001 - any failure to decode is a fault of this sample
+        except Exception as e:
             report.faults.append(Fault(f"{type(e).__name__}: {e}", *where))
             continue
         report.samples_checked += 1
         if sample["scenario_id"] != row["scenario_id"]:
-            report.faults.append(Fault(f"scenario_id {sample['scenario_id']!r} != manifest {row['scenario_id']!r}", *where))
+            report.faults.append(
+                Fault(f"scenario_id {sample['scenario_id']!r} != manifest {row['scenario_id']!r}", *where)
+            )
         expected = [f"{row['shard']}/{f}" if f else row["shard"] for f in _member_files(ds.format, row)]
         if row["member_files"] != expected:
             report.faults.append(Fault("member files differ from the shard's layout", *where))

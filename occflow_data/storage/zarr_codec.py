@@ -26,7 +26,9 @@ if TYPE_CHECKING:
 CODEC_NAME = "occflow"
 
 
-def decode_chunk(data: bytes | memoryview, shape: tuple[int, ...], dtype: np.dtype, channels: list[int] | None = None) -> np.ndarray:
+def decode_chunk(
+    data: bytes | memoryview, shape: tuple[int, ...], dtype: np.dtype, channels: list[int] | None = None
+) -> np.ndarray:
     """A chunk [1, ...] of `shape` and `dtype` from its blob (with `channels`, only those of axis 1 decoded)."""
     header, parts = unpack_blob(data)
     kind, inner = header["kind"], tuple(shape[1:])
@@ -65,7 +67,7 @@ class OccflowCodec(ArrayBytesCodec, ArrayBytesCodecPartialDecodeMixin):
     version: int = 2
 
     @classmethod
-    def from_dict(cls, data: dict) -> "OccflowCodec":
+    def from_dict(cls, data: dict) -> OccflowCodec:
         _, config = parse_named_configuration(data, CODEC_NAME, require_configuration=False)
         version = (config or {}).get("version", 2)
         if version != 2:
@@ -87,12 +89,18 @@ class OccflowCodec(ArrayBytesCodec, ArrayBytesCodecPartialDecodeMixin):
         if data is None:
             return None
         shape = chunk_spec.shape
-        arr = decode_chunk(data.as_numpy_array(), shape, chunk_spec.dtype.to_native_dtype(), _channels_of(selection, shape))
+        arr = decode_chunk(
+            data.as_numpy_array(), shape, chunk_spec.dtype.to_native_dtype(), _channels_of(selection, shape)
+        )
         return chunk_spec.prototype.nd_buffer.from_numpy_array(np.ascontiguousarray(arr[selection]))
 
     def _encode_sync(self, chunk_array: NDBuffer, chunk_spec: ArraySpec) -> Buffer | None:
         a = np.ascontiguousarray(chunk_array.as_numpy_array())[0]
-        blob = encode_raster(a, channel_axis=0 if a.ndim == 3 else None) if a.dtype.itemsize == 4 and a.size else encode_raw(a)
+        blob = (
+            encode_raster(a, channel_axis=0 if a.ndim == 3 else None)
+            if a.dtype.itemsize == 4 and a.size
+            else encode_raw(a)
+        )
         return chunk_spec.prototype.buffer.from_bytes(blob)
 
     async def _encode_single(self, chunk_array: NDBuffer, chunk_spec: ArraySpec) -> Buffer | None:

@@ -1,4 +1,4 @@
-"""The packaged configs: the report's recipes and Table 2's rows load, resolve, and each switch does what its row says."""
+"""The packaged configs: the report's recipes and Table 2's rows resolve; each switch does what its row says."""
 
 from __future__ import annotations
 
@@ -98,7 +98,9 @@ def test_each_switch_does_what_its_row_says(make_batch):
     _, p1 = hope_loss(out, batch, cfgs[1])
     _, p2 = hope_loss(out, batch, cfgs[2])
     _, p3 = hope_loss(out, batch, cfgs[3])
-    assert p1["observed_occupancy"] == pytest.approx(float(F.binary_cross_entropy_with_logits(out["observed_occupancy_logits"], obs)))
+    assert p1["observed_occupancy"] == pytest.approx(
+        float(F.binary_cross_entropy_with_logits(out["observed_occupancy_logits"], obs))
+    )
     assert p2["observed_occupancy"] == pytest.approx(float(sigmoid_focal_loss(out["observed_occupancy_logits"], obs)))
     assert p2["traced"] == 0.0 and p3["traced"] > 0 and p1["kl"] == 0.0
     _, p4 = hope_loss(out, batch, cfgs[4])
@@ -157,7 +159,9 @@ def test_config_files_extend_resolve_and_fail_clearly(tmp_path):
     with pytest.raises(ValueError, match="neither a file nor a packaged config; packaged: \\[.*paper-hope-swin"):
         load_config("paper-hope-vit")
     # flags on top of a packaged config: --max-steps replaces its epochs; several --shards; --pretrained
-    cfg = resolve_train_config("paper-hope-swin", {"out": "o", "shards": ("a", "b"), "max_steps": 7}, (), "w.safetensors")
+    cfg = resolve_train_config(
+        "paper-hope-swin", {"out": "o", "shards": ("a", "b"), "max_steps": 7}, (), "w.safetensors"
+    )
     assert cfg.max_steps == 7 and cfg.epochs is None and cfg.data.shards == ["a", "b"]
     assert cfg.model.overrides == {"swin_pretrained_file": "w.safetensors"} and cfg.optim.grad_clip == 0
     cfg = resolve_train_config(str(base), {"out": "o", "shards": ("a",), "epochs": 2})

@@ -1,4 +1,4 @@
-"""The GPU readiness script's CPU rehearsal: the parts that do not need CUDA run and report (benchmarks/gpu_check.py)."""
+"""benchmarks/gpu_check.py's CPU rehearsal: the parts that do not need CUDA run and report."""
 
 from __future__ import annotations
 

@@ -51,7 +51,9 @@ def test_waypoint_metrics_equal_numpy(batch):
         value, valid = ours[n]
         assert value.dtype == torch.float32 and value.shape == (len(CASES), 8)
         np.testing.assert_array_equal(valid.numpy(), ref[n].valid)
-        np.testing.assert_allclose(value.numpy(), ref[n].value, rtol=0, atol=2.5e-7 * max(1.0, np.abs(ref[n].value).max()))
+        np.testing.assert_allclose(
+            value.numpy(), ref[n].value, rtol=0, atol=2.5e-7 * max(1.0, np.abs(ref[n].value).max())
+        )
 
 
 def test_batch_means_equal_numpy_and_official(batch):
@@ -76,7 +78,9 @@ def test_warp_is_bit_identical_to_the_official_one(batch):
 
     true, pred = batch
     official = json.loads((FIXTURES / "official_metrics.json").read_text())["cases"]
-    got = warp_flow_origin_torch(torch.from_numpy(true["flow_origin_occupancy"]), torch.from_numpy(pred["flow"])).numpy()
+    got = warp_flow_origin_torch(
+        torch.from_numpy(true["flow_origin_occupancy"]), torch.from_numpy(pred["flow"])
+    ).numpy()
     for i, case in enumerate(CASES):
         assert hashlib.sha256(np.ascontiguousarray(got[i]).tobytes()).hexdigest() == official[case]["warp_sha256"], case
 

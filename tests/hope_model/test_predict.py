@@ -1,4 +1,4 @@
-"""hope-predict end to end on real shards: ensemble + TTA + scenario filter + pictures, scored by occflow-data evaluate."""
+"""hope-predict end to end on real shards: ensemble, TTA, scenario filter, pictures; scored by occflow-data evaluate."""
 
 from __future__ import annotations
 
@@ -76,7 +76,10 @@ def test_ensemble_tta_submission_is_scored_by_evaluate(setup):
     assert np.abs(got["observed_occupancy"] * 255 - occ).max() <= 1.0 + 1e-3
     single = preds[0]["observed_occupancy"][0].numpy() * 255
     # the second model did count: the submission is the ensemble, measurably not model 0 alone
-    assert np.abs(got["observed_occupancy"] * 255 - single).mean() > 3 * np.abs(got["observed_occupancy"] * 255 - occ).mean()
+    assert (
+        np.abs(got["observed_occupancy"] * 255 - single).mean()
+        > 3 * np.abs(got["observed_occupancy"] * 255 - occ).mean()
+    )
     flow = np.clip(np.round(want["flow"][0].numpy()), -128, 127)
     assert np.abs(got["flow"] - flow).max() <= 1.0
 

@@ -65,7 +65,9 @@ def test_killed_run_resumes_to_the_same_weights(data, tmp_path):
 
     # the same data order (epoch 0 = the 3 scenes once, epoch 1 reshuffled) and the same losses and rates
     def order(run):
-        return {r["step"]: r["scenario_id"] for r in map(json.loads, (run / "samples-rank0.jsonl").read_text().splitlines())}
+        return {
+            r["step"]: r["scenario_id"] for r in map(json.loads, (run / "samples-rank0.jsonl").read_text().splitlines())
+        }
 
     seen = order(tmp_path / "full")
     assert order(tmp_path / "part") == seen
@@ -89,8 +91,15 @@ def test_killed_run_resumes_to_the_same_weights(data, tmp_path):
 def test_resume_refuses_another_batch_size(data, tmp_path):
     from hope_model.checkpoint import save_checkpoint
 
-    save_checkpoint(tmp_path / "r" / "last.pt", {"model": {}, "model_args": {"variant": "swin", "preset": "tiny", "grid": "challenge"},
-                                                 "step": 1, "data": {"seed": 3, "batch_size": 1, "world_size": 1}})
+    save_checkpoint(
+        tmp_path / "r" / "last.pt",
+        {
+            "model": {},
+            "model_args": {"variant": "swin", "preset": "tiny", "grid": "challenge"},
+            "step": 1,
+            "data": {"seed": 3, "batch_size": 1, "world_size": 1},
+        },
+    )
     with pytest.raises(ValueError, match="batch_size=1, this run has batch_size=2"):
         train(_cfg(data, tmp_path / "r", resume=True, data={"batch_size": 2}))
 

@@ -24,4 +24,6 @@ def test_cosine_with_warmup_and_swa_phase():
 
 def test_no_warmup_starts_at_base_lr():
     s = LrSchedule(base_lr=1.0, max_steps=4)
-    assert [lr_at(i, s) for i in range(4)] == pytest.approx([1.0, 0.5 + 0.5 * math.cos(math.pi / 4), 0.5, 0.5 + 0.5 * math.cos(3 * math.pi / 4)])
+    assert [lr_at(i, s) for i in range(4)] == pytest.approx(
+        [1.0, 0.5 + 0.5 * math.cos(math.pi / 4), 0.5, 0.5 + 0.5 * math.cos(3 * math.pi / 4)]
+    )

@@ -69,7 +69,9 @@ def test_kl_is_zero_when_future_equals_present():
     torch.manual_seed(0)
     lat = MultiScaleLatent(8, 6, 3, 4, 32).eval()
     randomize_distribution_heads(lat)
-    pairs = [(p[0], f[0]) for p, f in zip(lat.present, lat.future)] + [(lat.present_global_conv, lat.future_global_conv)]
+    pairs = [(p[0], f[0]) for p, f in zip(lat.present, lat.future)] + [
+        (lat.present_global_conv, lat.future_global_conv)
+    ]
     with torch.no_grad():
         for pres, fut in pairs:  # conv_bn_act on the features; the future one also sees the targets
             fut[0].weight.normal_()

@@ -51,7 +51,9 @@ def test_checkpoint_is_adapted_as_timm_does_and_the_rest_loads_unchanged(checkpo
     body = enc.body.state_dict()
     # patch embedding: 4x4 -> 2x2 by timm's resample_patch_embed (bicubic, antialias), then 3 -> 98 channels
     w = state["patch_embed.proj.weight"]
-    expected = adapt_input_conv(98, resample_patch_embed(w, [2, 2], interpolation="bicubic", antialias=True), base_chans=3)
+    expected = adapt_input_conv(
+        98, resample_patch_embed(w, [2, 2], interpolation="bicubic", antialias=True), base_chans=3
+    )
     assert tuple(body["patch_embed.proj.weight"].shape) == (96, 98, 2, 2)
     torch.testing.assert_close(body["patch_embed.proj.weight"], expected, rtol=0, atol=0)
     # adapt_input_conv repeats the RGB kernel over the 98 channels and scales by 3/98
@@ -59,7 +61,9 @@ def test_checkpoint_is_adapted_as_timm_does_and_the_rest_loads_unchanged(checkpo
     torch.testing.assert_close(body["patch_embed.proj.weight"][:, 3:6], resampled * 3 / 98, rtol=1e-6, atol=1e-7)
     checked = 0
     for key, value in body.items():
-        if key == "patch_embed.proj.weight" or any(b in key for b in ("relative_position_index", "relative_coords_table")):
+        if key == "patch_embed.proj.weight" or any(
+            b in key for b in ("relative_position_index", "relative_coords_table")
+        ):
             continue
         assert torch.equal(value, state[_full_name(key)]), key
         checked += 1

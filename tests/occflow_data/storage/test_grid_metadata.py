@@ -1,4 +1,4 @@
-"""The grid preset a dataset was rasterized at, as its metadata.json records it (read by hope-train and hope-predict)."""
+"""The grid preset a dataset was rasterized at, as its metadata.json records it (hope-train, hope-predict read it)."""
 
 import shutil
 

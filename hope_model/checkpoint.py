@@ -1,4 +1,4 @@
-"""Training checkpoints: one dict written atomically (temp file + os.replace), read back without arbitrary pickles.
+"""Training checkpoints: one dict written atomically (occflow_data.atomic), read back without arbitrary pickles.
 
 A checkpoint holds `model` (state dict), `model_args` (what `hope_model.create_model` was called with),
 `config` (the resolved TrainConfig as a dict), `code_version`, `optimizer`, `scaler`, `step`, `data` (epoch, batch
@@ -9,30 +9,21 @@ containers, so a checkpoint cannot run code.
 
 from __future__ import annotations
 
-import os
 import random
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from occflow_data.atomic import atomic_open
 
 
 def save_checkpoint(path: str | Path, state: dict) -> Path:
     """Write `state` to `path` atomically: a reader sees the old file or the complete new one, never a part."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(state, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path) as f:
+        torch.save(state, f)
     return path
 
 

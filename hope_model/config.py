@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, fields
 
+from occflow_data.dataclass_dicts import check_known_keys
+
 VARIANTS = ("swin", "3d", "regnet")  # regnet: the RegNet encoder alone (Table 2, rows 1-6)
 SPARSE_BACKENDS = ("auto", "dense", "spconv")
 LATENT_SAMPLES = ("present", "future")
@@ -126,16 +128,10 @@ class HopeConfig:
     @classmethod
     def from_dict(cls, d: dict) -> HopeConfig:
         """Rebuild from `to_dict()` output (lists become tuples); unknown keys raise ValueError."""
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"unknown HopeConfig fields {unknown}; valid fields are {sorted(names)}")
+        check_known_keys(cls, d, "HopeConfig")
         return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
 
     def replace(self, **changes) -> HopeConfig:
         """A copy with `changes`; unknown field names raise ValueError naming the valid ones."""
-        names = {f.name for f in fields(self)}
-        unknown = sorted(set(changes) - names)
-        if unknown:
-            raise ValueError(f"unknown HopeConfig fields {unknown}; valid fields are {sorted(names)}")
+        check_known_keys(type(self), changes, "HopeConfig")
         return dataclasses.replace(self, **changes)

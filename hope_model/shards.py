@@ -21,7 +21,7 @@ from torch.utils.data import IterableDataset, get_worker_info
 
 from occflow_data.errors import SchemaMismatchError
 from occflow_data.storage.metadata import dataset_grid
-from occflow_data.torch_adapters import _LazyStore, collate_samples, plan_epoch, read_batch, shard_sizes
+from occflow_data.torch_adapters import LazyDataset, collate_samples, plan_epoch, read_batch, shard_sizes
 
 
 def shard_dirs(value: str | Sequence[str]) -> list[str]:
@@ -100,7 +100,7 @@ class MultiShardBatchStream(IterableDataset):
         if not 0.0 < fraction <= 1.0:
             raise ValueError(f"data fraction must be in (0, 1], got {fraction}")
         self.roots = [str(r) for r in roots]
-        self._stores = [_LazyStore(Path(r), columns, channels, zero_others) for r in self.roots]
+        self._stores = [LazyDataset(Path(r), columns, channels, zero_others) for r in self.roots]
         self.packed = tuple(packed)
         which, local, shard, ids = [], [], [], []
         shards_before = 0

@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from occflow_data._version import __version__
+from occflow_data.atomic import write_text_atomic
 from occflow_data.storage.metadata import check_grid
 from occflow_data.torch_adapters import to_device
 
@@ -350,6 +351,4 @@ def _check_resumable(ckpt: dict, cfg: TrainConfig, dist: DistInfo) -> None:
 
 
 def _write_json(path: Path, obj: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(obj, indent=2, default=str))
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(obj, indent=2, default=str))

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from occflow_data.dataclass_dicts import check_known_keys, dataclass_from_dict
+
 PRIMARY_METRIC = "vehicles_flow_warped_occupancy_auc"
 DEFAULT_MAX_STEPS = 1000
 
@@ -107,19 +109,11 @@ _SECTIONS = {"data": DataConfig, "model": ModelConfig, "optim": OptimConfig, "sw
 
 def config_from_dict(d: dict) -> TrainConfig:
     """Build a TrainConfig from nested dicts (a --config file or a checkpoint); unknown keys raise ValueError."""
-    top = {f.name for f in dataclasses.fields(TrainConfig)}
-    unknown = sorted(set(d) - top)
-    if unknown:
-        raise ValueError(f"unknown config keys {unknown}; valid keys are {sorted(top)}")
+    check_known_keys(TrainConfig, d, "config")
     kwargs = {}
     for k, v in d.items():
         if k in _SECTIONS:
-            cls = _SECTIONS[k]
-            names = {f.name for f in dataclasses.fields(cls)}
-            bad = sorted(set(v) - names)
-            if bad:
-                raise ValueError(f"unknown config keys {bad} in section {k!r}; valid keys are {sorted(names)}")
-            v = cls(**v)
+            v = dataclass_from_dict(_SECTIONS[k], v, f"config section {k!r}")
             if isinstance(v, OptimConfig):
                 v.betas = tuple(v.betas)
         kwargs[k] = v

@@ -15,13 +15,14 @@ SPEC arrays on the device that uses them.
 
 from ..storage.sampling import StreamPlan, plan_epoch, shard_sizes
 from .collate import collate_samples
-from .datasets import ShardDataset
+from .datasets import LazyDataset, ShardDataset
 from .device import to_device
 from .packed import PackedBatch, PackedVoxelBatch
 from .stream import ShardBatchStream, read_batch
 from .tensors import SPARSE_COORDS, SPARSE_FEATS
 
 __all__ = [
+    "LazyDataset",
     "SPARSE_COORDS",
     "SPARSE_FEATS",
     "PackedBatch",

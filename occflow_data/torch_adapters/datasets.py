@@ -9,7 +9,7 @@ from pathlib import Path
 from torch.utils.data import Dataset
 
 
-class _LazyStore:
+class LazyDataset:
     """A storage dataset opened on first use in each process (a forked or spawned worker reopens it)."""
 
     def __init__(self, root: Path, columns: Sequence[str] | None, channels=None, zero_others: bool = False):
@@ -46,7 +46,7 @@ class ShardDataset(Dataset):
     def __init__(self, root: str | Path, columns: Sequence[str] | None = None, packed: Sequence[str] = (),
                  channels=None, zero_others: bool = False):
         self.root = Path(root)
-        self._store = _LazyStore(self.root, columns, channels, zero_others)
+        self._store = LazyDataset(self.root, columns, channels, zero_others)
         self._len = len(self._store.get())
         self.packed = tuple(packed)
 

@@ -14,7 +14,7 @@ from ..storage.encoding import clear_written
 from ..storage.reuse import OutputPool
 from ..storage.sampling import plan_epoch, shard_sizes
 from .collate import collate_samples
-from .datasets import _LazyStore
+from .datasets import LazyDataset
 from .tensors import _zeros
 
 
@@ -49,7 +49,7 @@ class ShardBatchStream(IterableDataset):
         zero_others: bool = False,
     ):
         self.root = Path(root)
-        self._store = _LazyStore(self.root, columns, channels, zero_others)
+        self._store = LazyDataset(self.root, columns, channels, zero_others)
         self.packed = tuple(packed)
         self.shard_sizes = shard_sizes(self._store.get())
         self.plan = plan_epoch(

@@ -16,9 +16,9 @@ def test_round_trip_through_json():
 
 
 def test_unknown_fields_and_values_raise():
-    with pytest.raises(ValueError, match="unknown HopeConfig fields \\['nope'\\]"):
+    with pytest.raises(ValueError, match="unknown HopeConfig keys \\['nope'\\]"):
         HopeConfig().replace(nope=1)
-    with pytest.raises(ValueError, match="unknown HopeConfig fields"):
+    with pytest.raises(ValueError, match="unknown HopeConfig keys"):
         HopeConfig.from_dict({"focal": True, "bogus": 2})
     with pytest.raises(ValueError, match="unknown variant 'x'"):
         HopeConfig(variant="x")

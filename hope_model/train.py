@@ -9,13 +9,13 @@ Run directory: RUN/config.json (resolved config), RUN/metrics.jsonl (one JSON ob
 means of the loss parts over it, samples/s, steps/s, peak memory (`hope_model.interval`) — and per eval and SWA
 event), RUN/last.pt (+ best.pt on a new best validation score, swa.pt after SWA). Distributed runs use torchrun's
 environment (`hope_model.distributed`); only rank 0 writes files. The configuration is `hope_model.train_config`,
-the data `hope_model.loaders`, validation `hope_model.validation`.
+the data `hope_model.loaders`, the optimizer `hope_model.optim`, validation `hope_model.validation`, the resumable
+checkpoint `hope_model.run_state`, the logs `hope_model.run_log`.
 """
 
 from __future__ import annotations
 
 import functools
-import json
 import logging
 import os
 from dataclasses import dataclass
@@ -26,13 +26,11 @@ import torch
 from torch import nn
 
 from occflow_data._version import __version__
-from occflow_data.atomic import write_text_atomic
 from occflow_data.storage.metadata import check_grid
 from occflow_data.torch_adapters import to_device
 
-from .checkpoint import capture_rng, load_checkpoint, restore_rng, save_checkpoint
+from .checkpoint import load_checkpoint, restore_rng, save_checkpoint
 from .distributed import (
-    DistInfo,
     all_gather,
     barrier,
     mean_across_ranks,
@@ -42,11 +40,14 @@ from .distributed import (
 )
 from .interval import IntervalMeans
 from .loaders import make_eval_loader, make_train_loader, model_channels, model_columns, train_stream
+from .optim import build_optimizer
+from .run_log import JsonlLog, write_json
+from .run_state import RunState, check_resumable, save_state
 from .schedule import LrSchedule, lr_at
 from .shards import check_shard_dirs, shard_dirs
 from .swa import GreedySwa, swapped_weights
-from .train_config import OptimConfig, TrainConfig
-from .validation import evaluate
+from .train_config import TrainConfig
+from .validation import validate_model
 
 log = logging.getLogger(__name__)
 
@@ -60,29 +61,6 @@ class TrainResult:
     best: dict | None
     last_eval: dict | None
     weights_sha256: list[str]
-
-
-def build_optimizer(model: nn.Module, cfg: OptimConfig) -> torch.optim.AdamW:
-    """AdamW; weight decay on weight matrices and kernels only, or with `decay_norms_and_biases` on everything."""
-    if cfg.decay_norms_and_biases:
-        params = [p for p in model.parameters() if p.requires_grad]
-        return torch.optim.AdamW(params, lr=cfg.lr, betas=tuple(cfg.betas), weight_decay=cfg.weight_decay)
-    decay = [p for p in model.parameters() if p.requires_grad and p.dim() >= 2]
-    no_decay = [p for p in model.parameters() if p.requires_grad and p.dim() < 2]
-    groups = [{"params": decay, "weight_decay": cfg.weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
-    return torch.optim.AdamW(groups, lr=cfg.lr, betas=tuple(cfg.betas))
-
-
-class JsonlLog:
-    """Append-only JSON-lines log (rank 0 only)."""
-
-    def __init__(self, path: Path, enabled: bool):
-        self.path, self.enabled = path, enabled
-
-    def write(self, record: dict) -> None:
-        if self.enabled:
-            with open(self.path, "a") as f:
-                f.write(json.dumps(record) + "\n")
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -137,7 +115,7 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
                  *((ckpt_path, ckpt["step"]) if ckpt else (ckpt_path,)))
     if ckpt is not None:
         model_args = without_pretrained(ckpt["model_args"])  # the weights are the checkpoint's
-        _check_resumable(ckpt, cfg, dist)
+        check_resumable(ckpt, cfg, dist)
     else:
         model_args = dict(variant=cfg.model.variant, preset=cfg.model.preset, grid=grid, **cfg.model.overrides)
     for d in train_dirs + ([cfg.data.val_shards] if cfg.data.val_shards else []):
@@ -188,11 +166,11 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
     eval_loader = make_eval_loader(cfg.data, cfg.seed, dist, columns, channels)
     metrics_log = JsonlLog(run / "metrics.jsonl", dist.is_main)
     if dist.is_main:
-        _write_json(run / "config.json", cfg.to_dict())  # feeds back as --config
+        write_json(run / "config.json", cfg.to_dict())  # feeds back as --config
     samples_log = JsonlLog(run / f"samples-rank{dist.rank}.jsonl", cfg.data.record_samples)
 
-    run_state = _RunState(model, optimizer, scaler, model_args, cfg, dist, steps_per_epoch)
-    validate = functools.partial(_validate, model, eval_loader, dist, autocast, hope_cfg)
+    run_state = RunState(model, optimizer, scaler, model_args, cfg, dist, steps_per_epoch)
+    validate = functools.partial(validate_model, model, eval_loader, dist, autocast, hope_cfg)
 
     # ---- loop
     from tqdm import tqdm
@@ -287,68 +265,3 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
     hashes = all_gather(weights_sha256(model), dist)
     metrics_log.write({"step": step, "event": "done", "weights_sha256": hashes, "best": best})
     return TrainResult(step, ckpt_path, best, last_eval, hashes)
-
-
-@dataclass(frozen=True)
-class _RunState:
-    """What a training checkpoint is written from, besides the step, the best score and the SWA state."""
-
-    model: nn.Module
-    optimizer: torch.optim.Optimizer
-    scaler: torch.amp.GradScaler
-    model_args: dict
-    cfg: TrainConfig
-    dist: DistInfo
-    steps_per_epoch: int
-
-
-def save_state(path: Path, run: _RunState, step: int, best: dict | None, swa: GreedySwa | None) -> None:
-    """Write a resumable checkpoint (rank 0; every rank syncs buffers and hands over its RNG state first)."""
-    sync_buffers(run.model, run.dist)
-    rng = all_gather(capture_rng(), run.dist)
-    if run.dist.is_main:
-        epoch, batch_in_epoch = divmod(step, run.steps_per_epoch)
-        save_checkpoint(path, {
-            "model": run.model.state_dict(),
-            "model_args": run.model_args,
-            "config": run.cfg.to_dict(),
-            "code_version": __version__,
-            "optimizer": run.optimizer.state_dict(),
-            "scaler": run.scaler.state_dict(),
-            "step": step,
-            "data": {
-                "epoch": epoch,
-                "batch_in_epoch": batch_in_epoch,
-                "seed": run.cfg.seed,
-                "batch_size": run.cfg.data.batch_size,
-                "world_size": run.dist.world_size,
-            },
-            "rng": rng,
-            "best": best,
-            "swa": swa.state_dict() if swa is not None else None,
-        })
-    barrier(run.dist)
-
-
-def _validate(model: nn.Module, eval_loader, dist: DistInfo, autocast, hope_cfg) -> dict | None:
-    """The challenge metrics on the validation loader (None without one), every rank's buffers rank 0's."""
-    if eval_loader is None:
-        return None
-    sync_buffers(model, dist)
-    return evaluate(model, eval_loader, dist.device, autocast, tta=hope_cfg.tta, tta_weight=hope_cfg.tta_weight,
-                    input_size=model.grid.input_size,
-                    all_reduce=torch.distributed.all_reduce if dist.enabled else None)
-
-
-def _check_resumable(ckpt: dict, cfg: TrainConfig, dist: DistInfo) -> None:
-    data = ckpt["data"]
-    for key, now in (("seed", cfg.seed), ("batch_size", cfg.data.batch_size), ("world_size", dist.world_size)):
-        if data[key] != now:
-            raise ValueError(
-                f"cannot resume: the checkpoint was written with {key}={data[key]}, this run has {key}={now}; "
-                "the data position would not map onto the same sample order"
-            )
-
-
-def _write_json(path: Path, obj: dict) -> None:
-    write_text_atomic(path, json.dumps(obj, indent=2, default=str))

@@ -16,6 +16,7 @@ from occflow_data.schema import gt_key
 from occflow_data.torch_adapters import to_device
 
 from . import tta as tta_mod
+from .distributed import DistInfo, sync_buffers
 from .metrics import per_scenario_metrics_torch
 
 TRUTH_FIELDS = ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")
@@ -69,3 +70,13 @@ def evaluate(
     out = {name: values[i] / n for i, name in enumerate(METRIC_NAMES)}
     out["num_scenarios"] = int(values[-1])
     return out
+
+
+def validate_model(model: nn.Module, eval_loader, dist: DistInfo, autocast, hope_cfg) -> dict | None:
+    """The challenge metrics on the validation loader (None without one), every rank's buffers rank 0's."""
+    if eval_loader is None:
+        return None
+    sync_buffers(model, dist)
+    return evaluate(model, eval_loader, dist.device, autocast, tta=hope_cfg.tta, tta_weight=hope_cfg.tta_weight,
+                    input_size=model.grid.input_size,
+                    all_reduce=torch.distributed.all_reduce if dist.enabled else None)

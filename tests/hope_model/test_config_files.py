@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import importlib.util
 import json
 import subprocess
 import sys
@@ -171,9 +170,8 @@ def test_config_files_extend_resolve_and_fail_clearly(tmp_path):
 
 
 def test_the_table2_script_lists_the_rows_and_runs_one(tmp_path):
-    spec = importlib.util.spec_from_file_location("occflow_train_data", Path(__file__).with_name("_train_data.py"))
-    h = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(h)
+    from occflow_testing import train_data as h
+
     shards = h.write_dataset(tmp_path / "ds", h.rasterized_samples(2, seed=81), "zarr", per_shard=2)
     script = str(ROOT / "scripts" / "table2.py")
     listed = subprocess.run([sys.executable, script, "--list"], capture_output=True, text=True, check=True).stdout

@@ -2,19 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import torch
 
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "gpu_check.py"
 
 
 def test_cpu_rehearsal_trains_both_variants_in_bf16_runs_ddp_and_predicts_with_tta(tmp_path):
-    spec = importlib.util.spec_from_file_location("gpu_check", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    from benchmarks import gpu_check as mod
+
     out = tmp_path / "report.json"
     code = mod.main(["--device", "cpu", "--tiny", "--steps", "1", "--warmup", "0", "--amp", "--json", str(out)])
     report = json.loads(out.read_text())

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
 from pathlib import Path
 
@@ -17,10 +16,9 @@ COLUMNS = ["scenario_id", "gt_vehicles_observed_occupancy"]
 
 
 def _helper():
-    spec = importlib.util.spec_from_file_location("occflow_train_data", Path(__file__).with_name("_train_data.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from occflow_testing import train_data
+
+    return train_data
 
 
 @pytest.fixture(scope="module")

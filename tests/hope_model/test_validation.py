@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -22,10 +21,9 @@ from occflow_data.torch_adapters import ShardDataset, collate_samples, to_device
 
 
 def _helper():
-    spec = importlib.util.spec_from_file_location("occflow_train_data", Path(__file__).with_name("_train_data.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from occflow_testing import train_data
+
+    return train_data
 
 
 @pytest.fixture(scope="module")

@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import sys
+from dataclasses import dataclass
 
 import click
 
 from occflow_data.cli.errors import Command, Group, debug_option
 
-from .train_config import TrainConfig, config_from_dict
+from .config import VARIANTS
+from .registry import PRESETS
+from .train_config import DEFAULT_MAX_STEPS, TrainConfig, config_from_dict
 
 
 class HopeCommand(Command):
@@ -23,36 +27,81 @@ class HopeCommand(Command):
 class HopeGroup(Group):
     user_errors = (ValueError,)
 
-# flag name -> (section or None, field) of TrainConfig
-_TRAIN_FLAGS = {
-    "shards": ("data", "shards"),
-    "val_shards": ("data", "val_shards"),
-    "data_fraction": ("data", "fraction"),
-    "batch_size": ("data", "batch_size"),
-    "num_workers": ("data", "num_workers"),
-    "max_eval_samples": ("data", "max_eval_samples"),
-    "record_samples": ("data", "record_samples"),
-    "variant": ("model", "variant"),
-    "preset": ("model", "preset"),
-    "lr": ("optim", "lr"),
-    "weight_decay": ("optim", "weight_decay"),
-    "warmup_steps": ("optim", "warmup_steps"),
-    "grad_clip": ("optim", "grad_clip"),
-    "swa_epochs": ("swa", "epochs"),
-    "swa_lr": ("swa", "lr"),
-    "out": (None, "out"),
-    "max_steps": (None, "max_steps"),
-    "epochs": (None, "epochs"),
-    "channels_last": (None, "channels_last"),
-    "seed": (None, "seed"),
-    "device": (None, "device"),
-    "amp": (None, "amp"),
-    "log_every": (None, "log_every"),
-    "eval_every": (None, "eval_every"),
-    "ckpt_every": (None, "ckpt_every"),
-    "resume": (None, "resume"),
-    "deterministic": (None, "deterministic"),
-}
+@dataclass(frozen=True)
+class TrainFlag:
+    """One hope-train option: its click declaration, the TrainConfig field it sets ("section.field" or "field"),
+    and its help; the default shown in --help is read from TrainConfig, so it is written nowhere else."""
+
+    decl: str
+    field: str
+    help: str
+    kwargs: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def dest(self) -> str:
+        """The click parameter name (--max-steps -> max_steps, --amp/--no-amp -> amp)."""
+        return self.decl.split("/")[0].lstrip("-").replace("-", "_")
+
+
+TRAIN_FLAGS = (
+    TrainFlag("--shards", "data.shards", "Training dataset directory (occflow-data rasterize output, zarr or "
+              "webdataset); repeat to train on several as one (same grid and schema), e.g. WOMD training and "
+              "validation.", {"multiple": True}),
+    TrainFlag("--val-shards", "data.val_shards", "Validation dataset directory (challenge metrics, best.pt, greedy "
+              "SWA)."),
+    TrainFlag("--variant", "model.variant", "HOPE-Swin, HOPE-3D or RegNet alone (Table 2's early rows).",
+              {"type": click.Choice(VARIANTS)}),
+    TrainFlag("--preset", "model.preset", "Model size.", {"type": click.Choice(list(PRESETS))}),
+    TrainFlag("--max-steps", "max_steps", "Optimizer steps of the main (cosine) phase.", {"type": int}),
+    TrainFlag("--epochs", "epochs", "Or the main phase in epochs (passes over the training data).", {"type": int}),
+    TrainFlag("--data-fraction", "data.fraction", "Train on this fixed share of the scenarios (Table 2: 0.1), "
+              "chosen by a hash of their ids.", {"type": float}),
+    TrainFlag("--out", "out", "Run directory: config.json, metrics.jsonl, last.pt, best.pt, swa.pt."),
+    TrainFlag("--batch-size", "data.batch_size", "Samples per rank and step.", {"type": int}),
+    TrainFlag("--num-workers", "data.num_workers", "DataLoader worker processes per rank.", {"type": int}),
+    TrainFlag("--lr", "optim.lr", "Peak AdamW learning rate.", {"type": float}),
+    TrainFlag("--weight-decay", "optim.weight_decay", "AdamW weight decay.", {"type": float}),
+    TrainFlag("--warmup-steps", "optim.warmup_steps", "Linear warmup steps before the cosine.", {"type": int}),
+    TrainFlag("--grad-clip", "optim.grad_clip", "Max gradient norm, 0 = off.", {"type": float}),
+    TrainFlag("--swa-epochs", "swa.epochs", "Epochs of greedy SWA after the main phase (needs --val-shards).",
+              {"type": int}),
+    TrainFlag("--swa-lr", "swa.lr", "Constant learning rate of the SWA phase.", {"type": float}),
+    TrainFlag("--resume/--no-resume", "resume", "Continue from OUT/last.pt if it exists."),
+    TrainFlag("--device", "device", "auto, cpu, cuda or cuda:N."),
+    TrainFlag("--amp/--no-amp", "amp", "Mixed precision on GPU (bf16, or fp16 with loss scaling)."),
+    TrainFlag("--channels-last/--no-channels-last", "channels_last", "channels_last memory format (GPU "
+              "convolutions)."),
+    TrainFlag("--log-every", "log_every", "Steps between metrics.jsonl lines.", {"type": int}),
+    TrainFlag("--eval-every", "eval_every", "Steps between validations, 0 = end of main phase only.", {"type": int}),
+    TrainFlag("--ckpt-every", "ckpt_every", "Steps between last.pt checkpoints.", {"type": int}),
+    TrainFlag("--max-eval-samples", "data.max_eval_samples", "Validate on the first N samples only.", {"type": int}),
+    TrainFlag("--seed", "seed", "Seed of weights, data order and latent samples.", {"type": int}),
+    TrainFlag("--deterministic/--no-deterministic", "deterministic", "torch.use_deterministic_algorithms(True)."),
+    TrainFlag("--record-samples/--no-record-samples", "data.record_samples", "Each rank logs its batches' scenario "
+              "ids to OUT/samples-rank<r>.jsonl."),
+)
+_FLAG_FIELDS = {f.dest: f.field for f in TRAIN_FLAGS}
+
+
+def _config_default(path: str):
+    """TrainConfig's default of "section.field" or "field" (max_steps: what a config without steps or epochs runs)."""
+    if path == "max_steps":
+        return DEFAULT_MAX_STEPS
+    obj = TrainConfig()
+    for part in path.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def train_flag_options(fn):
+    """Decorate `fn` with one click option per TRAIN_FLAGS entry; None = not given (the config file's value stays)."""
+    for flag in reversed(TRAIN_FLAGS):
+        default = _config_default(flag.field)
+        is_switch = "/" in flag.decl
+        shown = "" if is_switch or default in (None, "", ()) else f"  [default: {default}]"
+        extra = {"default": None} if is_switch else {}
+        fn = click.option(flag.decl, flag.dest, help=flag.help + shown, **extra, **flag.kwargs)(fn)
+    return fn
 
 
 def _load_config_file(name_or_path: str) -> dict:
@@ -92,11 +141,8 @@ def resolve_train_config(
     for flag, value in flags.items():
         if value is None:
             continue
-        section, name = _TRAIN_FLAGS[flag]
-        if section is None:
-            d[name] = value
-        else:
-            d.setdefault(section, {})[name] = value
+        *section, name = _FLAG_FIELDS[flag].split(".")
+        (d.setdefault(section[0], {}) if section else d)[name] = value
     for text in model_options:
         key, value = _parse_override(text)
         d.setdefault("model", {}).setdefault("overrides", {})[key] = value
@@ -121,48 +167,15 @@ _VERBOSE_HELP = "Log INFO messages (-vv: DEBUG); the default is warnings and err
 
 
 @click.command("train", cls=HopeCommand, context_settings={"help_option_names": ["-h", "--help"]})
-@click.option("--shards", multiple=True,
-              help="Training dataset directory (occflow-data rasterize output, zarr or webdataset); repeat to "
-                   "train on several as one (same grid and schema), e.g. WOMD training and validation.")
-@click.option("--val-shards", help="Validation dataset directory (challenge metrics, best.pt, greedy SWA).")
-@click.option("--variant", type=click.Choice(["swin", "3d", "regnet"]),
-              help="HOPE-Swin, HOPE-3D or RegNet alone (Table 2's early rows).  [default: swin]")
-@click.option("--preset", type=click.Choice(["tiny", "paper"]), help="Model size.  [default: tiny]")
-@click.option("--max-steps", type=int, help="Optimizer steps of the main (cosine) phase.  [default: 1000]")
-@click.option("--epochs", type=int, help="Or the main phase in epochs (passes over the training data).")
-@click.option("--data-fraction", type=float,
-              help="Train on this fixed share of the scenarios (Table 2: 0.1), chosen by a hash of their ids.")
+@train_flag_options
 @click.option("--pretrained", type=click.Path(exists=True, dir_okay=False),
               help="SwinV2-T ImageNet-1K checkpoint file (timm/swinv2_tiny_window16_256.ms_in1k model.safetensors); "
                    "nothing is downloaded.")
-@click.option("--out", help="Run directory: config.json, metrics.jsonl, last.pt, best.pt, swa.pt.")
-@click.option("--batch-size", type=int, help="Samples per rank and step.  [default: 2]")
-@click.option("--num-workers", type=int, help="DataLoader worker processes per rank.  [default: 0]")
-@click.option("--lr", type=float, help="Peak AdamW learning rate.  [default: 2.5e-4]")
-@click.option("--weight-decay", type=float, help="AdamW weight decay.  [default: 0.01]")
-@click.option("--warmup-steps", type=int, help="Linear warmup steps before the cosine.  [default: 0]")
-@click.option("--grad-clip", type=float, help="Max gradient norm, 0 = off.  [default: 1.0]")
-@click.option("--swa-epochs", type=int, help="Epochs of greedy SWA after the main phase (needs --val-shards).")
-@click.option("--swa-lr", type=float, help="Constant learning rate of the SWA phase.  [default: 2.5e-5]")
 @click.option("--config", "config_file", metavar="NAME|FILE",
               help="A packaged config (paper-hope-swin, paper-hope-3d, table2-1-baseline ... table2-9-tta) or a "
                    "JSON / .toml file with TrainConfig sections; flags override it.")
 @click.option("--model-option", "model_options", multiple=True, metavar="KEY=VALUE",
               help="HopeConfig override, VALUE as JSON (repeatable), e.g. --model-option latent=false.")
-@click.option("--resume/--no-resume", default=None, help="Continue from OUT/last.pt if it exists.")
-@click.option("--device", help="auto, cpu, cuda or cuda:N.  [default: auto]")
-@click.option("--amp/--no-amp", default=None, help="Mixed precision on GPU (bf16, or fp16 with loss scaling).")
-@click.option(
-    "--channels-last/--no-channels-last", default=None, help="channels_last memory format (GPU convolutions)."
-)
-@click.option("--log-every", type=int, help="Steps between metrics.jsonl lines.  [default: 10]")
-@click.option("--eval-every", type=int, help="Steps between validations, 0 = end of main phase only.")
-@click.option("--ckpt-every", type=int, help="Steps between last.pt checkpoints.  [default: 100]")
-@click.option("--max-eval-samples", type=int, help="Validate on the first N samples only.")
-@click.option("--seed", type=int, help="Seed of weights, data order and latent samples.  [default: 0]")
-@click.option("--deterministic/--no-deterministic", default=None, help="torch.use_deterministic_algorithms(True).")
-@click.option("--record-samples/--no-record-samples", default=None,
-              help="Each rank logs its batches' scenario ids to OUT/samples-rank<r>.jsonl.")
 @click.option("-q", "--quiet", is_flag=True, help=_QUIET_HELP)
 @click.option("-v", "--verbose", count=True, help=_VERBOSE_HELP)
 @debug_option

@@ -4,7 +4,7 @@ Members of an occflow tar sample: `<key>.scenario_id.json`, `<key>.sdc_pose.npy`
 `<key>.input_3d.ofb`, `<key>.gt_*.ofb` (key = the scenario id made safe for file names). The handler decodes
 `.ofb` to numpy arrays (input_3d.ofb to a dict with the two SPEC keys input_3d_coords and input_3d_feats),
 `.json` with json and `.npy` with allow_pickle=False, and refuses any other member: webdataset's own fallback
-handlers would unpickle `.pyd` / `.pickle` members, which an occflow shard never holds.
+handlers would unpickle pickled members, which an occflow shard never holds.
 """
 
 from __future__ import annotations

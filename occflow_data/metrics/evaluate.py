@@ -11,7 +11,6 @@ is none), so a script that asks for workers needs the usual `if __name__ == "__m
 from __future__ import annotations
 
 import os
-import threading
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
@@ -24,6 +23,7 @@ from ..errors import OccflowError, ShardError
 from ..parallel import SharedArrayRing, SharedArrays, chunked, worker_context
 from ..schema.ids import first_repeat, id_for_log
 from ..schema.sample import gt_key
+from ..scratch import thread_cached
 from .occupancy_flow import METRIC_NAMES, PRED_KEYS, TRUE_KEYS, compute_per_scenario_metrics, mean_metrics
 from .submission import EncodedPrediction, SubmissionPredictions, empty_prediction
 
@@ -163,15 +163,9 @@ def _init_worker(dataset_root: str | None, columns: list[str] | None) -> None:
         _worker_dataset = open_dataset(Path(dataset_root), columns=columns)
 
 
-_local = threading.local()
-
-
 def _decode_reusing(prediction: EncodedPrediction) -> dict[str, np.ndarray]:
     """Decode into this thread's buffers (fresh pages for every scenario cost more than the decoding)."""
-    buffers = getattr(_local, "prediction", None)
-    if buffers is None:
-        buffers = _local.prediction = empty_prediction()
-    return prediction.decode(out=buffers)
+    return prediction.decode(out=thread_cached("evaluate.prediction", empty_prediction))
 
 
 def _truth_at(dataset: Dataset, i: int, scenario_id: str) -> Mapping:

@@ -61,7 +61,8 @@ def time_loader(root: Path, workers: int, batch_size: int, epochs: int, packed: 
     t0 = time.perf_counter()
     first = None
     for epoch in range(epochs):
-        stream = ShardBatchStream(root, batch_size=batch_size, seed=0, epoch=epoch, packed=packed)
+        stream = ShardBatchStream(root, batch_size=batch_size, seed=0, epoch=epoch, packed=packed,
+                                  reuse_batches=True)  # (used only without workers: the training process)
         loader = DataLoader(stream, batch_size=None, num_workers=workers, prefetch_factor=2 if workers else None)
         for batch in loader:
             if first is None:

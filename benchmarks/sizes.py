@@ -97,13 +97,17 @@ def measure(name: str, samples: list, grid, repeats: int) -> dict:
                 _check_same(s, got)
             r = {
                 "disk_mb": disk / len(samples) / 1e6,
-                "dense_ms": _read_ms(root, repeats, name="dense"),
-                "packed_ms": _read_ms(root, repeats, packed=PACKED, name="packed"),
+                # reuse_outputs: the dense rasters decoded into the arrays of dropped samples (opt-in, read-only);
+                # dense_fresh: open_dataset's default, a fresh array per sample
+                "dense_ms": _read_ms(root, repeats, name="dense", reuse_outputs=True),
+                "dense_fresh_ms": _read_ms(root, repeats, name="dense_fresh"),
+                "packed_ms": _read_ms(root, repeats, packed=PACKED, name="packed", reuse_outputs=True),
                 "occupancy_dense_ms": _read_ms(root, repeats, columns=["input_2d"], channels="occupancy",
-                                               name="occupancy_dense"),
+                                               name="occupancy_dense", reuse_outputs=True),
                 "occupancy_packed_ms": _read_ms(root, repeats, packed=PACKED, columns=["input_2d"],
-                                                channels="occupancy", name="occupancy_packed"),
-                "all_2d_dense_ms": _read_ms(root, repeats, columns=["input_2d"], name="all_2d_dense"),
+                                                channels="occupancy", name="occupancy_packed", reuse_outputs=True),
+                "all_2d_dense_ms": _read_ms(root, repeats, columns=["input_2d"], name="all_2d_dense",
+                                            reuse_outputs=True),
             }
             r["wall"] = dict(WALL)  # ms per sample
         out[fmt] = r

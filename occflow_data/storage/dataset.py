@@ -99,7 +99,7 @@ class Dataset(Sequence):
     """
 
     def __init__(self, root: Path, columns: Iterable[str] | None = None, channels: ChannelSpec | None = None,
-                 zero_others: bool = False):
+                 zero_others: bool = False, reuse_outputs: bool = False):
         self.root = Path(root)
         if not self.root.is_dir():
             raise ShardError("not a dataset directory" if self.root.exists() else "no such dataset directory",
@@ -119,8 +119,9 @@ class Dataset(Sequence):
         self.channel_names = [ch.INPUT_2D_CHANNELS[c] for c in (self.channels or range(len(ch.INPUT_2D_CHANNELS)))]
         self._expect = self._expected_shapes()
         self._handles: dict[int, object] = {}
+        self.reuse_outputs = bool(reuse_outputs)
         self._pool = OutputPool()
-        self._pooled = self._pooled_shapes()
+        self._pooled = self._pooled_shapes() if self.reuse_outputs else {}
 
     def _index_manifest(self, table: pa.Table) -> None:
         self.manifest = table.sort_by([("shard", "ascending"), ("index_in_shard", "ascending")])
@@ -216,8 +217,9 @@ class Dataset(Sequence):
         Decoding into rows of one zeroed [B, ...] buffer per key gives a batch without the copy of a stack.
         Raster keys in `packed` come as `PackedRaster`s (their stored entries), "input_3d" in `packed` gives the
         3D input as `PackedVoxels`; input_2d holds the selected `channels` only, or all 98 with the others +0.0
-        when `zero_others`. Dense rasters not given in `out` are decoded into arrays of an earlier call that
-        nothing refers to any more (storage.reuse: the values are those of fresh zeros plus the sample's).
+        when `zero_others`. Dense rasters not given in `out` are fresh arrays; with `reuse_outputs` they are
+        decoded into arrays of an earlier call that nothing refers to any more, handed out read-only so that no
+        edit can leak into a later sample (storage.reuse: the values are those of fresh zeros plus the sample's).
         `written` maps keys of `out` to lists that collect where the decode stored values, so that a caller who
         reuses its buffers can zero just those (storage.encoding.clear_written).
         """
@@ -236,13 +238,16 @@ class Dataset(Sequence):
                     given[key], record[key] = got
                     pooled.append(key)
         try:
-            return decode_members(members, self.columns, where=self._where(i), out=given, packed=packed,
-                                  channels=self.channels, expect=self._expect, full=self.zero_others,
-                                  written=record)
+            sample = decode_members(members, self.columns, where=self._where(i), out=given, packed=packed,
+                                    channels=self.channels, expect=self._expect, full=self.zero_others,
+                                    written=record)
         except BaseException:
             for key in pooled:
                 self._pool.discard(key, given[key])
             raise
+        for key in pooled:
+            given[key].flags.writeable = False  # the pool clears only what its decode wrote: edits must not happen
+        return sample
 
     def __iter__(self) -> Iterator[dict]:
         for i in range(len(self)):
@@ -272,7 +277,7 @@ def _as_shard_error(path: Path, what: str) -> Iterator[None]:
 
 
 def open_dataset(root: Path, columns: Iterable[str] | None = None, channels: ChannelSpec | None = None,
-                 zero_others: bool = False) -> Dataset:
+                 zero_others: bool = False, reuse_outputs: bool = False) -> Dataset:
     """Open a dataset directory (format from metadata.json).
 
     Args:
@@ -280,6 +285,9 @@ def open_dataset(root: Path, columns: Iterable[str] | None = None, channels: Cha
         channels: input_2d channels to read (names, group names, indices; see resolve_channels): only their
             channel groups are read and decoded, and input_2d is [len(channels), H, W] in that order.
         zero_others: keep all 98 channels instead, the unselected ones +0.0 (a model with a fixed input layout).
+        reuse_outputs: decode the dense rasters (input_2d, gt_*) into arrays of earlier samples that nothing refers
+            to any more, instead of fresh ones (saves the kernel's zeroing of fresh pages: about half the dense
+            decode time at the paper preset). Those arrays come read-only; copy one to edit it.
 
     Raises:
         ShardError: missing/unreadable metadata or manifest (any failure of the file layers beneath, named), or a
@@ -287,4 +295,4 @@ def open_dataset(root: Path, columns: Iterable[str] | None = None, channels: Cha
         SchemaMismatchError: written with another schema version.
         ValueError: a column the dataset does not have, or an unknown channel.
     """
-    return Dataset(root, columns=columns, channels=channels, zero_others=zero_others)
+    return Dataset(root, columns=columns, channels=channels, zero_others=zero_others, reuse_outputs=reuse_outputs)

@@ -5,8 +5,9 @@ every page the decode touches (with huge pages, ~86% of the array for a real sce
 per sample on the development VM) for ~4 ms of stores. A pooled array is taken again only when nothing but the
 pool refers to it (no sample dict, view, tensor or memoryview: CPython's reference count says so), and only the
 entries the last decode wrote are set back to +0.0 (encoding.clear_written), so a reader sees exactly what a
-fresh np.zeros would give it. Two arrays per key and shape: `for sample in dataset` holds the previous sample
-while the next is decoded. Used by Dataset.get and, for batches made in the training process, the torch adapters.
+fresh np.zeros would give it — which holds only if nobody edited the array meanwhile: Dataset hands its pooled
+arrays out read-only, and both users (Dataset(reuse_outputs=True), read_batch(reuse=True)) are opt-in. Two
+arrays per key and shape: `for sample in dataset` holds the previous sample while the next is decoded.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ class OutputPool:
             else:
                 array, written = None, []
         if array is not None:
+            array.flags.writeable = True  # (Dataset hands its arrays out read-only)
             clear(array, written)
             return array, written
         array = zeros(shape, dtype)

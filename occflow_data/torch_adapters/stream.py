@@ -27,7 +27,8 @@ class ShardBatchStream(IterableDataset):
     plan in order for any k, so resuming at `start_batch` reproduces the uninterrupted order exactly.
     Use with `DataLoader(stream, batch_size=None, num_workers=k)`. Raster keys in `packed` (e.g. "input_2d") come
     as `PackedBatch`es, made dense by `to_device`. `channels` / `zero_others` select input_2d channels as
-    storage.open_dataset does (only those channel groups are read and decoded).
+    storage.open_dataset does (only those channel groups are read and decoded); `reuse_batches`: read_batch's
+    `reuse` (for a consumer that never edits a batch in place).
     """
 
     def __init__(
@@ -47,8 +48,10 @@ class ShardBatchStream(IterableDataset):
         packed: Sequence[str] = (),
         channels=None,
         zero_others: bool = False,
+        reuse_batches: bool = False,
     ):
         self.root = Path(root)
+        self.reuse_batches = reuse_batches
         self._store = LazyDataset(self.root, columns, channels, zero_others)
         self.packed = tuple(packed)
         self.shard_sizes = shard_sizes(self._store.get())
@@ -75,17 +78,19 @@ class ShardBatchStream(IterableDataset):
         worker, workers = (0, 1) if info is None else (info.id, info.num_workers)
         ds = self._store.get()
         for b in range(self.start_batch + worker, self.plan.num_batches, workers):
-            batch = read_batch(ds, self.plan.batch(b), packed=self.packed)
+            batch = read_batch(ds, self.plan.batch(b), packed=self.packed, reuse=self.reuse_batches)
             batch["_batch_index"] = b
             yield batch
 
 
-def read_batch(dataset, indices: Sequence[int], packed: Sequence[str] = ()) -> dict:
+def read_batch(dataset, indices: Sequence[int], packed: Sequence[str] = (), reuse: bool = False) -> dict:
     """collate_samples of dataset samples `indices`, the raster keys (input_2d, gt_*) decoded straight into the batch.
 
     Each raster key gets one zero-filled [B, ...] tensor (in shared memory inside a DataLoader worker, so handing
     the batch to the main process copies nothing) and every sample decodes into its row: no stacking copy.
-    Raster keys in `packed` are not made dense: they come as one `PackedBatch` each.
+    Raster keys in `packed` are not made dense: they come as one `PackedBatch` each. With `reuse` (outside
+    DataLoader workers), dense keys are decoded into the tensors of an earlier batch the caller has dropped
+    (storage.reuse), saving the zeroing of fresh pages; the caller must not edit a batch's tensors in place then.
     """
     from ..schema.sample import sample_keys
     from ..storage.metadata import grid_from_metadata, gt_classes_from_metadata
@@ -104,7 +109,8 @@ def read_batch(dataset, indices: Sequence[int], packed: Sequence[str] = ()) -> d
             if key == "input_2d" and channels is not None and not getattr(dataset, "zero_others", False):
                 shape = (len(channels), *shape[1:])
             batch_shape, dtype = (len(indices), *shape), np.dtype(spec.dtype)
-            reused = None if in_worker else _BATCH_POOL.take(key, batch_shape, dtype, _clear_rows, lazy_zeros)
+            reused = None if in_worker or not reuse else _BATCH_POOL.take(key, batch_shape, dtype, _clear_rows,
+                                                                            lazy_zeros)
             if reused is None:
                 tensors[key] = _zeros(batch_shape, dtype, shared=in_worker)
             else:

@@ -156,14 +156,14 @@ def test_batches_made_in_process_reuse_only_dropped_arrays(datasets, fmt):
     from occflow_data.torch_adapters import read_batch
 
     ds = open_dataset(datasets[fmt])
-    held = read_batch(ds, [3, 0])
+    held = read_batch(ds, [3, 0], reuse=True)
     view = held["input_2d"][1, 4]  # a view keeps the held batch's array busy
     want_view = collate_samples([ds[0]])["input_2d"][0, 4].clone()
     held_ptr = held["input_2d"].data_ptr()
     del held
     ptrs = []
     for idx in ([6, 5], [0, 0], [5, 3], [1, 2], [6, 5]):  # each batch dropped before the next: its array returns
-        got = read_batch(ds, idx)
+        got = read_batch(ds, idx, reuse=True)
         ref = collate_samples([ds[i] for i in idx])
         for k, v in ref.items():
             if torch.is_tensor(v):

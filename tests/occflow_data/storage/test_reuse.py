@@ -1,4 +1,5 @@
-"""Reused dense outputs (storage.reuse): every read equals a fresh decode, and a held array is never reused."""
+"""Reused dense outputs (storage.reuse, opt-in): every read equals a fresh decode, a held array is never reused, and
+no edit of a handed-out array can reach a later sample."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import threading
 import weakref
 
 import numpy as np
+import pytest
 
 from occflow_data.storage import open_dataset
 from occflow_data.storage.reuse import OutputPool
@@ -19,7 +21,7 @@ def _same(got: dict, expected: dict) -> None:
 
 
 def test_reads_in_any_order_equal_the_samples(dataset_dir, challenge_samples):
-    ds = open_dataset(dataset_dir)
+    ds = open_dataset(dataset_dir, reuse_outputs=True)
     # alternate dense-looking and empty samples, so a reused array must lose every entry of the one before
     for i in [0, 3, 4, 0, 1, 1, 4, 2, 3, 0, 4]:
         _same(ds[i], challenge_samples[i])
@@ -28,7 +30,7 @@ def test_reads_in_any_order_equal_the_samples(dataset_dir, challenge_samples):
 
 
 def test_an_array_still_held_is_not_reused(dataset_dir, challenge_samples):
-    ds = open_dataset(dataset_dir)
+    ds = open_dataset(dataset_dir, reuse_outputs=True)
     first = ds[0]
     view = ds[1]["input_2d"][5]  # only a view of sample 1's array survives
     before = view.copy()
@@ -42,7 +44,7 @@ def test_an_array_still_held_is_not_reused(dataset_dir, challenge_samples):
 
 
 def test_a_dropped_array_is_reused(dataset_dir, challenge_samples):
-    ds = open_dataset(dataset_dir)
+    ds = open_dataset(dataset_dir, reuse_outputs=True)
     a = ds[0]["input_2d"]
     kept = weakref.ref(a)
     del a
@@ -58,21 +60,21 @@ def test_a_dropped_array_is_reused(dataset_dir, challenge_samples):
 
 
 def test_channel_selections_and_given_buffers(dataset_dir, challenge_samples):
-    ds = open_dataset(dataset_dir, channels="occupancy")
+    ds = open_dataset(dataset_dir, channels="occupancy", reuse_outputs=True)
     for i in [1, 0, 1, 2]:
         assert ds[i]["input_2d"].tobytes() == challenge_samples[i]["input_2d"][:22].tobytes()
-    full = open_dataset(dataset_dir, channels="occupancy", zero_others=True)
+    full = open_dataset(dataset_dir, channels="occupancy", zero_others=True, reuse_outputs=True)
     for i in [2, 1]:
         want = np.zeros_like(challenge_samples[i]["input_2d"])
         want[:22] = challenge_samples[i]["input_2d"][:22]
         assert full[i]["input_2d"].tobytes() == want.tobytes()
     mine = np.zeros_like(challenge_samples[0]["input_2d"])
-    got = open_dataset(dataset_dir).get(0, out={"input_2d": mine})
+    got = open_dataset(dataset_dir, reuse_outputs=True).get(0, out={"input_2d": mine})
     assert got["input_2d"] is mine and mine.tobytes() == challenge_samples[0]["input_2d"].tobytes()
 
 
 def test_the_pool_pickles_empty_and_hands_an_array_to_one_holder_at_a_time(dataset_dir, challenge_samples):
-    ds = open_dataset(dataset_dir)
+    ds = open_dataset(dataset_dir, reuse_outputs=True)
     first = ds[0]["input_2d"]
     clone = pickle.loads(pickle.dumps(ds))  # (what a DataLoader worker receives)
     got = clone[0]["input_2d"]
@@ -93,3 +95,28 @@ def test_the_pool_pickles_empty_and_hands_an_array_to_one_holder_at_a_time(datas
     for t in threads:
         t.join()
     assert len({id(a) for a in held}) == len(held) == 120  # every array still held: none handed out twice
+
+
+def test_by_default_every_sample_has_fresh_arrays_a_user_may_edit(dataset_dir, challenge_samples):
+    ds = open_dataset(dataset_dir)
+    a = ds[0]["input_2d"]
+    a += 1.0  # a user normalizing in place
+    kept = weakref.ref(a)
+    del a
+    b = ds[1]["input_2d"]
+    assert b is not kept() and b.flags.writeable
+    assert b.tobytes() == challenge_samples[1]["input_2d"].tobytes()
+
+
+def test_reused_arrays_are_read_only_so_an_edit_cannot_leak_into_a_later_sample(dataset_dir, challenge_samples):
+    ds = open_dataset(dataset_dir, reuse_outputs=True)
+    a = ds[0]["input_2d"]
+    with pytest.raises(ValueError, match="read-only"):
+        a += 1.0
+    edited = a.copy()  # what the docs say to do instead
+    edited += 1.0
+    kept = weakref.ref(a)
+    del a
+    b = ds[1]["input_2d"]
+    assert b is kept() and not b.flags.writeable  # the same memory, handed out again ...
+    assert b.tobytes() == challenge_samples[1]["input_2d"].tobytes()  # ... holding exactly sample 1

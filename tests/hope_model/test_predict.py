@@ -20,17 +20,13 @@ from occflow_data.metrics.submission import read_submission
 from occflow_data.storage import open_dataset
 from occflow_data.torch_adapters import collate_samples
 from occflow_data.viz import style as viz_style
-
-def _helper():
-    from occflow_testing import train_data
-
-    return train_data
+from occflow_testing import train_data
 
 
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     root = tmp_path_factory.mktemp("predict")
-    h = _helper()
+    h = train_data
     shards = h.write_dataset(root / "ds", h.rasterized_samples(3, seed=11), "webdataset", per_shard=2)
     ckpts = []
     for i, variant in enumerate(("swin", "3d")):
@@ -117,7 +113,7 @@ def test_render_with_an_id_that_is_a_path_stays_inside(setup, tmp_path):
     from occflow_data.schema.ids import id_filename
 
     root, _, ckpts = setup
-    h = _helper()
+    h = train_data
     sample = h.rasterized_samples(1, seed=12)[0]
     sample["scenario_id"] = "../../escape"
     shards = h.write_dataset(tmp_path / "data" / "ds", [sample], "webdataset")
@@ -136,7 +132,7 @@ def test_render_with_an_id_that_is_a_path_stays_inside(setup, tmp_path):
 
 def test_a_dataset_listing_a_scenario_twice_is_refused_before_any_work(setup, tmp_path):
     root, _, ckpts = setup
-    h = _helper()
+    h = train_data
     samples = h.rasterized_samples(2, seed=13)
     samples[1]["scenario_id"] = samples[0]["scenario_id"]
     shards = h.write_dataset(tmp_path / "ds", samples, "webdataset")

@@ -11,20 +11,16 @@ from hope_model.shards import MultiShardBatchStream, check_shard_dirs, shard_dir
 from occflow_data.errors import SchemaMismatchError
 from occflow_data.storage import read_dataset_metadata, write_dataset_metadata
 from occflow_data.torch_adapters import ShardBatchStream
+from occflow_testing import train_data
 
 COLUMNS = ["scenario_id", "gt_vehicles_observed_occupancy"]
 
-
-def _helper():
-    from occflow_testing import train_data
-
-    return train_data
 
 
 @pytest.fixture(scope="module")
 def dirs(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("multi")
-    h = _helper()
+    h = train_data
     a, b = h.rasterized_samples(5, seed=61), h.rasterized_samples(3, seed=62)
     return {
         "a": h.write_dataset(root / "a", a, "zarr", per_shard=2),

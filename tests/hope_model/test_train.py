@@ -16,18 +16,14 @@ from hope_model.train import train
 from hope_model.train_config import TrainConfig, config_from_dict
 from occflow_data.errors import SchemaMismatchError
 from occflow_data.storage import read_dataset_metadata, write_dataset_metadata
-
-def _helper():
-    from occflow_testing import train_data
-
-    return train_data
+from occflow_testing import train_data
 
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory) -> dict[str, Path]:
     """3 training scenes as zarr (shards of 2 and 1) and 2 validation scenes as webdataset."""
     root = tmp_path_factory.mktemp("train")
-    h = _helper()
+    h = train_data
     return {
         "train": h.write_dataset(root / "train", h.rasterized_samples(3, seed=21), "zarr", per_shard=2),
         "val": h.write_dataset(root / "val", h.rasterized_samples(2, seed=22), "webdataset", per_shard=2),

@@ -18,18 +18,14 @@ from hope_model.validation import evaluate
 from occflow_data.metrics import METRIC_NAMES, compute_per_scenario_metrics
 from occflow_data.schema import gt_key
 from occflow_data.torch_adapters import ShardDataset, collate_samples, to_device
+from occflow_testing import train_data
 
-
-def _helper():
-    from occflow_testing import train_data
-
-    return train_data
 
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("val")
-    h = _helper()
+    h = train_data
     return {
         "train": h.write_dataset(root / "train", h.rasterized_samples(2, seed=71), "zarr", per_shard=2),
         "val": h.write_dataset(root / "val", h.rasterized_samples(3, seed=72), "webdataset", per_shard=2),

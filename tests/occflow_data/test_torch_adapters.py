@@ -12,17 +12,13 @@ from torch.utils.data import DataLoader, DistributedSampler
 
 from occflow_data.storage import open_dataset
 from occflow_data.torch_adapters import ShardBatchStream, ShardDataset, collate_samples, plan_epoch
-
-def _helper():
-    from occflow_testing import train_data
-
-    return train_data
+from occflow_testing import train_data
 
 
 @pytest.fixture(scope="module")
 def datasets(tmp_path_factory) -> dict[str, Path]:
     """The same 7 synthetic scenes as zarr and as webdataset shards of 2 (last shard 1)."""
-    h = _helper()
+    h = train_data
     samples = h.rasterized_samples(7, seed=3)
     root = tmp_path_factory.mktemp("adapters")
     return {fmt: h.write_dataset(root / fmt, samples, fmt, per_shard=2) for fmt in ("zarr", "webdataset")}

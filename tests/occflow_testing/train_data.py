@@ -1,7 +1,7 @@
 """Small real datasets for the training and prediction tests: synthetic scenes, rasterized, written as shards.
 
 Built the way the rasterize pipeline builds them (rasterize_sample -> write_shard -> manifest + metadata.json), so
-the tests read real zarr / webdataset shards from disk. Load this module with `load_helper()` in a test file.
+the tests read real zarr / webdataset shards from disk. Tests import it as `from occflow_testing import train_data`.
 """
 
 from __future__ import annotations

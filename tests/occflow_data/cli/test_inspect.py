@@ -7,17 +7,13 @@ from PIL import Image
 
 from occflow_data.cli.main import cli
 from occflow_data.schema import CHALLENGE
+from occflow_testing import samples as builders
 
-
-def _builders():
-    from occflow_testing import samples
-
-    return samples
 
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
-    b = _builders()
+    b = builders
     samples = [b.realistic_sample(CHALLENGE, seed=i, num_agents=8) for i in range(2)] + [b.tiny_edge_sample(CHALLENGE)]
     root = tmp_path_factory.mktemp("inspect")
     return b.write_dataset(root / "ds", "webdataset", samples, per_shard=2), samples

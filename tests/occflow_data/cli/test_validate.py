@@ -5,17 +5,13 @@ from click.testing import CliRunner
 
 from occflow_data.cli.main import cli
 from occflow_data.schema import CHALLENGE
+from occflow_testing import samples as builders
 
-
-def _builders():
-    from occflow_testing import samples
-
-    return samples
 
 
 @pytest.fixture(params=["zarr", "webdataset"])
 def dataset(tmp_path, request):
-    b = _builders()
+    b = builders
     samples = [b.realistic_sample(CHALLENGE, seed=i, num_agents=8) for i in range(3)]
     return b.write_dataset(tmp_path / "ds", request.param, samples, per_shard=2)
 

@@ -22,6 +22,18 @@ _SUFFIX = {"zarr": ".zarr", "webdataset": ".tar"}
 MANIFEST_SOURCE_DEFAULTS = {"source_file": "", "source_record": -1, "source_offset": -1}
 
 
+# What every shard repeats of its dataset's metadata: enough to know a shard's samples on their own (versions,
+# grid, raster settings, classes, frame). Channel names and units ride on the arrays; key meanings, GT and manifest
+# descriptions stay in metadata.json only, so a small shard does not pay ~10 KB of documentation.
+SHARD_METADATA_KEYS = ("schema_version", "code_version", "format", "grid", "raster_config", "gt_classes",
+                       "has_ground_truth", "conventions")
+
+
+def shard_metadata(meta: dict) -> dict:
+    """The part of a dataset's metadata that each shard records (SHARD_METADATA_KEYS present in `meta`)."""
+    return {k: meta[k] for k in SHARD_METADATA_KEYS if k in meta}
+
+
 def shard_suffix(fmt: str) -> str:
     """'.zarr' for zarr, '.tar' for webdataset."""
     try:
@@ -96,7 +108,8 @@ def write_shard(
             from its compact layers, never made dense); extra holds what the caller knows (source_file,
             source_record, source_offset, any other manifest columns; for a SPEC dict the num_agents its
             rasterizer drew, else the manifest says -1).
-        dataset_meta: the dataset's metadata (recorded in the shard's attributes; its grid fixes the 3D grid).
+        dataset_meta: the dataset's metadata (its shard_metadata part is recorded in the shard's attributes; its grid
+            fixes the 3D grid).
         shard_name: the manifest's `shard` value; default "<parent dir name>/<file name>" (e.g. "shards/t-0.zarr").
 
     Returns:
@@ -107,7 +120,7 @@ def write_shard(
         raise ValueError(f"{path}: a {fmt} shard must be named *{shard_suffix(fmt)}")
     shard_name = shard_name or f"{path.parent.name}/{path.name}"
     tmp = temp_path(path)
-    attrs = {"format": fmt, "encoding": encoding_metadata(), "dataset": dataset_meta}
+    attrs = {"format": fmt, "encoding": encoding_metadata(), "dataset": shard_metadata(dataset_meta)}
     size = _grid_size(dataset_meta)
     rows: list[dict] = []
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,7 +1,7 @@
 """zarr v3 shard groups: one real array per sample key, first axis = sample (docs/ENCODING.md, "zarr").
 
 Layout of ``<task>-<k>.zarr`` (a directory, a zarr v3 group):
-- ``zarr.json``: the group; attribute ``occflow_shard`` = {format, encoding, dataset metadata, count}.
+- ``zarr.json``: the group; attribute ``occflow_shard`` = {format, encoding, count, members, dataset (shard_metadata)}.
 - one array per key (``scenario_id``, ``sdc_pose``, ``input_2d``, ``input_3d``, ``gt_*``): shape [n, ...], one zarr
   shard file of all n samples (``<key>/c/0/.../0``) holding one inner chunk per sample in the sharding codec's
   layout (the chunks, then an index of (offset, nbytes) per chunk and its CRC-32C). Inner chunks are the

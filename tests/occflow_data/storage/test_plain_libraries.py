@@ -58,6 +58,22 @@ def test_zarr_voxel_codes_are_the_3d_input(tmp_path, builders, challenge_samples
     np.testing.assert_array_equal(feats, challenge_samples[1]["input_3d_feats"])
 
 
+def test_a_shard_records_the_identity_of_its_samples_not_the_dataset_documentation(tmp_path, builders,
+                                                                                     challenge_samples):
+    import zarr
+
+    from occflow_data.storage.shard import SHARD_METADATA_KEYS
+
+    root = builders.write_dataset(tmp_path / "ds", "zarr", challenge_samples[:1], per_shard=1)
+    meta = json.loads((root / "metadata.json").read_text())
+    group_json = root / "shards" / "t-0.zarr" / "zarr.json"
+    attrs = zarr.open_group(str(group_json.parent), mode="r").attrs["occflow_shard"]
+    assert attrs["dataset"] == {k: meta[k] for k in SHARD_METADATA_KEYS}  # the same values as metadata.json
+    assert attrs["dataset"]["grid"]["name"] == "challenge" and attrs["count"] == 1
+    assert "sample_keys" in meta and "manifest_columns" in meta  # the documentation stays in metadata.json
+    assert group_json.stat().st_size < 3000, group_json.stat().st_size  # was 11.5 KB with the whole metadata
+
+
 def test_plain_zarr_writes_with_the_codec_too(tmp_path):
     import zarr
 

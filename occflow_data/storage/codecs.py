@@ -260,13 +260,17 @@ def group_rows(desc: dict, parts: Parts, rows: list[int],
         sel = ids.astype(np.intp)  # (fancy indexing is fastest with intp indices)
         if sel.size and int(sel.max()) >= k:
             raise BlobError(f"id {int(sel.max())} beyond the table's {k} entries")
+        used = None
         for i in want:
             lut = table[trows[i]]
             nonzero = lut_nonzero[trows[i]]
             count = np.count_nonzero(nonzero)
             if count == 0:
                 continue
-            if zeros_ok or count == k - (not nonzero[0]):
+            if not zeros_ok and used is None:  # the ids these pixels use: a +0.0 elsewhere in a table costs nothing
+                used = np.zeros(k, bool)
+                used[sel] = True
+            if zeros_ok or not np.any(used & ~nonzero):
                 yield group[i], pix, lut[sel]
             else:  # only the non-zero values: fewer scattered stores and untouched zero pages
                 keep = np.flatnonzero(nonzero[sel])

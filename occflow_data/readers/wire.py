@@ -9,7 +9,7 @@ caller falls back to the message objects: the result is the same either way, onl
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 
 import numpy as np
 
@@ -28,29 +28,51 @@ def _varint(buf: bytes, pos: int) -> tuple[int, int]:
         shift += 7
 
 
-def skip_fields_below(buf: bytes, field_number: int) -> int | None:
-    """Byte position of the first field numbered >= `field_number` (len(buf) if none); None if malformed."""
+class Malformed(ValueError):
+    """The bytes are not a serialized message (a field runs past the end, or an unknown wire type)."""
+
+
+def iter_fields(buf: bytes | memoryview) -> Iterator[tuple[int, int, int, int, int]]:
+    """(field number, wire type, field start, value start, field end) of each top-level field of a serialized message.
+
+    The value of a length-delimited field starts after its length; the one walker of the wire format that the
+    functions below share. Raises Malformed (also for a truncated last field) once the bytes stop making sense.
+    """
     pos, end = 0, len(buf)
     try:
         while pos < end:
-            key, after = _varint(buf, pos)
-            if key >> 3 >= field_number:
-                return pos
+            start, key = pos, buf[pos]  # (one-byte keys and lengths, the common case, skip the varint call)
+            key, pos = (key, pos + 1) if key < 0x80 else _varint(buf, pos)
             wire = key & 7
-            if wire == WIRE_VARINT:
-                _, pos = _varint(buf, after)
+            if wire == WIRE_LEN:
+                n = buf[pos]
+                n, pos = (n, pos + 1) if n < 0x80 else _varint(buf, pos)
+                value, pos = pos, pos + n
+            elif wire == WIRE_VARINT:
+                value = pos
+                _, pos = _varint(buf, pos)
             elif wire == WIRE_FIXED64:
-                pos = after + 8
+                value, pos = pos, pos + 8
             elif wire == WIRE_FIXED32:
-                pos = after + 4
-            elif wire == WIRE_LEN:
-                n, after = _varint(buf, after)
-                pos = after + n
+                value, pos = pos, pos + 4
             else:
-                return None
+                raise Malformed(f"wire type {wire} at byte {start}")
+            if pos > end:
+                raise Malformed(f"field {key >> 3} at byte {start} runs past the end")
+            yield key >> 3, wire, start, value, pos
     except IndexError:
+        raise Malformed("a varint runs past the end") from None
+
+
+def skip_fields_below(buf: bytes, field_number: int) -> int | None:
+    """Byte position of the first field numbered >= `field_number` (len(buf) if none); None if malformed."""
+    try:
+        for number, _, start, _, _ in iter_fields(buf):
+            if number >= field_number:
+                return start
+    except Malformed:
         return None
-    return pos if pos == end else None
+    return len(buf)
 
 
 def drop_fields(buf: bytes, keep: frozenset[int]) -> bytes | None:
@@ -61,34 +83,18 @@ def drop_fields(buf: bytes, keep: frozenset[int]) -> bytes | None:
     """
     view = memoryview(buf)
     kept: list[memoryview] = []
-    pos, end, run = 0, len(view), 0  # [run, pos) is the current run of kept fields
+    run = 0  # [run, start) is the current run of kept fields
     try:
-        while pos < end:
-            start = pos
-            key, pos = _varint(view, pos)
-            wire = key & 7
-            if wire == WIRE_VARINT:
-                _, pos = _varint(view, pos)
-            elif wire == WIRE_FIXED64:
-                pos += 8
-            elif wire == WIRE_FIXED32:
-                pos += 4
-            elif wire == WIRE_LEN:
-                n, pos = _varint(view, pos)
-                pos += n
-            else:
-                return None
-            if key >> 3 not in keep:
+        for number, _, start, _, end in iter_fields(view):
+            if number not in keep:
                 if start > run:
                     kept.append(view[run:start])
-                run = pos
-    except IndexError:
-        return None
-    if pos != end:
+                run = end
+    except Malformed:
         return None
     if run == 0:
         return buf
-    kept.append(view[run:end])
+    kept.append(view[run:])
     return b"".join(kept)
 
 
@@ -105,32 +111,16 @@ def count_fields(
         `max_fields` fields of any number came first, or None). A malformed buffer just ends the count: the parser
         that follows names that fault.
     """
-    view = memoryview(buf)
     counts = {n: 0 for n in limits}
-    pos, end, seen = 0, len(view), 0
     try:
-        while pos < end:
-            key, pos = _varint(view, pos)
-            seen += 1
+        for seen, (number, *_) in enumerate(iter_fields(memoryview(buf)), 1):
             if seen > max_fields:
                 return counts, -1
-            number, wire = key >> 3, key & 7
             if number in counts:
                 counts[number] += 1
                 if counts[number] > limits[number]:
                     return counts, number
-            if wire == WIRE_LEN:
-                n, pos = _varint(view, pos)
-                pos += n
-            elif wire == WIRE_VARINT:
-                _, pos = _varint(view, pos)
-            elif wire == WIRE_FIXED64:
-                pos += 8
-            elif wire == WIRE_FIXED32:
-                pos += 4
-            else:
-                break
-    except IndexError:
+    except Malformed:
         pass
     return counts, None
 
@@ -139,27 +129,13 @@ def field_bodies(buf: bytes | memoryview, numbers: frozenset[int]) -> dict[int, 
     """Bodies of the length-delimited fields numbered in `numbers` of one message, in order; None if malformed."""
     view = memoryview(buf)
     out: dict[int, list[memoryview]] = {n: [] for n in numbers}
-    pos, end = 0, len(view)
     try:
-        while pos < end:
-            key, pos = _varint(view, pos)
-            wire = key & 7
-            if wire == WIRE_LEN:
-                n, pos = _varint(view, pos)
-                if key >> 3 in out:
-                    out[key >> 3].append(view[pos : pos + n])
-                pos += n
-            elif wire == WIRE_VARINT:
-                _, pos = _varint(view, pos)
-            elif wire == WIRE_FIXED64:
-                pos += 8
-            elif wire == WIRE_FIXED32:
-                pos += 4
-            else:
-                return None
-    except IndexError:
+        for number, wire, _, value, end in iter_fields(view):
+            if wire == WIRE_LEN and number in out:
+                out[number].append(view[value:end])
+    except Malformed:
         return None
-    return out if pos == end else None
+    return out
 
 
 def split_submessages(buf: bytes, field_number: int) -> tuple[np.ndarray, np.ndarray] | None:

@@ -140,3 +140,20 @@ def test_drop_fields_keeps_the_declared_ones_in_order():
     assert scenario_pb2.Scenario.FromString(drop_fields(mixed, keep)) == msg
     assert drop_fields(plain + b"\x62\x09abc", keep) is None  # a length running past the end
     assert drop_fields(plain + b"\x63", keep) is None  # wire type 3 (groups) is not WOMD's
+
+
+def test_every_field_walk_is_the_one_walker():
+    from occflow_data.readers.wire import Malformed, count_fields, field_bodies, iter_fields
+
+    buf = b"\x08\x96\x01" + b"\x12\x03abc" + b"\x19" + bytes(8) + b"\x25" + bytes(4) + b"\x12\x00"
+    assert list(iter_fields(buf)) == [(1, 0, 0, 1, 3), (2, 2, 3, 5, 8), (3, 1, 8, 9, 17), (4, 5, 17, 18, 22),
+                                      (2, 2, 22, 24, 24)]
+    assert [bytes(b) for b in field_bodies(buf, frozenset({2, 3}))[2]] == [b"abc", b""]
+    assert field_bodies(buf, frozenset({3}))[3] == []  # a fixed64 field has no body
+    assert count_fields(buf, {2: 5}, 10) == ({2: 2}, None)
+    assert count_fields(buf, {2: 1}, 10) == ({2: 2}, 2)  # stops at the field that passes its limit
+    assert count_fields(buf, {}, 3) == ({}, -1)
+    for bad in (buf[:-1] + b"\x12\x05ab", b"\x0b", b"\x08\x96"):  # past the end, wire type 3, a cut varint
+        with pytest.raises(Malformed):
+            list(iter_fields(bad))
+        assert field_bodies(bad, frozenset({2})) is None

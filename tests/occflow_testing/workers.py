@@ -1,4 +1,4 @@
-"""Task functions for executor tests, in an importable module so that spawned workers can unpickle them."""
+"""Task functions for executor tests, in an importable module so that worker processes can unpickle them."""
 
 from __future__ import annotations
 
@@ -35,3 +35,26 @@ def put_progress(item: tuple[object, int]) -> int:
     for i in range(1, n + 1):
         queue.put(("task", i))
     return n
+
+
+def touch_or_fail(item: tuple[str, float, bool]) -> str:
+    """Raise at once if told to; else touch `path` after `seconds` (a file shows the item really ran)."""
+    path, seconds, fail = item
+    if fail:
+        raise ValueError(f"{Path(path).name} failed on purpose")
+    time.sleep(seconds)
+    Path(path).touch()
+    return path
+
+
+_tag: str | None = None
+
+
+def set_tag(tag: str) -> None:
+    """A pool initializer: remember `tag` in this worker process."""
+    global _tag
+    _tag = tag
+
+
+def tagged(x: int) -> tuple[str | None, int]:
+    return _tag, x

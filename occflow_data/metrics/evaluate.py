@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterable, Iterator, Mapping
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -20,7 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import OccflowError, ShardError
-from ..parallel import SharedArrayRing, SharedArrays, chunked, worker_context
+from ..parallel import SharedArrayRing, SharedArrays, chunked, in_order, map_completed
 from ..schema.ids import first_repeat, id_for_log
 from ..schema.sample import gt_key
 from ..scratch import thread_cached
@@ -117,13 +116,13 @@ def _arrays_of(job: _Job) -> dict[str, np.ndarray]:
             for k, v in getattr(job, part).items()}
 
 
-def _ship(job: _Job, arrays: dict[str, np.ndarray], ring: SharedArrayRing) -> tuple[_Job, SharedArrays | None]:
+def _ship(job: _Job, arrays: dict[str, np.ndarray], ring: SharedArrayRing) -> _Job:
     """`job` with its `arrays` moved into a block of `ring` (unchanged, to be pickled, when they do not fit)."""
     ref = ring.put(arrays)
     if ref is None:
-        return job, None
+        return job
     parts = {p: ref if isinstance(getattr(job, p), Mapping) else getattr(job, p) for p in ("truth", "prediction")}
-    return _Job(job.scenario_id, **parts), ref
+    return _Job(job.scenario_id, **parts)
 
 
 def _unship(value, part: str):
@@ -201,57 +200,58 @@ def _run_chunk(jobs: list[_Job]) -> list[dict[str, float] | None] | _Failure:
         return _Failure(type(e), str(e))
 
 
+class _Shipping:
+    """Moves the in-memory arrays of chunks into shared blocks (a ring made at the first arrays, sized by them, with
+    `blocks` blocks: one per scenario that can be in flight) and frees a chunk's blocks when its rows are back."""
+
+    def __init__(self, blocks: int):
+        self.blocks = blocks
+        self.ring: SharedArrayRing | None = None
+
+    def ship(self, part: list[_Job]) -> list[_Job]:
+        out = []
+        for job in part:
+            arrays = _arrays_of(job)
+            if arrays and self.ring is None:
+                self.ring = SharedArrayRing(self.blocks, SharedArrayRing.size_of(arrays))
+            out.append(_ship(job, arrays, self.ring) if arrays else job)
+        return out
+
+    def release(self, part: list[_Job]) -> None:
+        refs = {ref.block: ref for job in part for ref in (job.truth, job.prediction) if isinstance(ref, SharedArrays)}
+        for ref in refs.values():
+            self.ring.release(ref)
+
+    def close(self) -> None:
+        if self.ring is not None:
+            self.ring.close()
+
+
+def _rows_back(done: Iterator[tuple[int, list[_Job], list | _Failure]],
+               shipping: _Shipping) -> Iterator[tuple[int, tuple[list[_Job], list]]]:
+    """(index, (chunk, rows)) of each chunk as it comes back, its blocks freed; a worker's error raised again."""
+    for i, part, rows in done:
+        if isinstance(rows, _Failure):
+            raise rows.exception()
+        shipping.release(part)
+        yield i, (part, rows)
+
+
 def _run_parallel(jobs: Iterable[_Job], workers: int, chunk: int,
                   dataset: Dataset | None) -> Iterator[tuple[str, dict | None]]:
-    """(scenario_id, row) of every job, in job order, computed by `workers` processes (at most 2 tasks each queued)."""
-    ctx = worker_context()
-    initargs = (None, None) if dataset is None else (str(dataset.root), dataset.columns)
-    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=initargs)
+    """(scenario_id, row) of every job, in job order, computed by `workers` processes (at most 2 tasks each queued;
+    a chunk's arrays are written to shared memory only when it is sent)."""
     in_flight = 2 * workers
-    ring: SharedArrayRing | None = None
-    pending: dict[Future, int] = {}
-    done: dict[int, tuple[list[_Job], list]] = {}
-    chunks: dict[int, tuple[list[_Job], list[SharedArrays]]] = {}
-    next_out = 0
-
-    def collect() -> Iterator[tuple[str, dict | None]]:
-        nonlocal next_out
-        finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-        for fut in finished:
-            i = pending.pop(fut)
-            rows = fut.result()
-            if isinstance(rows, _Failure):
-                raise rows.exception()
-            part, refs = chunks.pop(i)
-            for ref in refs:
-                ring.release(ref)
-            done[i] = (part, rows)
-        while next_out in done:
-            part, rows = done.pop(next_out)
-            next_out += 1
-            yield from ((job.scenario_id, row) for job, row in zip(part, rows))
-
+    shipping = _Shipping(in_flight * chunk)
+    initargs = (None, None) if dataset is None else (str(dataset.root), dataset.columns)
+    done = map_completed(_run_chunk, map(shipping.ship, chunked(jobs, chunk)), workers, in_flight=in_flight,
+                         initializer=_init_worker, initargs=initargs)
     try:
-        for i, part in enumerate(chunked(jobs, chunk)):
-            while len(pending) >= in_flight:
-                yield from collect()
-            refs = []
-            for j, job in enumerate(part):
-                arrays = _arrays_of(job)
-                if not arrays:
-                    continue
-                if ring is None:  # sized by the first scenario: one block per scenario that can be in flight
-                    ring = SharedArrayRing(in_flight * chunk, SharedArrayRing.size_of(arrays))
-                part[j], ref = _ship(job, arrays, ring)
-                refs += [ref] if ref is not None else []
-            chunks[i] = (part, refs)
-            pending[pool.submit(_run_chunk, part)] = i
-        while pending:
-            yield from collect()
+        for part, rows in in_order(_rows_back(done, shipping)):
+            yield from ((job.scenario_id, row) for job, row in zip(part, rows))
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-        if ring is not None:
-            ring.close()
+        done.close()  # the pool is down before its blocks are unlinked
+        shipping.close()
 
 
 def _check_unique(ids: list[str], where: Path) -> None:

@@ -165,6 +165,30 @@ def test_workers_give_bit_identical_numbers(built_scenes, tmp_path: Path):
         evaluate_submissions(iter(gt), sub, workers=0)
 
 
+def test_every_scenario_travels_through_shared_memory(built_scenes, monkeypatch):
+    """The blocks of a chunk are freed when its rows are back, so a ring of one block per scenario in flight carries
+    every scenario of a longer run (none falls back to pickling)."""
+    from occflow_data.parallel import SharedArrayRing
+
+    names = ["blobs_0", "flow_outside", "empty_waypoints", "all_empty_truth", "random_sparse_0"]
+    gt = [_gt_sample(f"{n}-{k}", built_scenes[n][0]) for k in range(3) for n in names]  # 15 > 4 in flight
+    preds = {s["scenario_id"]: built_scenes[s["scenario_id"].rsplit("-", 1)[0]][1] for s in gt}
+    put = SharedArrayRing.put
+    shipped: list[bool] = []
+
+    def counting_put(ring, arrays):
+        ref = put(ring, arrays)
+        shipped.append(ref is not None)
+        return ref
+
+    monkeypatch.setattr(SharedArrayRing, "put", counting_put)
+    two = evaluate_submissions(iter(gt), preds, workers=2)
+    assert shipped == [True] * len(gt)
+    monkeypatch.undo()
+    assert two.per_scenario == evaluate_submissions(iter(gt), preds, workers=1).per_scenario
+    assert list(two.per_scenario) == [s["scenario_id"] for s in gt]
+
+
 def test_dataset_evaluation_with_workers(rasterized: Path, tmp_path: Path, monkeypatch):
     import occflow_data.metrics.evaluate as ev
     from occflow_data.metrics.evaluate import evaluate_dataset
@@ -204,6 +228,7 @@ def test_dataset_evaluation_with_workers(rasterized: Path, tmp_path: Path, monke
 
 def test_a_handful_of_scenarios_is_not_worth_starting_workers(rasterized: Path, tmp_path: Path, monkeypatch):
     import occflow_data.metrics.evaluate as ev
+    import occflow_data.parallel.pool as pool
 
     gt = list(open_dataset(rasterized, columns=list(GT_COLUMNS)))
     paths = write_submission_files(tmp_path / "sub", _predictions_from(gt, 2), INFO, num_shards=1)
@@ -212,7 +237,7 @@ def test_a_handful_of_scenarios_is_not_worth_starting_workers(rasterized: Path, 
     def no_pool(*args, **kwargs):
         raise AssertionError("a process pool was started for 4 scenarios")
 
-    monkeypatch.setattr(ev, "ProcessPoolExecutor", no_pool)
+    monkeypatch.setattr(pool, "ProcessPoolExecutor", no_pool)
     many = ev.evaluate_dataset(rasterized, paths, workers=64)
     assert many.to_json() == serial.to_json() and many.num_scored == 4
 

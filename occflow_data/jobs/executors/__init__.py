@@ -1,6 +1,6 @@
 """Executors that run one plain picklable `fn(item)` over a list of items and yield results as they complete.
 
-`LocalExecutor` uses spawned processes (or runs inline with one worker); `RayExecutor` uses Ray tasks (optional
+`LocalExecutor` uses worker processes (or runs inline with one worker); `RayExecutor` uses Ray tasks (optional
 extra, imported lazily). Both are context managers; leaving the context releases workers. A consumer that stops
 iterating early (e.g. after a failure in strict mode) gets pending items cancelled; items already running finish.
 """

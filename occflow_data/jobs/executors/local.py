@@ -1,16 +1,17 @@
-"""LocalExecutor: spawned worker processes, or inline in this process with one worker."""
+"""LocalExecutor: worker processes (forkserver where there is one, else spawn), or inline with one worker."""
 
 from __future__ import annotations
 
-import multiprocessing
 import queue
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import closing
 from typing import Any
+
+from ...parallel import map_completed, worker_context
 
 
 class LocalExecutor:
-    """Run `fn` in `workers` spawned processes; `workers=1` runs inline in this process.
+    """Run `fn` in `workers` processes started by `parallel.worker_context()`; `workers=1` runs inline here.
 
     Args:
         workers: number of worker processes (>= 1).
@@ -29,26 +30,16 @@ class LocalExecutor:
             for item in items:
                 yield fn(item)
             return
-        ctx = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(items)), mp_context=ctx)
-        pending: set[Future] = set()
-        try:
-            pending = {pool.submit(fn, item) for item in items}
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    yield fut.result()
-        finally:
-            for fut in pending:
-                fut.cancel()
-            pool.shutdown(wait=True, cancel_futures=True)
+        with closing(map_completed(fn, items, min(self.workers, len(items)))) as done:
+            for _, _, result in done:
+                yield result
 
     def progress_queue(self) -> Any:
         """A queue tasks may `put` progress messages into and the driver `get`s from (picklable into workers)."""
         if self.workers == 1:
             return queue.SimpleQueue()
         if self._manager is None:
-            self._manager = multiprocessing.get_context("spawn").Manager()
+            self._manager = worker_context().Manager()
         return self._manager.Queue()
 
     def close(self) -> None:

@@ -1,4 +1,4 @@
-"""LocalExecutor / make_executor on real spawned processes; RayExecutor's import error (Ray runs in test_ray.py)."""
+"""LocalExecutor / make_executor on real worker processes; RayExecutor's import error (Ray runs in test_ray.py)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ HERE = Path(__file__).resolve().parent
 
 @pytest.fixture
 def workers_module():
-    """occflow_testing.workers: importable in spawned children too (they inherit sys.path, tests/ included)."""
+    """occflow_testing.workers: importable in worker processes too (they get sys.path, tests/ included)."""
     from occflow_testing import workers
 
     return workers

@@ -26,7 +26,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from occflow_data.metrics.evaluate import available_workers, evaluate_dataset, evaluate_submissions, score_scenario
+from occflow_data.metrics.evaluate import available_workers, evaluate_dataset, evaluate_submissions
+from occflow_data.metrics.score_jobs import score_scenario
 from occflow_data.metrics.submission import ScenarioPredictionArrays, SubmissionInfo, read_submission, \
     write_submission_files
 from occflow_data.schema.grids import CHALLENGE

@@ -1,7 +1,7 @@
 """Official-parity occupancy-flow metrics and challenge submission files, in numpy (no TensorFlow, no torch)."""
 
 from .auc import NUM_THRESHOLDS, pr_auc
-from .evaluate import GT_COLUMNS, EvaluationResult, evaluate_dataset, evaluate_submissions, score_scenario
+from .evaluate import GT_COLUMNS, EvaluationResult, evaluate_dataset, evaluate_submissions
 from .inputs import PRED_KEYS, TRUE_KEYS, WaypointInputs
 from .occupancy_flow import (
     compute_occupancy_flow_metrics,
@@ -14,6 +14,7 @@ from .occupancy_flow import (
 )
 from .registry import get_metric, metric_names, register_metric
 from .result import METRIC_NAMES, MetricResult
+from .score_jobs import score_scenario
 from .submission import (
     EncodedPrediction,
     ScenarioPredictionArrays,

@@ -1,11 +1,11 @@
 """Score challenge submissions against rasterized ground truth (the core of `occflow-data evaluate`, SPEC §6).
 
-Scenarios are scored one at a time (a scenario's numbers never depend on the others), in this process or in
-`workers` processes. With workers, this process only matches ids and hands out chunks of scenarios: ground truth of
-a dataset directory is read by the workers themselves (by manifest index), predictions of submission files travel
-still compressed, in-memory arrays through shared memory (one copy), and the results are put back in ground-truth
-order, so every number is the same for any number of workers. Workers are started by forkserver (spawn where there
-is none), so a script that asks for workers needs the usual `if __name__ == "__main__":` guard.
+This module matches ids and sums up; scenarios are scored one at a time (a scenario's numbers never depend on the
+others) by metrics.score_jobs, in this process or in `workers` processes. With workers, ground truth of a dataset
+directory is read by the workers themselves (by manifest index), predictions of submission files travel still
+compressed, in-memory arrays through shared memory (one copy), and the results are put back in ground-truth order,
+so every number is the same for any number of workers. Workers are started by forkserver (spawn where there is
+none), so a script that asks for workers needs the usual `if __name__ == "__main__":` guard.
 """
 
 from __future__ import annotations
@@ -14,20 +14,15 @@ import os
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import OccflowError, ShardError
-from ..parallel import SharedArrayRing, SharedArrays, chunked, in_order, map_completed
+from ..errors import ShardError
 from ..schema.ids import first_repeat, id_for_log
 from ..schema.sample import gt_key
-from ..scratch import thread_cached
-from .occupancy_flow import METRIC_NAMES, PRED_KEYS, TRUE_KEYS, compute_per_scenario_metrics, mean_metrics
-from .submission import EncodedPrediction, SubmissionPredictions, empty_prediction
-
-if TYPE_CHECKING:
-    from ..storage.dataset import Dataset
+from .occupancy_flow import METRIC_NAMES, TRUE_KEYS, mean_metrics
+from .score_jobs import Job, run_in_workers, run_job
+from .submission import SubmissionPredictions
 
 GT_COLUMNS = ("scenario_id",) + tuple(gt_key("vehicles", f) for f in TRUE_KEYS)
 _GT_KEYS = tuple(gt_key("vehicles", f) for f in TRUE_KEYS)
@@ -92,168 +87,6 @@ def available_workers() -> int:
         return os.cpu_count() or 1
 
 
-def score_scenario(truth: Mapping, prediction: Mapping) -> dict[str, float]:
-    """SPEC §4 metrics of one scenario: `truth` holds the gt_vehicles_* arrays [8, H, W(, 2)] of SPEC §5,
-    `prediction` observed_occupancy, occluded_occupancy [8, H, W] and flow [8, H, W, 2]."""
-    true = {f: np.asarray(truth[gt_key("vehicles", f)])[None] for f in TRUE_KEYS}
-    pred = {k: np.asarray(prediction[k])[None] for k in PRED_KEYS}
-    return compute_per_scenario_metrics(true, pred)[0]
-
-
-@dataclass(frozen=True)
-class _Job:
-    """One scenario to score: truth as arrays (maybe in shared memory) or as an index into the worker's dataset
-    (None: only check the prediction); the prediction as arrays (maybe in shared memory) or still compressed."""
-
-    scenario_id: str
-    truth: Mapping | SharedArrays | int | None
-    prediction: Mapping | SharedArrays | EncodedPrediction
-
-
-def _arrays_of(job: _Job) -> dict[str, np.ndarray]:
-    """The in-memory arrays of a job, as "truth/<key>" and "prediction/<key>"."""
-    return {f"{part}/{k}": v for part in ("truth", "prediction") if isinstance(getattr(job, part), Mapping)
-            for k, v in getattr(job, part).items()}
-
-
-def _ship(job: _Job, arrays: dict[str, np.ndarray], ring: SharedArrayRing) -> _Job:
-    """`job` with its `arrays` moved into a block of `ring` (unchanged, to be pickled, when they do not fit)."""
-    ref = ring.put(arrays)
-    if ref is None:
-        return job
-    parts = {p: ref if isinstance(getattr(job, p), Mapping) else getattr(job, p) for p in ("truth", "prediction")}
-    return _Job(job.scenario_id, **parts)
-
-
-def _unship(value, part: str):
-    if not isinstance(value, SharedArrays):
-        return value
-    prefix = f"{part}/"
-    return {k[len(prefix):]: v for k, v in value.open().items() if k.startswith(prefix)}
-
-
-@dataclass(frozen=True)
-class _Failure:
-    """An error raised in a worker, carried back with its fields so that it is raised again unchanged."""
-
-    kind: type
-    reason: str
-    path: str | None = None
-    record: int | None = None
-    offset: int | None = None
-
-    def exception(self) -> Exception:
-        if issubclass(self.kind, OccflowError):
-            return self.kind(self.reason, path=self.path, record=self.record, offset=self.offset)
-        return self.kind(self.reason)
-
-
-_worker_dataset: Dataset | None = None
-
-
-def _init_worker(dataset_root: str | None, columns: list[str] | None) -> None:
-    global _worker_dataset
-    import cv2
-
-    cv2.setNumThreads(1)  # the processes are the parallelism
-    if dataset_root is not None:  # opened here: a small start message does not wait on the worker's imports
-        from ..storage.dataset import open_dataset
-
-        _worker_dataset = open_dataset(Path(dataset_root), columns=columns)
-
-
-def _decode_reusing(prediction: EncodedPrediction) -> dict[str, np.ndarray]:
-    """Decode into this thread's buffers (fresh pages for every scenario cost more than the decoding)."""
-    return prediction.decode(out=thread_cached("evaluate.prediction", empty_prediction))
-
-
-def _truth_at(dataset: Dataset, i: int, scenario_id: str) -> Mapping:
-    """Sample i of the dataset, which must hold the scenario its manifest row names (ShardError otherwise)."""
-    truth = dataset[i]
-    got = str(truth["scenario_id"])
-    if got != scenario_id:
-        row = dataset.manifest.slice(i, 1).to_pylist()[0]
-        raise ShardError(
-            f"manifest row {i} names scenario {id_for_log(scenario_id)}, but its sample ({row['shard']} sample "
-            f"{row['index_in_shard']}) holds scenario {id_for_log(got)}: the manifest and the shards disagree "
-            "(re-rasterize the dataset, or run occflow-data validate on it)", dataset.root / "manifest.parquet")
-    return truth
-
-
-def _run(job: _Job, dataset: Dataset | None) -> dict[str, float] | None:
-    pred = _unship(job.prediction, "prediction")
-    pred = _decode_reusing(pred) if isinstance(pred, EncodedPrediction) else pred
-    if job.truth is None:
-        return None
-    truth = _truth_at(dataset, job.truth, job.scenario_id) if isinstance(job.truth, int) else \
-        _unship(job.truth, "truth")
-    return score_scenario(truth, pred)
-
-
-def _run_chunk(jobs: list[_Job]) -> list[dict[str, float] | None] | _Failure:
-    """Worker side: the rows of a chunk, or the first error."""
-    try:
-        return [_run(job, _worker_dataset) for job in jobs]
-    except OccflowError as e:
-        return _Failure(type(e), e.reason, e.path, e.record, e.offset)
-    except (ValueError, KeyError, IndexError) as e:
-        return _Failure(type(e), str(e))
-
-
-class _Shipping:
-    """Moves the in-memory arrays of chunks into shared blocks (a ring made at the first arrays, sized by them, with
-    `blocks` blocks: one per scenario that can be in flight) and frees a chunk's blocks when its rows are back."""
-
-    def __init__(self, blocks: int):
-        self.blocks = blocks
-        self.ring: SharedArrayRing | None = None
-
-    def ship(self, part: list[_Job]) -> list[_Job]:
-        out = []
-        for job in part:
-            arrays = _arrays_of(job)
-            if arrays and self.ring is None:
-                self.ring = SharedArrayRing(self.blocks, SharedArrayRing.size_of(arrays))
-            out.append(_ship(job, arrays, self.ring) if arrays else job)
-        return out
-
-    def release(self, part: list[_Job]) -> None:
-        refs = {ref.block: ref for job in part for ref in (job.truth, job.prediction) if isinstance(ref, SharedArrays)}
-        for ref in refs.values():
-            self.ring.release(ref)
-
-    def close(self) -> None:
-        if self.ring is not None:
-            self.ring.close()
-
-
-def _rows_back(done: Iterator[tuple[int, list[_Job], list | _Failure]],
-               shipping: _Shipping) -> Iterator[tuple[int, tuple[list[_Job], list]]]:
-    """(index, (chunk, rows)) of each chunk as it comes back, its blocks freed; a worker's error raised again."""
-    for i, part, rows in done:
-        if isinstance(rows, _Failure):
-            raise rows.exception()
-        shipping.release(part)
-        yield i, (part, rows)
-
-
-def _run_parallel(jobs: Iterable[_Job], workers: int, chunk: int,
-                  dataset: Dataset | None) -> Iterator[tuple[str, dict | None]]:
-    """(scenario_id, row) of every job, in job order, computed by `workers` processes (at most 2 tasks each queued;
-    a chunk's arrays are written to shared memory only when it is sent)."""
-    in_flight = 2 * workers
-    shipping = _Shipping(in_flight * chunk)
-    initargs = (None, None) if dataset is None else (str(dataset.root), dataset.columns)
-    done = map_completed(_run_chunk, map(shipping.ship, chunked(jobs, chunk)), workers, in_flight=in_flight,
-                         initializer=_init_worker, initargs=initargs)
-    try:
-        for part, rows in in_order(_rows_back(done, shipping)):
-            yield from ((job.scenario_id, row) for job, row in zip(part, rows))
-    finally:
-        done.close()  # the pool is down before its blocks are unlinked
-        shipping.close()
-
-
 def _check_unique(ids: list[str], where: Path) -> None:
     """ShardError naming the first scenario id that two manifest rows share (rasterize never writes such a dataset)."""
     repeat = first_repeat(ids)
@@ -310,7 +143,7 @@ def evaluate_submissions(
     seen: set[str] = set()
     missing: list[str] = []
 
-    def jobs() -> Iterator[_Job]:
+    def jobs() -> Iterator[Job]:
         if dataset is not None:
             samples = enumerate(ids)
         else:
@@ -326,13 +159,13 @@ def evaluate_submissions(
                 continue
             if not isinstance(truth, int):
                 truth = {k: truth[k] for k in _GT_KEYS}
-            yield _Job(sid, truth, predictions.encoded(sid) if encoded else predictions[sid])
+            yield Job(sid, truth, predictions.encoded(sid) if encoded else predictions[sid])
 
     if parallel:
         chunk = _CHUNK_LIGHT if dataset is not None and encoded else _CHUNK_HEAVY
-        rows = _run_parallel(jobs(), workers, chunk, dataset)
+        rows = run_in_workers(jobs(), workers, chunk, dataset)
     else:
-        rows = ((job.scenario_id, _run(job, dataset)) for job in jobs())
+        rows = ((job.scenario_id, run_job(job, dataset)) for job in jobs())
     per_scenario = {}
     for sid, row in rows:
         per_scenario[sid] = row

@@ -39,10 +39,6 @@ from occflow_data.synth import generate_scenarios
 from occflow_data.torch_adapters import ShardBatchStream
 
 
-PACKED = ("input_2d", "input_3d", "gt_vehicles_observed_occupancy", "gt_vehicles_occluded_occupancy",
-          "gt_vehicles_flow_origin_occupancy", "gt_vehicles_flow")  # what hope-train streams packed
-
-
 def write_benchmark_dataset(out: Path, fmt: str, grid: str, samples: list[dict], per_shard: int) -> Path:
     """Shards of `per_shard` samples, manifest and metadata, as the rasterize pipeline writes them."""
     return write_dataset(out, fmt, samples, get_grid(grid), RasterConfig().to_metadata(), per_shard, "bench")
@@ -54,7 +50,7 @@ def _cpu_seconds() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def time_loader(root: Path, workers: int, batch_size: int, epochs: int, packed: tuple[str, ...] = ()) -> dict:
+def time_loader(root: Path, workers: int, batch_size: int, epochs: int, packed: bool = False) -> dict:
     """samples/s over `epochs` passes (the first batch, worker start-up included, is timed separately)."""
     n = 0
     cpu0 = _cpu_seconds()
@@ -92,7 +88,7 @@ def time_densify(root: Path, batch_size: int) -> float:
     from occflow_data.torch_adapters import read_batch, to_device
 
     ds = open_dataset(root)
-    batches = [read_batch(ds, range(i, i + batch_size), packed=PACKED)
+    batches = [read_batch(ds, range(i, i + batch_size), packed=True)
                for i in range(0, min(len(ds), 16) - batch_size + 1, batch_size)]
     to_device(batches[0], "cpu")
     t = time.perf_counter()
@@ -157,7 +153,7 @@ def main() -> None:
         gc.collect()
         for fmt, root in roots.items():
             size = sum(f.stat().st_size for f in root.rglob("*") if f.is_file()) // args.repeat
-            runs = [time_loader(root, w, args.batch_size, args.epochs, PACKED if mode == "packed" else ())
+            runs = [time_loader(root, w, args.batch_size, args.epochs, packed=mode == "packed")
                     for mode in args.modes for w in args.workers]
             for r in runs:
                 r["samples_per_s_per_core"] = round(r["samples_per_s"] / max(1, r["workers"]), 2)

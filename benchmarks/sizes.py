@@ -29,8 +29,6 @@ from occflow_data.storage.layout import decode_members, encode_values, tar_membe
 
 ROOT = Path(__file__).resolve().parents[1]
 WOMD = ROOT / ".." / "shared" / "data" / "womd"
-PACKED = ["input_2d", "input_3d", "gt_vehicles_observed_occupancy", "gt_vehicles_occluded_occupancy",
-          "gt_vehicles_flow_origin_occupancy", "gt_vehicles_flow"]
 
 
 def real_samples(grid) -> list:
@@ -64,7 +62,7 @@ def _check_same(a: dict, b: dict) -> None:
 WALL: dict[str, float] = {}  # measurement name -> median wall ms per sample (printed beside the CPU figures)
 
 
-def _read_ms(root: Path, repeats: int, packed=(), name: str = "", **kw) -> float:
+def _read_ms(root: Path, repeats: int, packed: bool = False, name: str = "", **kw) -> float:
     """Median over passes of CPU ms per sample to read the whole dataset (wall ms in WALL[name])."""
     ds = open_dataset(root, **kw)
     per, wall = [], []
@@ -101,10 +99,10 @@ def measure(name: str, samples: list, grid, repeats: int) -> dict:
                 # dense_fresh: open_dataset's default, a fresh array per sample
                 "dense_ms": _read_ms(root, repeats, name="dense", reuse_outputs=True),
                 "dense_fresh_ms": _read_ms(root, repeats, name="dense_fresh"),
-                "packed_ms": _read_ms(root, repeats, packed=PACKED, name="packed", reuse_outputs=True),
+                "packed_ms": _read_ms(root, repeats, packed=True, name="packed", reuse_outputs=True),
                 "occupancy_dense_ms": _read_ms(root, repeats, columns=["input_2d"], channels="occupancy",
                                                name="occupancy_dense", reuse_outputs=True),
-                "occupancy_packed_ms": _read_ms(root, repeats, packed=PACKED, columns=["input_2d"],
+                "occupancy_packed_ms": _read_ms(root, repeats, packed=True, columns=["input_2d"],
                                                 channels="occupancy", name="occupancy_packed", reuse_outputs=True),
                 "all_2d_dense_ms": _read_ms(root, repeats, columns=["input_2d"], name="all_2d_dense",
                                             reuse_outputs=True),

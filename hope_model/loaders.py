@@ -43,19 +43,12 @@ def model_channels(hope_cfg) -> list[int] | None:
     return [int(c) for c in torch.nonzero(basic_input_mask()).flatten().tolist()]
 
 
-def packed_keys(columns: list[str]) -> list[str]:
-    """What the loaders hand over packed: the raster keys among `columns` (input_2d, gt_*) and the 3D input."""
-    keys = [c for c in columns if c == "input_2d" or c.startswith("gt_")]
-    return keys + (["input_3d"] if "input_3d_coords" in columns else [])
-
-
 def make_eval_loader(data: DataConfig, seed: int, dist: DistInfo, columns: list[str],
                      channels: list[int] | None = None) -> DataLoader | None:
     """This rank's share of `data.val_shards` (every world_size-th sample, no padding); None without val_shards."""
     if not data.val_shards:
         return None
-    ds = ShardDataset(data.val_shards, columns=columns, packed=packed_keys(columns), channels=channels,
-                      zero_others=True)
+    ds = ShardDataset(data.val_shards, columns=columns, packed=True, channels=channels, zero_others=True)
     n = len(ds) if data.max_eval_samples is None else min(len(ds), data.max_eval_samples)
     mine = list(range(dist.rank, n, dist.world_size))  # no padding: metric sums are all-reduced, no duplicates
     return DataLoader(
@@ -81,7 +74,7 @@ def train_stream(data: DataConfig, seed: int, dist: DistInfo, columns: list[str]
         epoch=epoch,
         start_batch=start_batch,
         columns=columns,
-        packed=packed_keys(columns),  # non-zero entries cross from workers; to_device makes them dense on the device
+        packed=True,  # non-zero entries cross from workers; to_device makes them dense on the device
         fraction=data.fraction,
         subset_seed=data.subset_seed,
         channels=channels,  # only the channel groups the model reads are decoded; all 98 kept, the others +0.0

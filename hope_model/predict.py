@@ -237,12 +237,11 @@ def iter_predictions(
     with_truth = bool(cfg.render_dir) and has_ground_truth_from_metadata(read_dataset_metadata(Path(cfg.shards)))
     if with_truth:
         columns += [gt_key("vehicles", f) for f in truth_keys]
-    packed = ["input_2d", "input_3d"] + [c for c in columns if c.startswith("gt_")]  # made dense by to_device
     from .loaders import model_channels
 
     wanted = [model_channels(m.hope_cfg) for m in models]
     channels = None if any(w is None for w in wanted) else sorted({c for w in wanted for c in w})
-    ds = ShardDataset(cfg.shards, columns=columns, packed=packed, channels=channels, zero_others=True)
+    ds = ShardDataset(cfg.shards, columns=columns, packed=True, channels=channels, zero_others=True)  # see to_device
     if rows is None:
         rows, _ = select_rows(cfg)
     loader = DataLoader(

@@ -91,7 +91,7 @@ class MultiShardBatchStream(IterableDataset):
         epoch: int = 0,
         start_batch: int = 0,
         columns: Sequence[str] | None = None,
-        packed: Sequence[str] = (),
+        packed: bool = False,
         fraction: float = 1.0,
         subset_seed: int = 0,
         channels: Sequence[int] | None = None,
@@ -101,7 +101,7 @@ class MultiShardBatchStream(IterableDataset):
             raise ValueError(f"data fraction must be in (0, 1], got {fraction}")
         self.roots = [str(r) for r in roots]
         self._stores = [LazyDataset(Path(r), columns, channels, zero_others) for r in self.roots]
-        self.packed = tuple(packed)
+        self.packed = bool(packed)
         which, local, shard, ids = [], [], [], []
         shards_before = 0
         for d, store in enumerate(self._stores):

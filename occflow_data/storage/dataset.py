@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Collection, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path, PurePosixPath
 
 import numpy as np
@@ -19,6 +19,7 @@ from .layout import decode_members, members_for
 from .manifest import read_manifest
 from .metadata import check_schema_version, grid_from_metadata, gt_classes_from_metadata, read_dataset_metadata
 from .names import MANIFEST_NAME, METADATA_NAME
+from .packed import is_raster_key
 from .reuse import OutputPool
 from .shard import FORMATS
 
@@ -161,7 +162,7 @@ class Dataset(Sequence):
         keys = {m.partition(".")[0] for m in (self.member_names[j] for j in self._members) if m.endswith(".ofb")}
         out = {}
         for key, shape in self._expect.items():
-            if key not in keys or not (key == "input_2d" or key.startswith("gt_")):
+            if key not in keys or not is_raster_key(key):
                 continue
             if key == "input_2d" and self.channels is not None and not self.zero_others:
                 shape = (len(self.channels), *shape[1:])
@@ -210,18 +211,19 @@ class Dataset(Sequence):
             return [self[j] for j in range(*i.indices(len(self)))]
         return self.get(i)
 
-    def get(self, i: int, out: Mapping[str, np.ndarray] | None = None, packed: Collection[str] = (),
+    def get(self, i: int, out: Mapping[str, np.ndarray] | None = None, packed: bool = False,
             written: Mapping[str, list] | None = None) -> dict:
         """Sample i, as self[i]; `out` maps raster keys (input_2d, gt_*) to all-zero arrays to decode into.
 
         Decoding into rows of one zeroed [B, ...] buffer per key gives a batch without the copy of a stack.
-        Raster keys in `packed` come as `PackedRaster`s (their stored entries), "input_3d" in `packed` gives the
-        3D input as `PackedVoxels`; input_2d holds the selected `channels` only, or all 98 with the others +0.0
-        when `zero_others`. Dense rasters not given in `out` are fresh arrays; with `reuse_outputs` they are
-        decoded into arrays of an earlier call that nothing refers to any more, handed out read-only so that no
-        edit can leak into a later sample (storage.reuse: the values are those of fresh zeros plus the sample's).
-        `written` maps keys of `out` to lists that collect where the decode stored values, so that a caller who
-        reuses its buffers can zero just those (storage.encoding.clear_written).
+        With `packed` the raster keys come as `PackedRaster`s (their stored entries) and the 3D input as
+        `PackedVoxels`: a small hand-off, made dense where it is used. input_2d holds the selected `channels`
+        only, or all 98 with the others +0.0 when `zero_others`. Dense rasters not given in `out` are fresh
+        arrays; with `reuse_outputs` they are decoded into arrays of an earlier call that nothing refers to any
+        more, handed out read-only so that no edit can leak into a later sample (storage.reuse: the values are
+        those of fresh zeros plus the sample's). `written` maps keys of `out` to lists that collect where the
+        decode stored values, so that a caller who reuses its buffers can zero just those
+        (storage.encoding.clear_written).
         """
         n = len(self)
         if not -n <= i < n:
@@ -232,7 +234,7 @@ class Dataset(Sequence):
         record = {} if written is None else dict(written)
         pooled = []
         for key, (shape, dtype) in self._pooled.items():
-            if key not in given and key not in packed:
+            if key not in given and not packed:
                 got = self._pool.take(key, shape, dtype)
                 if got is not None:
                     given[key], record[key] = got

@@ -12,7 +12,7 @@ the rasterizer's compact layers (occflow_data.raster.compact), which never makes
 from __future__ import annotations
 
 import math
-from collections.abc import Collection, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -588,8 +588,3 @@ def members_for(member_names: Iterable[str], columns: Iterable[str] | None) -> l
     if unknown:
         raise ValueError(f"unknown columns {sorted(unknown)}; this dataset has {sorted(known)}")
     return chosen
-
-
-def uses_packed(packed: Collection[str], key: str) -> bool:
-    """Whether array `key` is read packed."""
-    return (INPUT_3D in packed) if key == INPUT_3D else key in packed

@@ -11,7 +11,7 @@ from __future__ import annotations
 import io
 import json
 import struct
-from collections.abc import Collection, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -30,7 +30,7 @@ from .encoding import (
     packed_occupancy,
     packed_road_groups,
 )
-from .packed import PACKED_3D_KEY
+from .packed import PACKED_3D_KEY, is_raster_key
 
 ZARR_STRING_EXT = "vlen"  # zarr's vlen-utf8 chunk of one string
 ZARR_POSE_EXT = "f8"  # zarr's bytes codec chunk of one little-endian float64 row
@@ -182,14 +182,14 @@ def _decode_npy(data: bytes | memoryview) -> np.ndarray:
 
 
 def decode_member(name: str, data: bytes | memoryview, out: Mapping[str, np.ndarray] | None = None,
-                  packed: Collection[str] = (), channels: Sequence[int] | None = None,
+                  packed: bool = False, channels: Sequence[int] | None = None,
                   expect: Mapping[str, tuple] | None = None, full: bool = False,
                   written: Mapping[str, list] | None = None) -> dict:
     """Decode one member to its sample keys.
 
     Args:
         out: for raster keys, an all-zero C-contiguous array (stored dtype, output shape) to decode into.
-        packed: raster keys to give as PackedRaster, "input_3d" for the 3D input as PackedVoxels.
+        packed: give the raster keys (input_2d, gt_*) as PackedRaster and the 3D input as PackedVoxels.
         channels: input_2d channels to decode (in this order); the others are never decoded. With `full`, input_2d
             keeps all its channels, the others +0.0.
         expect: key -> the shape the stored array must have (hostile shards: checked before decoding).
@@ -208,14 +208,14 @@ def decode_member(name: str, data: bytes | memoryview, out: Mapping[str, np.ndar
         return {key: np.frombuffer(bytes(data), "<f8").astype(np.float64)}
     if ext != "ofb":
         raise BlobError(f"unknown member type {name!r}")
-    want_packed = (PACKED_3D_KEY in packed) if key == INPUT_3D else key in packed
+    want_packed = packed and (key == INPUT_3D or is_raster_key(key))
     return decode_blob(key, data, None if out is None else out.get(key), want_packed,
                        channels if key == "input_2d" else None, None if expect is None else expect.get(key), full,
                        None if written is None else written.get(key))
 
 
 def decode_members(members: Mapping[str, bytes | memoryview], columns: Iterable[str] | None = None,
-                   where: str = "", out: Mapping[str, np.ndarray] | None = None, packed: Collection[str] = (),
+                   where: str = "", out: Mapping[str, np.ndarray] | None = None, packed: bool = False,
                    channels: Sequence[int] | None = None, expect: Mapping[str, tuple] | None = None,
                    full: bool = False, written: Mapping[str, list] | None = None) -> dict:
     """A sample dict from its members (only `columns` when given); ShardError naming `where` on bad bytes.

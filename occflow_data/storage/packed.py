@@ -48,6 +48,12 @@ class PackedRaster:
         return out
 
 
+def is_raster_key(key: str) -> bool:
+    """Whether sample key `key` is one of the big rasters (input_2d, gt_*): what reads pack (`packed=True`) or
+    decode into given and reused buffers (dense)."""
+    return key == "input_2d" or key.startswith("gt_")
+
+
 PACKED_3D_KEY = "input_3d"  # the key of a PackedVoxels, standing for input_3d_coords and input_3d_feats
 
 

@@ -6,10 +6,10 @@ process, so they can be handed to DataLoader workers (they pickle as a path plus
 
 Batch layout (`collate_samples`): dense keys are stacked along a new batch axis; `input_3d_coords` of the B samples
 are concatenated into int32 [N, 4] = (batch, t, row, col) with `input_3d_feats` float32 [N, 6] in the same order;
-`scenario_id` becomes a list of str. Raster keys read `packed` (the `packed=` option of the views) come as
-`PackedBatch`: only their non-zero entries, a few per cent of the dense bytes (a paper-preset input_2d is 231 MB of
-float32); with "input_3d" packed, key "input_3d" is a `PackedVoxelBatch` (5 bytes per voxel instead of 40) in place
-of input_3d_coords/input_3d_feats. DataLoader workers hand these over cheaply and `to_device` makes them the
+`scenario_id` becomes a list of str. Read with `packed=True` (an option of the views), the raster keys (input_2d,
+gt_*) come as `PackedBatch`: only their non-zero entries, a few per cent of the dense bytes (a paper-preset input_2d
+is 231 MB of float32), and key "input_3d" is a `PackedVoxelBatch` (5 bytes per voxel instead of 40) in place of
+input_3d_coords/input_3d_feats. DataLoader workers hand these over cheaply and `to_device` makes them the
 SPEC arrays on the device that uses them.
 """
 

@@ -38,17 +38,18 @@ class ShardDataset(Dataset):
     """Map-style dataset over a rasterized dataset directory (either format); item i = sample i of open_dataset.
 
     Works with `DistributedSampler` (its length is the manifest's row count, known without reading a sample) and
-    with `collate_samples` as the DataLoader's collate_fn. Raster keys in `packed` come as `PackedRaster`s.
+    with `collate_samples` as the DataLoader's collate_fn. `packed`: the raster keys come as `PackedRaster`s and
+    the 3D input as `PackedVoxels` (storage.Dataset.get).
     `channels` / `zero_others`: the input_2d channels to read, as storage.open_dataset takes them (only their
     channel groups are read and decoded).
     """
 
-    def __init__(self, root: str | Path, columns: Sequence[str] | None = None, packed: Sequence[str] = (),
+    def __init__(self, root: str | Path, columns: Sequence[str] | None = None, packed: bool = False,
                  channels=None, zero_others: bool = False):
         self.root = Path(root)
         self._store = LazyDataset(self.root, columns, channels, zero_others)
         self._len = len(self._store.get())
-        self.packed = tuple(packed)
+        self.packed = bool(packed)
 
     def __len__(self) -> int:
         return self._len

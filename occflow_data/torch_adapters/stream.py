@@ -11,6 +11,7 @@ from torch.utils.data import IterableDataset, get_worker_info
 
 from ..lazy_zeros import lazy_zeros
 from ..storage.encoding import clear_written
+from ..storage.packed import is_raster_key
 from ..storage.reuse import OutputPool
 from ..storage.sampling import plan_epoch, shard_sizes
 from .collate import collate_samples
@@ -25,10 +26,10 @@ class ShardBatchStream(IterableDataset):
     DataLoader worker at batch granularity: worker w of k yields batches start+w, start+w+k, ... Because the
     DataLoader takes batches from its workers round-robin, the loader yields batches start, start+1, ... of the
     plan in order for any k, so resuming at `start_batch` reproduces the uninterrupted order exactly.
-    Use with `DataLoader(stream, batch_size=None, num_workers=k)`. Raster keys in `packed` (e.g. "input_2d") come
-    as `PackedBatch`es, made dense by `to_device`. `channels` / `zero_others` select input_2d channels as
-    storage.open_dataset does (only those channel groups are read and decoded); `reuse_batches`: read_batch's
-    `reuse` (for a consumer that never edits a batch in place).
+    Use with `DataLoader(stream, batch_size=None, num_workers=k)`. With `packed`, the raster keys come as
+    `PackedBatch`es and the 3D input as a `PackedVoxelBatch`, made dense by `to_device`. `channels` /
+    `zero_others` select input_2d channels as storage.open_dataset does (only those channel groups are read and
+    decoded); `reuse_batches`: read_batch's `reuse` (for a consumer that never edits a batch in place).
     """
 
     def __init__(
@@ -45,7 +46,7 @@ class ShardBatchStream(IterableDataset):
         equalize: str = "drop",
         drop_last: bool = True,
         columns: Sequence[str] | None = None,
-        packed: Sequence[str] = (),
+        packed: bool = False,
         channels=None,
         zero_others: bool = False,
         reuse_batches: bool = False,
@@ -53,7 +54,7 @@ class ShardBatchStream(IterableDataset):
         self.root = Path(root)
         self.reuse_batches = reuse_batches
         self._store = LazyDataset(self.root, columns, channels, zero_others)
-        self.packed = tuple(packed)
+        self.packed = bool(packed)
         self.shard_sizes = shard_sizes(self._store.get())
         self.plan = plan_epoch(
             self.shard_sizes,
@@ -83,14 +84,15 @@ class ShardBatchStream(IterableDataset):
             yield batch
 
 
-def read_batch(dataset, indices: Sequence[int], packed: Sequence[str] = (), reuse: bool = False) -> dict:
+def read_batch(dataset, indices: Sequence[int], packed: bool = False, reuse: bool = False) -> dict:
     """collate_samples of dataset samples `indices`, the raster keys (input_2d, gt_*) decoded straight into the batch.
 
     Each raster key gets one zero-filled [B, ...] tensor (in shared memory inside a DataLoader worker, so handing
     the batch to the main process copies nothing) and every sample decodes into its row: no stacking copy.
-    Raster keys in `packed` are not made dense: they come as one `PackedBatch` each. With `reuse` (outside
-    DataLoader workers), dense keys are decoded into the tensors of an earlier batch the caller has dropped
-    (storage.reuse), saving the zeroing of fresh pages; the caller must not edit a batch's tensors in place then.
+    With `packed` they are not made dense: each raster key comes as one `PackedBatch` and the 3D input as a
+    `PackedVoxelBatch`. With `reuse` (outside DataLoader workers), dense keys are decoded into the tensors of an
+    earlier batch the caller has dropped (storage.reuse), saving the zeroing of fresh pages; the caller must not
+    edit a batch's tensors in place then.
     """
     from ..schema.sample import sample_keys
     from ..storage.metadata import grid_from_metadata, gt_classes_from_metadata
@@ -102,8 +104,8 @@ def read_batch(dataset, indices: Sequence[int], packed: Sequence[str] = (), reus
     written: dict[str, list] = {}  # key -> per row, where its decode wrote (pooled batches only)
     pooled: dict[str, np.ndarray] = {}
     for key, spec in sample_keys(grid_from_metadata(meta), gt_classes_from_metadata(meta)).items():
-        raster = key == "input_2d" or key.startswith("gt_")
-        if raster and key not in packed and f"{key}.ofb" in dataset.member_names and (wanted is None or key in wanted):
+        dense_raster = not packed and is_raster_key(key)
+        if dense_raster and f"{key}.ofb" in dataset.member_names and (wanted is None or key in wanted):
             shape = spec.shape
             channels = getattr(dataset, "channels", None)
             if key == "input_2d" and channels is not None and not getattr(dataset, "zero_others", False):

@@ -35,7 +35,7 @@ def _ids(stream) -> list[str]:
 
 def test_one_directory_reads_what_shard_batch_stream_reads(dirs):
     for epoch in (0, 1):
-        kw = dict(batch_size=2, seed=5, epoch=epoch, columns=COLUMNS, packed=["gt_vehicles_observed_occupancy"])
+        kw = dict(batch_size=2, seed=5, epoch=epoch, columns=COLUMNS, packed=True)
         ours = MultiShardBatchStream([str(dirs["a"])], **kw)
         ref = ShardBatchStream(dirs["a"], **kw)
         assert ours.plan == ref.plan

@@ -49,7 +49,7 @@ def numpy_metrics(model, val: Path, tta: bool) -> dict[str, float]:
 def _loader(val: Path, batch_size: int = 2):
     from torch.utils.data import DataLoader
 
-    ds = ShardDataset(val, packed=["input_2d", "gt_vehicles_observed_occupancy"])
+    ds = ShardDataset(val, packed=True)
     return DataLoader(ds, batch_size=batch_size, collate_fn=collate_samples)
 
 

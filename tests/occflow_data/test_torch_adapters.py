@@ -176,7 +176,7 @@ def test_packed_batches_become_the_dense_batch_in_to_device(datasets, fmt):
 
     ds = open_dataset(datasets[fmt])
     dense = read_batch(ds, [5, 2, 6])
-    packed = read_batch(ds, [5, 2, 6], packed=("input_2d", "gt_vehicles_flow"))
+    packed = read_batch(ds, [5, 2, 6], packed=True)
     p = packed["input_2d"]
     assert isinstance(p, PackedBatch) and p.shape == (3, 98, *dense["input_2d"].shape[2:])
     nonzero = [int(dense["input_2d"][b].count_nonzero()) for b in range(3)]
@@ -192,12 +192,12 @@ def test_packed_batches_become_the_dense_batch_in_to_device(datasets, fmt):
             assert torch.is_tensor(moved[k]) and moved[k].dtype == v.dtype and moved[k].shape == v.shape, k
             assert moved[k].numpy().tobytes() == v.numpy().tobytes(), k
     # Through DataLoader workers (entries in shared memory), and from the map-style view with the collate.
-    stream = ShardBatchStream(datasets[fmt], batch_size=2, seed=1, epoch=0, packed=("input_2d",))
+    stream = ShardBatchStream(datasets[fmt], batch_size=2, seed=1, epoch=0, packed=True)
     for batch in DataLoader(stream, batch_size=None, num_workers=2):
         assert isinstance(batch["input_2d"], PackedBatch)
         ref = read_batch(ds, stream.plan.batch(batch["_batch_index"]))
         assert to_device(batch, "cpu")["input_2d"].numpy().tobytes() == ref["input_2d"].numpy().tobytes()
-    loader = DataLoader(ShardDataset(datasets[fmt], packed=("input_2d",)), batch_size=2, collate_fn=collate_samples)
+    loader = DataLoader(ShardDataset(datasets[fmt], packed=True), batch_size=2, collate_fn=collate_samples)
     first = next(iter(loader))
     assert to_device(first, "cpu")["input_2d"].numpy().tobytes() == read_batch(ds, [0, 1])["input_2d"].numpy().tobytes()
 
@@ -218,7 +218,7 @@ def test_packed_voxels_become_the_collated_3d_input(datasets, fmt):
 
     ds = open_dataset(datasets[fmt])
     dense = read_batch(ds, [4, 1, 6])
-    packed = read_batch(ds, [4, 1, 6], packed=("input_3d",))
+    packed = read_batch(ds, [4, 1, 6], packed=True)
     v = packed["input_3d"]
     assert isinstance(v, PackedVoxelBatch) and "input_3d_coords" not in packed
     assert v.counts.tolist() == [len(ds[i]["input_3d_coords"]) for i in (4, 1, 6)]
@@ -228,7 +228,7 @@ def test_packed_voxels_become_the_collated_3d_input(datasets, fmt):
     for k in ("input_3d_coords", "input_3d_feats"):
         assert moved[k].dtype == dense[k].dtype and torch.equal(moved[k], dense[k]), k
         assert on_gpu[k].dtype == dense[k].dtype and torch.equal(on_gpu[k], dense[k]), k
-    stream = ShardBatchStream(datasets[fmt], batch_size=2, seed=2, epoch=0, packed=("input_3d",))
+    stream = ShardBatchStream(datasets[fmt], batch_size=2, seed=2, epoch=0, packed=True)
     for batch in DataLoader(stream, batch_size=None, num_workers=2):
         ref = read_batch(ds, stream.plan.batch(batch["_batch_index"]))
         assert torch.equal(to_device(batch, "cpu")["input_3d_coords"], ref["input_3d_coords"])
@@ -237,8 +237,8 @@ def test_packed_voxels_become_the_collated_3d_input(datasets, fmt):
 def test_a_batch_mixing_packed_and_plain_3d_inputs_collates_plain(datasets):
     from occflow_data.storage.packed import PackedVoxels
 
-    ds = open_dataset(datasets["zarr"])
-    a, b = ds.get(2, packed=("input_3d",)), ds[3]
+    ds = open_dataset(datasets["zarr"], columns=["scenario_id", "input_3d_coords", "input_3d_feats"])
+    a, b = ds.get(2, packed=True), ds[3]  # as within one packed batch when sample 3's 3D input is a voxel table
     assert isinstance(a["input_3d"], PackedVoxels)
     got = collate_samples([a, b])
     ref = collate_samples([ds[2], b])
@@ -258,7 +258,7 @@ def test_channel_selection_in_the_stream_and_the_map_view(datasets, fmt):
     full = read_batch(open_dataset(datasets[fmt]), [0, 1])["input_2d"]
     want = torch.zeros_like(full)  # (not full * mask: a negative value times 0 is -0.0)
     want[:, channels] = full[:, channels]
-    stream = ShardBatchStream(datasets[fmt], batch_size=2, seed=1, epoch=0, shuffle=False, packed=("input_2d",),
+    stream = ShardBatchStream(datasets[fmt], batch_size=2, seed=1, epoch=0, shuffle=False, packed=True,
                               channels=channels, zero_others=True)
     batch = to_device(next(iter(DataLoader(stream, batch_size=None, num_workers=1))), "cpu")
     assert batch["input_2d"].shape == full.shape and batch["input_2d"].numpy().tobytes() == want.numpy().tobytes()

@@ -82,11 +82,11 @@ def test_torch_adapters_read_an_input_only_dataset(testing_files, tmp_path):
     batch = collate_samples([ds[0], ds[1]])
     assert sorted(batch) == INPUT_KEYS and batch["input_2d"].shape == (2, 98, 256, 256)
     assert batch["input_3d_coords"][:, 0].unique().tolist() == [0, 1]
-    packed = read_batch(open_dataset(out), [0, 1], packed=["input_2d", "input_3d"])
+    packed = read_batch(open_dataset(out), [0, 1], packed=True)
     dense = to_device(packed, "cpu")
     assert torch.equal(dense["input_2d"], batch["input_2d"]) and torch.equal(dense["input_3d_feats"],
                                                                             batch["input_3d_feats"])
-    stream = ShardBatchStream(out, batch_size=2, shuffle=False, packed=["input_2d", "input_3d"])
+    stream = ShardBatchStream(out, batch_size=2, shuffle=False, packed=True)
     (b,) = list(stream)
     assert sorted(k for k in b if not k.startswith("_")) == ["input_2d", "input_3d", "scenario_id", "sdc_pose"]
 

@@ -34,9 +34,9 @@ def test_selected_channels_equal_the_full_decode(dataset_dir, challenge_samples)
     want = np.zeros_like(challenge_samples[1]["input_2d"])
     want[idx] = challenge_samples[1]["input_2d"][idx]
     assert full.tobytes() == want.tobytes()
-    packed = open_dataset(dataset_dir, channels=sel, zero_others=True).get(1, packed=["input_2d"])["input_2d"]
+    packed = open_dataset(dataset_dir, channels=sel, zero_others=True).get(1, packed=True)["input_2d"]
     assert packed.dense().tobytes() == want.tobytes()
-    packed = open_dataset(dataset_dir, channels=sel).get(1, packed=["input_2d"])["input_2d"]
+    packed = open_dataset(dataset_dir, channels=sel).get(1, packed=True)["input_2d"]
     assert packed.dense().tobytes() == challenge_samples[1]["input_2d"][idx].tobytes()
 
 

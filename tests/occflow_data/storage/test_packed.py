@@ -10,13 +10,14 @@ from occflow_data.storage.blob import compress, decompress, unpack_blob
 from occflow_data.storage.encoding import encode_raster, pack_raster
 from occflow_data.storage.layout import decode_members as decode_sample
 from occflow_data.storage.layout import encode_values, tar_members
-from occflow_data.storage.packed import PackedRaster
+from occflow_data.storage.packed import PackedRaster, PackedVoxels, is_raster_key
 
 
 def encode_sample(sample) -> dict[str, bytes]:
     return tar_members(encode_values(sample))
 
-RASTER_KEYS = ("input_2d", "gt_vehicles_observed_occupancy", "gt_vehicles_flow")
+RASTER_KEYS = ("input_2d", "gt_vehicles_observed_occupancy", "gt_vehicles_occluded_occupancy",
+               "gt_vehicles_flow_origin_occupancy", "gt_vehicles_flow")  # what packed=True packs (and the 3D input)
 
 
 def _pack(a: np.ndarray, **kw) -> tuple[dict, PackedRaster]:
@@ -84,19 +85,22 @@ def test_realistic_sample_packs_to_a_few_per_cent(builders):
     from occflow_data.schema import PAPER
 
     s = builders.realistic_sample(PAPER, seed=3, num_agents=50)
-    got = decode_sample(encode_sample(s), packed=RASTER_KEYS)
+    got = decode_sample(encode_sample(s), packed=True)
+    assert sorted(k for k in s if is_raster_key(k)) == sorted(RASTER_KEYS)
     for key in RASTER_KEYS:
         assert isinstance(got[key], PackedRaster)
         np.testing.assert_array_equal(_bits(got[key].dense()), _bits(s[key]))
     assert got["input_2d"].nbytes < 0.1 * s["input_2d"].nbytes  # the point of packing: a small hand-off
-    builders.assert_same_sample({k: v for k, v in s.items() if k not in RASTER_KEYS},
-                                {k: v for k, v in got.items() if k not in RASTER_KEYS})
+    assert isinstance(got["input_3d"], PackedVoxels)
+    rest = {k: v for k, v in got.items() if k not in RASTER_KEYS and k != "input_3d"}
+    rest["input_3d_coords"], rest["input_3d_feats"] = got["input_3d"].dense()
+    builders.assert_same_sample({k: v for k, v in s.items() if k not in RASTER_KEYS}, rest)
 
 
 def test_dataset_get_packed_equals_dense(dataset_dir):
     ds = open_dataset(dataset_dir)
     for i in range(len(ds)):
-        dense, packed = ds[i], ds.get(i, packed=RASTER_KEYS)
+        dense, packed = ds[i], ds.get(i, packed=True)
         for key in RASTER_KEYS:
             np.testing.assert_array_equal(_bits(packed[key].dense()), _bits(dense[key]))
         assert packed["scenario_id"] == dense["scenario_id"]
@@ -114,11 +118,10 @@ def test_corrupt_palette_id_map_is_refused():
 
 def test_voxel_codes_pack_to_five_bytes_per_voxel_and_back(builders):
     from occflow_data.schema import PAPER
-    from occflow_data.storage.packed import PackedVoxels
 
     s = builders.realistic_sample(PAPER, seed=4, num_agents=30)
     members = encode_sample(s)
-    got = decode_sample(members, packed=("input_3d",))
+    got = decode_sample(members, packed=True)
     assert "input_3d_coords" not in got and "input_3d_feats" not in got
     v = got["input_3d"]
     assert isinstance(v, PackedVoxels) and v.nnz == len(s["input_3d_coords"]) > 0
@@ -128,7 +131,7 @@ def test_voxel_codes_pack_to_five_bytes_per_voxel_and_back(builders):
     np.testing.assert_array_equal(coords, s["input_3d_coords"])
     np.testing.assert_array_equal(_bits(feats), _bits(s["input_3d_feats"]))
     assert coords.dtype == np.int32 and feats.dtype == np.float32
-    only = decode_sample(members, columns=["input_3d_feats"], packed=("input_3d",))
+    only = decode_sample(members, columns=["input_3d_feats"], packed=True)
     assert list(only) == ["input_3d"]  # a 3D column asked for keeps its packed form
 
 
@@ -136,7 +139,7 @@ def test_a_voxel_table_is_never_packed(builders):
     from occflow_data.schema import CHALLENGE
 
     s = builders.arbitrary_float_sample(CHALLENGE, seed=2, arbitrary_3d=True)  # features not 0/1: a table
-    got = decode_sample(encode_sample(s), packed=("input_3d",))
+    got = decode_sample(encode_sample(s), packed=True)
     assert "input_3d" not in got
     np.testing.assert_array_equal(got["input_3d_coords"], s["input_3d_coords"])
     np.testing.assert_array_equal(_bits(got["input_3d_feats"]), _bits(s["input_3d_feats"]))

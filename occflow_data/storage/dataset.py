@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import os
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path, PurePosixPath
@@ -10,11 +9,12 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 import pyarrow as pa
 
-from ..errors import OccflowError, ShardError
+from ..errors import ShardError
 from ..schema import channels as ch
 from ..schema.sample import sample_keys
 from .checksums import crc32c
 from .encoding import INPUT_3D
+from .file_reads import as_shard_error, read_window
 from .layout import decode_members, members_for
 from .manifest import read_manifest
 from .metadata import check_schema_version, grid_from_metadata, gt_classes_from_metadata, read_dataset_metadata
@@ -110,7 +110,7 @@ class Dataset(Sequence):
         self.format = self.metadata.get("format")
         if self.format not in FORMATS:
             raise ShardError(f"metadata format {self.format!r} is not one of {FORMATS}", self.root / METADATA_NAME)
-        with _as_shard_error(self.root / MANIFEST_NAME, "unreadable manifest"):
+        with as_shard_error(self.root / MANIFEST_NAME, "unreadable manifest"):
             self._index_manifest(read_manifest(self.root))
         self.columns = None if columns is None else list(columns)
         wanted = members_for(self.member_names, self.columns)
@@ -187,11 +187,7 @@ class Dataset(Sequence):
                 raise ShardError("shard file missing", path) from None
             except OSError as e:
                 raise ShardError(f"cannot open the shard file: {e.strerror or e}", path) from None
-        with _as_shard_error(self.root / self._files[file], f"cannot read bytes [{offset}, {offset + size})"):
-            data = os.pread(f, size, offset)
-        if len(data) != size:
-            raise ShardError(f"short read: {len(data)} of {size} bytes", self.root / self._files[file], offset=offset)
-        return data
+        return read_window(f, self.root / self._files[file], offset, size)
 
     def _where(self, i: int) -> str:
         return f"{self.root / self.shards[self._shard_of[i]]}: sample {self._index_in_shard[i]}"
@@ -261,21 +257,6 @@ class Dataset(Sequence):
             os.close(f)
         self._handles = {}
         self._pool.clear()
-
-
-@contextlib.contextmanager
-def _as_shard_error(path: Path, what: str) -> Iterator[None]:
-    """Raw failures of the file layers (OSError, pyarrow errors, KeyError, MemoryError, ...) as one ShardError
-    naming `path`: a damaged dataset is bad input, whatever the layer that noticed."""
-    try:
-        yield
-    except OccflowError:
-        raise
-    except MemoryError:
-        raise ShardError(f"{what}: it needs more memory than there is (damaged?)", path) from None
-    except Exception as e:
-        reason = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
-        raise ShardError(f"{what}: {' '.join(reason.split())[:300]}", path) from e
 
 
 def open_dataset(root: Path, columns: Iterable[str] | None = None, channels: ChannelSpec | None = None,

@@ -27,6 +27,7 @@ from ..errors import ShardError
 from ..schema import channels as ch
 from .blob import read_header
 from .checksums import crc32c
+from .file_reads import read_window
 from .layout import ZARR_POSE_EXT, ZARR_STRING_EXT
 
 ATTRS_KEY = "occflow_shard"
@@ -215,8 +216,7 @@ def read_shard_index(path: Path, count: int, ndim: int) -> np.ndarray:
     if size < nbytes:
         raise ShardError(f"zarr shard file of {size} bytes cannot hold an index of {count} chunks", path)
     with open(path, "rb") as f:
-        f.seek(size - nbytes)
-        tail = f.read(nbytes)
+        tail = read_window(f.fileno(), path, size - nbytes, nbytes)
     raw, (crc,) = tail[:-4], struct.unpack("<I", tail[-4:])
     if crc32c(raw) != crc:
         raise ShardError("zarr shard index fails its CRC-32C", path)
@@ -261,11 +261,9 @@ def iter_zarr_members(path: Path):
     try:
         for i in range(count):
             members, offsets = {}, {}
-            for name, (_f, index) in files.items():
+            for name, (f, index) in files.items():
                 off, n = (int(v) for v in index[i])
-                h = handles[name]
-                h.seek(off)
-                members[name] = memoryview(h.read(n))
+                members[name] = memoryview(read_window(handles[name].fileno(), f, off, n))
                 offsets[name] = off
             yield i, members, offsets
     finally:

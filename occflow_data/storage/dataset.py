@@ -221,6 +221,8 @@ class Dataset(Sequence):
         decode stored values, so that a caller who reuses its buffers can zero just those
         (storage.encoding.clear_written).
         """
+        if not isinstance(packed, bool):  # a key list (the old form) would read as True and pack every raster
+            raise TypeError(f"packed is True or False, got {packed!r}")
         n = len(self)
         if not -n <= i < n:
             raise IndexError(f"sample index {i} out of range for a dataset of {n}")

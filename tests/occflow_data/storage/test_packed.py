@@ -104,6 +104,8 @@ def test_dataset_get_packed_equals_dense(dataset_dir):
         for key in RASTER_KEYS:
             np.testing.assert_array_equal(_bits(packed[key].dense()), _bits(dense[key]))
         assert packed["scenario_id"] == dense["scenario_id"]
+    with pytest.raises(TypeError, match=r"packed is True or False, got \['input_2d'\]"):
+        ds.get(0, packed=["input_2d"])  # the old key-list form is refused, not read as True
 
 
 def test_corrupt_palette_id_map_is_refused():

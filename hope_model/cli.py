@@ -12,8 +12,7 @@ import click
 
 from occflow_data.cli.errors import Command, Group, debug_option
 
-from .config import VARIANTS
-from .registry import PRESETS
+from .registry import PRESETS, list_models
 from .train_config import DEFAULT_MAX_STEPS, TrainConfig, config_from_dict
 
 
@@ -50,7 +49,7 @@ TRAIN_FLAGS = (
     TrainFlag("--val-shards", "data.val_shards", "Validation dataset directory (challenge metrics, best.pt, greedy "
               "SWA)."),
     TrainFlag("--variant", "model.variant", "HOPE-Swin, HOPE-3D or RegNet alone (Table 2's early rows).",
-              {"type": click.Choice(VARIANTS)}),
+              {"type": click.Choice(list_models())}),
     TrainFlag("--preset", "model.preset", "Model size.", {"type": click.Choice(list(PRESETS))}),
     TrainFlag("--max-steps", "max_steps", "Optimizer steps of the main (cosine) phase.", {"type": int}),
     TrainFlag("--epochs", "epochs", "Or the main phase in epochs (passes over the training data).", {"type": int}),

@@ -7,9 +7,13 @@ from dataclasses import dataclass, fields
 
 from occflow_data.dataclass_dicts import check_known_keys
 
-VARIANTS = ("swin", "3d", "regnet")  # regnet: the RegNet encoder alone (Table 2, rows 1-6)
 SPARSE_BACKENDS = ("auto", "dense", "spconv")
 LATENT_SAMPLES = ("present", "future")
+
+
+def variant_name(use_swin: bool, use_3d: bool) -> str:
+    """The name of the encoders beside the RegNet: "swin", "3d", "swin+3d", or "regnet" for the RegNet alone."""
+    return "+".join(name for name, on in (("swin", use_swin), ("3d", use_3d)) if on) or "regnet"
 
 
 @dataclass(frozen=True)
@@ -17,10 +21,10 @@ class HopeConfig:
     """Every option of a HOPE model: the Table-2 switches, the widths of each block and the loss weights.
 
     Build one with `hope_model.registry.model_config(variant, preset, grid, **overrides)`; `to_dict()` /
-    `from_dict()` round-trip it through a checkpoint.
+    `from_dict()` round-trip it through a checkpoint. Its `variant` is no field: the encoder switches `use_swin` /
+    `use_3d` name it.
     """
 
-    variant: str = "swin"
     preset: str = "paper"
     grid: str = "paper"
 
@@ -93,8 +97,6 @@ class HopeConfig:
     focal_gamma: float = 2.0
 
     def __post_init__(self) -> None:
-        if self.variant not in VARIANTS:
-            raise ValueError(f"unknown variant {self.variant!r}; choose one of {VARIANTS}")
         if self.latent_sample not in LATENT_SAMPLES:
             raise ValueError(f"unknown latent_sample {self.latent_sample!r}; choose one of {LATENT_SAMPLES}")
         if self.sparse_backend not in SPARSE_BACKENDS:
@@ -109,6 +111,11 @@ class HopeConfig:
                 f"({self.decoder_groups})"
             )
 
+    @property
+    def variant(self) -> str:
+        """The variant the encoder switches make: "swin", "3d", "swin+3d" (both beside the RegNet) or "regnet"."""
+        return variant_name(self.use_swin, self.use_3d)
+
     def regnet_arch(self) -> dict:
         """The RegNetCfg fields this config overrides (timm names), for `RegNetEncoder`."""
         arch = dict(
@@ -122,14 +129,28 @@ class HopeConfig:
         return {k: v for k, v in arch.items() if v is not None}
 
     def to_dict(self) -> dict:
-        """Plain JSON-able dict of every field."""
+        """Plain JSON-able dict of every field (not `variant`: the switches say it)."""
         return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v) for f in fields(self)}
 
     @classmethod
     def from_dict(cls, d: dict) -> HopeConfig:
-        """Rebuild from `to_dict()` output (lists become tuples); unknown keys raise ValueError."""
+        """Rebuild from `to_dict()` output (lists become tuples); unknown keys raise ValueError.
+
+        A "variant" key (dicts written when it was a field) is accepted where it names what use_swin / use_3d
+        make, and refused where it names something else.
+        """
+        d = dict(d)
+        named = d.pop("variant", None)
+        names = sorted({variant_name(s, t) for s in (False, True) for t in (False, True)})
+        if named is not None and named not in names:
+            raise ValueError(f"unknown variant {named!r} in a HopeConfig dict; the switches use_swin / use_3d make "
+                             f"one of {names}")
         check_known_keys(cls, d, "HopeConfig")
-        return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
+        cfg = cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
+        if named is not None and named != cfg.variant:
+            raise ValueError(f"a HopeConfig dict says variant {named!r}, but its switches use_swin={cfg.use_swin}, "
+                             f"use_3d={cfg.use_3d} make {cfg.variant!r}; the variant is what the switches say")
+        return cfg
 
     def replace(self, **changes) -> HopeConfig:
         """A copy with `changes`; unknown field names raise ValueError naming the valid ones."""

@@ -347,7 +347,7 @@ def predict(cfg: PredictConfig) -> PredictResult:
 def _submission_defaults(cfg: PredictConfig, models: list[LoadedModel]) -> dict:
     """SubmissionInfo fields: what the models tell (name, size, pretraining), placeholders, then cfg.submission."""
     n_params = sum(sum(p.numel() for p in m.model.parameters()) for m in models)
-    variants = "+".join(f"{m.model_args['variant']}-{m.model_args['preset']}" for m in models)
+    variants = "+".join(f"{m.hope_cfg.variant}-{m.hope_cfg.preset}" for m in models)  # what the switches built
     pretrained = sorted({str(getattr(m.hope_cfg, name)) for m in models
                          for name in ("regnet_pretrained_file", "swin_pretrained_file") if getattr(m.hope_cfg, name)})
     tta = cfg.tta or any(getattr(m.hope_cfg, "tta", False) for m in models)

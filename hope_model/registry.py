@@ -1,4 +1,8 @@
-"""The model registry: presets, one factory per variant, and the single create function."""
+"""The model registry: presets, one factory per variant, and the single create function.
+
+The registered factories are the one list of variant names: hope-train's --variant offers `list_models()`. A
+factory sets the encoder switches (use_swin / use_3d), and the HopeConfig's `variant` is what those say.
+"""
 
 from __future__ import annotations
 
@@ -53,30 +57,30 @@ def register_model(fn: Callable[..., HopeConfig]) -> Callable[..., HopeConfig]:
     return fn
 
 
-def _preset_config(variant: str, preset: str, grid: str) -> HopeConfig:
+def _preset_config(preset: str, grid: str) -> HopeConfig:
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; choose one of {sorted(PRESETS)}")
     if grid not in GRID_PRESETS:
         raise ValueError(f"unknown grid preset {grid!r}; choose one of {sorted(GRID_PRESETS)}")
-    return HopeConfig(variant=variant, preset=preset, grid=grid, **PRESETS[preset])
+    return HopeConfig(preset=preset, grid=grid, **PRESETS[preset])
 
 
 @register_model
 def hope_swin(preset: str = "paper", grid: str = "paper", **overrides) -> HopeConfig:
     """HOPE-Swin: RegNet + SwinV2 (patch 2)."""
-    return _preset_config("swin", preset, grid).replace(use_swin=True, use_3d=False).replace(**overrides)
+    return _preset_config(preset, grid).replace(use_swin=True, use_3d=False).replace(**overrides)
 
 
 @register_model
 def hope_3d(preset: str = "paper", grid: str = "paper", **overrides) -> HopeConfig:
     """HOPE-3D: RegNet + the 5-stage sparse 3D encoder."""
-    return _preset_config("3d", preset, grid).replace(use_swin=False, use_3d=True).replace(**overrides)
+    return _preset_config(preset, grid).replace(use_swin=False, use_3d=True).replace(**overrides)
 
 
 @register_model
 def hope_regnet(preset: str = "paper", grid: str = "paper", **overrides) -> HopeConfig:
     """RegNet alone, no second encoder: Table 2's rows before "+swin" / "+ST3D"."""
-    return _preset_config("regnet", preset, grid).replace(use_swin=False, use_3d=False).replace(**overrides)
+    return _preset_config(preset, grid).replace(use_swin=False, use_3d=False).replace(**overrides)
 
 
 PRETRAINED_FIELDS = ("regnet_pretrained_file", "swin_pretrained_file", "swin_pretrained_sha256")
@@ -103,7 +107,7 @@ def create_model(variant: str, preset: str = "paper", grid: str = "paper", **ove
     """Build a HOPE model.
 
     Args:
-        variant: "swin" (RegNet + SwinV2), "3d" (RegNet + sparse 3D) or "regnet" (RegNet alone).
+        variant: a registered factory (`list_models()`; each factory's docstring says its encoders).
         preset: "tiny" (CPU-sized) or "paper" (the report's sizes).
         grid: input grid preset, "paper" (768x768, 120 m) or "challenge" (256x256, 80 m).
         **overrides: HopeConfig fields, e.g. latent=False, regnet_pretrained_file="regnet.pth".

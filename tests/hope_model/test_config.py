@@ -21,13 +21,37 @@ def test_unknown_fields_and_values_raise():
     with pytest.raises(ValueError, match="unknown HopeConfig keys"):
         HopeConfig.from_dict({"focal": True, "bogus": 2})
     with pytest.raises(ValueError, match="unknown variant 'x'"):
-        HopeConfig(variant="x")
+        HopeConfig.from_dict({"variant": "x"})
     with pytest.raises(ValueError, match="sparse_backend"):
         HopeConfig(sparse_backend="cuda")
     with pytest.raises(ValueError, match="latent_sample"):
         HopeConfig(latent_sample="posterior")
     with pytest.raises(ValueError, match="divisible by decoder_groups"):
         HopeConfig(decoder_channels=24, decoder_groups=5)
+
+
+def test_the_variant_is_what_the_encoder_switches_say():
+    assert [HopeConfig(use_swin=s, use_3d=t).variant for s, t in ((1, 0), (0, 1), (0, 0), (1, 1))] == [
+        "swin", "3d", "regnet", "swin+3d"]
+    assert HopeConfig().variant == "swin" and "variant" not in HopeConfig().to_dict()
+    with pytest.raises(TypeError, match="variant"):
+        HopeConfig(variant="3d")  # no field: a label beside the switches could contradict them
+    with pytest.raises(ValueError, match="unknown HopeConfig keys \\['variant'\\]"):
+        HopeConfig().replace(variant="3d")
+
+
+def test_dicts_that_still_carry_the_variant_load_if_it_agrees_with_the_switches():
+    """HopeConfig dicts written when the variant was a field: the key is checked against the switches."""
+    three = model_config("3d", "tiny", "challenge")
+    old = {**three.to_dict(), "variant": "3d"}
+    assert HopeConfig.from_dict(old) == three
+    both = {**three.to_dict(), "use_swin": True, "variant": "swin+3d"}
+    assert HopeConfig.from_dict(both).variant == "swin+3d"
+    with pytest.raises(ValueError, match="says variant 'swin', but its switches use_swin=False, use_3d=True make "
+                                         "'3d'"):
+        HopeConfig.from_dict({**three.to_dict(), "variant": "swin"})
+    with pytest.raises(ValueError, match="unknown variant 'vit'.*one of \\['3d', 'regnet', 'swin', 'swin\\+3d'\\]"):
+        HopeConfig.from_dict({**three.to_dict(), "variant": "vit"})
 
 
 def test_report_defaults():

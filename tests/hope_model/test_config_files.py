@@ -24,7 +24,9 @@ ROWS = {1: "table2-1-baseline", 2: "table2-2-focal", 3: "table2-3-traced", 4: "t
         5: "table2-5-latent", 6: "table2-6-st-decoder", 7: "table2-7-swin", 8: "table2-8-st3d", 9: "table2-9-tta"}
 # row -> (the row it adds to, the HopeConfig fields that differ from it)
 STEPS = {2: (1, {"focal"}), 3: (2, {"traced"}), 4: (3, {"enriched_inputs"}), 5: (4, {"latent"}),
-         6: (5, {"st_decoder"}), 7: (6, {"use_swin", "variant"}), 8: (6, {"use_3d", "variant"}), 9: (8, {"tta"})}
+         6: (5, {"st_decoder"}), 7: (6, {"use_swin"}), 8: (6, {"use_3d"}), 9: (8, {"tta"})}
+# row -> the variant its encoder switches make
+VARIANTS = {**dict.fromkeys(range(1, 7), "regnet"), 7: "swin", 8: "3d", 9: "3d"}
 
 
 def train_config(name: str):
@@ -74,9 +76,11 @@ def test_table2_setting_is_in_every_row():
 @pytest.mark.parametrize("row", sorted(STEPS))
 def test_each_row_changes_exactly_its_switch(row):
     prev, fields = STEPS[row]
-    a, b = hope_config(ROWS[prev]).to_dict(), hope_config(ROWS[row]).to_dict()
+    before, after = hope_config(ROWS[prev]), hope_config(ROWS[row])
+    a, b = before.to_dict(), after.to_dict()
     assert {k for k in a if a[k] != b[k]} == fields
-    assert all(b[f] for f in fields if f != "variant")
+    assert all(b[f] for f in fields)
+    assert (before.variant, after.variant) == (VARIANTS[prev], VARIANTS[row])
 
 
 def _outputs(batch, seed=0):
@@ -110,7 +114,7 @@ def test_each_switch_does_what_its_row_says(make_batch):
         torch.manual_seed(0)
         models[r] = create_model(**{k: getattr(cfgs[r], k) for k in ("variant", "preset", "grid")},
                                  **{k: v for k, v in cfgs[r].to_dict().items()
-                                    if k not in ("variant", "preset", "grid", "use_swin", "use_3d")}).eval()
+                                    if k not in ("preset", "grid", "use_swin", "use_3d")}).eval()
     # enriched inputs: row 3 reads only occupancy + road_all, row 4 every channel
     from hope_model.hope import basic_input_mask
 

@@ -16,9 +16,15 @@ def test_variants_and_their_encoders():
     assert three.use_3d and not three.use_swin and three.regnet == "regnetx_002" and three.grid == "challenge"
 
 
+def test_each_factory_builds_the_variant_it_is_named_for():
+    assert [model_config(name).variant for name in list_models()] == list_models()
+
+
 def test_overrides_apply_last():
     cfg = model_config("swin", "tiny", "challenge", use_3d=True, fpn_channels=16)
     assert cfg.use_swin and cfg.use_3d and cfg.fpn_channels == 16
+    assert cfg.variant == "swin+3d"  # the switches, not the factory's name
+    assert model_config("regnet", use_swin=True) == model_config("swin")
 
 
 @pytest.mark.parametrize(

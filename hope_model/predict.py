@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from functools import cache, partial
 from pathlib import Path
 from collections.abc import Callable, Iterator
 
@@ -219,7 +220,8 @@ def iter_predictions(
     cfg: PredictConfig, models: list[LoadedModel], device: torch.device, rows: list[int] | None = None
 ) -> Iterator[tuple[str, dict, dict | None, Callable[[], dict]]]:
     """(scenario_id, prediction arrays [8, ...], truth arrays or None, context) for every selected scenario, in
-    order; context() gives the input planes pictures draw under the prediction (road, history).
+    order; context() gives the input planes pictures draw under the prediction (road, history), read from the
+    dataset for that scenario alone, whatever input channels the models read (see `context_reader`).
 
     `rows`: the dataset rows to predict (default `select_rows(cfg)`). Truth comes along only for pictures, and
     only where the dataset has it (a test-split dataset has none).
@@ -251,6 +253,8 @@ def iter_predictions(
     )
     amp = cfg.amp and device.type == "cuda"
     weights = list(cfg.weights) if cfg.weights is not None else None
+    read_context = context_reader(cfg.shards)
+    done = 0
     with tqdm(total=len(rows), disable=not cfg.progress, desc="hope-predict", unit="scenario") as bar:
         for batch in loader:
             batch = to_device(batch, device)
@@ -261,14 +265,33 @@ def iter_predictions(
             if with_truth:
                 truth = {f: batch[gt_key("vehicles", f)].cpu().numpy() for f in truth_keys}
             for b, sid in enumerate(batch["scenario_id"]):
-                def context(b: int = b, x: torch.Tensor = batch["input_2d"]) -> dict:
-                    from occflow_data.viz import context_planes
-
-                    return context_planes(x[b].float().cpu().numpy())
-
                 yield (sid, {k: v[b] for k, v in pred.items()},
-                       None if truth is None else {k: v[b] for k, v in truth.items()}, context)
+                       None if truth is None else {k: v[b] for k, v in truth.items()},
+                       partial(read_context, rows[done + b]))
+            done += len(batch["scenario_id"])
             bar.update(len(batch["scenario_id"]))
+
+
+def context_reader(shards: str | Path) -> Callable[[int], dict[int, np.ndarray]]:
+    """read(row): the context planes (occflow_data.viz.CONTEXT_CHANNELS: road, road edges, agents over time) of
+    dataset row `row`, read from the shards on demand.
+
+    Not the model's input: a model that reads only some channels (enriched_inputs off) has the others zeroed, and
+    its pictures would lose the road. Only the pictured samples are read, only those channel groups, and the
+    dataset is opened at the first read (never when nothing is pictured).
+    """
+    @cache
+    def dataset():
+        from occflow_data.storage import open_dataset
+        from occflow_data.viz import CONTEXT_CHANNELS
+
+        return CONTEXT_CHANNELS, open_dataset(Path(shards), columns=["input_2d"], channels=list(CONTEXT_CHANNELS))
+
+    def read(row: int) -> dict[int, np.ndarray]:
+        channels, ds = dataset()
+        return dict(zip(channels, ds[row]["input_2d"]))
+
+    return read
 
 
 def predict(cfg: PredictConfig) -> PredictResult:

@@ -144,3 +144,48 @@ def test_a_dataset_listing_a_scenario_twice_is_refused_before_any_work(setup, tm
         f"{samples[0]['scenario_id']} in manifest rows 0 and 1): a dataset must hold each scenario once "
         "(re-rasterize it)"]
     assert not (tmp_path / "sub").exists()
+
+
+def test_pictures_draw_the_road_a_model_does_not_read(setup, tmp_path):
+    """A model without enriched inputs reads occupancy + road_all only (the road edges zeroed); its pictures still
+    draw the dataset's road: pixel for pixel the picture of its prediction over the full-channel input."""
+    from PIL import Image
+
+    from hope_model.loaders import model_channels
+    from hope_model.predict import PredictConfig, iter_predictions, load_model, predict
+    from occflow_data.schema.grids import get_grid
+    from occflow_data.viz import Scene, context_planes, save_prediction_pictures
+    from occflow_data.viz.scene import ROAD_EDGE_CHANNELS
+
+    _, shards, _ = setup
+    torch.manual_seed(3)
+    args = dict(variant="swin", preset="tiny", grid="challenge", enriched_inputs=False)
+    ckpt = save_checkpoint(tmp_path / "plain.pt", {"model": create_model(**args).state_dict(), "model_args": args})
+    model = load_model(ckpt)
+    channels = model_channels(model.hope_cfg)
+    assert not set(ROAD_EDGE_CHANNELS) & set(channels)  # the model's input has no road edge
+    cfg = PredictConfig(checkpoints=(str(ckpt),), shards=str(shards), out=str(tmp_path / "sub"), device="cpu",
+                        batch_size=1, render_dir=str(tmp_path / "pics"), render_limit=1, progress=False)
+    predict(cfg)
+
+    sid, pred, truth, _ = next(iter_predictions(cfg, [model], torch.device("cpu")))
+    ids = open_dataset(shards, columns=["scenario_id"])
+    row = [ids[i]["scenario_id"] for i in range(len(ids))].index(sid)
+    full = open_dataset(shards)[row]
+    assert full["scenario_id"] == sid and full["input_2d"][list(ROAD_EDGE_CHANNELS)].any()
+    as_read = open_dataset(shards, channels=channels, zero_others=True)[row]["input_2d"]  # what the model sees
+    pictures = {}
+    for name, x in (("full", full["input_2d"]), ("as_read", as_read)):
+        scene = Scene(sid, get_grid("challenge"), context_planes(x), truth=truth)
+        pictures[name] = save_prediction_pictures(tmp_path / name, scene, pred)
+    edge = np.array([int(round(c * 255)) for c in viz_style.ROAD_EDGE])
+
+    def png(path):
+        return np.asarray(Image.open(path).convert("RGB")).astype(int)
+
+    for k in (0, 7):
+        got, want = png(tmp_path / "pics" / f"{sid}_wp{k}.png"), png(pictures["full"][k])
+        np.testing.assert_array_equal(got, want)
+        # the road edges are drawn: many more road-edge pixels than over the model's own input (legend only)
+        edges = int((got == edge).all(axis=-1).sum())
+        assert edges > 10 * int((png(pictures["as_read"][k]) == edge).all(axis=-1).sum()) > 0

@@ -33,10 +33,15 @@ class DataConfig:
 class ModelConfig:
     """What `hope_model.create_model` is called with (the grid comes from the shards)."""
 
-    variant: str = "swin"
+    variant: str = "swin"  # the registered factory (hope_model.list_models()); it sets use_swin / use_3d
     preset: str = "tiny"
     grid: str | None = None  # if set, the shards must be at this grid preset (Table 2: "challenge", 80 m inputs)
     overrides: dict = field(default_factory=dict)  # HopeConfig fields
+
+    def __post_init__(self) -> None:
+        if "variant" in self.overrides:
+            raise ValueError("model.overrides sets 'variant', which is no HopeConfig field: choose the factory with "
+                             "model.variant (--variant), or set the encoder switches use_swin / use_3d")
 
 
 @dataclass

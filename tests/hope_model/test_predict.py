@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -189,3 +190,14 @@ def test_pictures_draw_the_road_a_model_does_not_read(setup, tmp_path):
         # the road edges are drawn: many more road-edge pixels than over the model's own input (legend only)
         edges = int((got == edge).all(axis=-1).sum())
         assert edges > 10 * int((png(pictures["as_read"][k]) == edge).all(axis=-1).sum()) > 0
+
+
+def test_the_method_name_says_what_the_switches_built():
+    """A checkpoint of the regnet factory with use_3d switched on is a HOPE-3D model, and is named so."""
+    from hope_model.predict import LoadedModel, PredictConfig, _submission_defaults
+    from hope_model.registry import model_config
+
+    args = dict(variant="regnet", preset="tiny", grid="challenge", use_3d=True)
+    m = LoadedModel(Path("a.pt"), torch.nn.Linear(2, 3), args, model_config(**args))
+    d = _submission_defaults(PredictConfig(("a.pt",), "ds", "o"), [m])
+    assert d["unique_method_name"] == "HOPE-3d-tiny" and "(1 checkpoint(s): 3d-tiny)" in d["description"]

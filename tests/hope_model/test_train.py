@@ -124,6 +124,8 @@ def test_cli_config_file_flags_override_and_help(data, tmp_path):
     assert cfg.model.overrides == {"latent": False}
     with pytest.raises(ValueError, match="unknown config keys \\['lr'\\]"):
         config_from_dict({"lr": 1})
+    with pytest.raises(ValueError, match="sets 'variant', which is no HopeConfig field: choose the factory"):
+        resolve_train_config(str(conf), {"out": "o"}, ('variant="3d"',))
     res = CliRunner().invoke(train_main, ["--help"])
     assert res.exit_code == 0 and "Examples:" in res.output and "torchrun" in res.output
     res = CliRunner().invoke(train_main, ["--shards", str(data["train"])])

@@ -7,15 +7,17 @@ with the bundled protos), so duplicate-id handling plays no part: two TFRecord f
 Measured, per format (zarr, webdataset):
 - the CLI run as a subprocess: wall time and CPU time of the child (getrusage), per scene;
 - job start-up: the same command on one copy of each file (interpreter start, imports, job set-up, merge; the
-  minimum of --startup-runs runs), so (full - start-up) / (scenes - 2) is the per-scene cost of the steady state;
+  minimum of --startup-runs runs), so (full - start-up) / (scenes - 2) is the per-scene cost of the steady state,
+  given as the median of --full-runs runs of the whole job and their range (one run's start-up varies by up to
+  ~1 s CPU on the 2-vCPU VM, so a short job's steady figure varies by +-15 ms: hence 100 copies by default);
 - the inner parts in this process, per scene (minimum CPU time over --repeats): read (framing + parse + convert),
   rasterize to compact layers (occflow_data.raster.compact), encode (storage.layout.encode_values), and
   rasterize + encode + write of a one-sample shard through storage.write_shard (fsync included);
 - bytes per sample on disk (the shard files only, and the whole dataset directory).
 
 Usage:
-    .venv/bin/python benchmarks/end_to_end.py [--copies 30] [--repeats 5] [--startup-runs 3] [--formats zarr webdataset]
-        [--json F]
+    .venv/bin/python benchmarks/end_to_end.py [--copies 100] [--full-runs 3] [--repeats 5] [--startup-runs 3]
+        [--formats zarr webdataset] [--json F]
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 WOMD_DIR = REPO / ".." / "shared" / "data" / "womd"
@@ -85,8 +89,6 @@ def disk_bytes(root: Path) -> tuple[int, int]:
 
 def inner_parts(repeats: int) -> dict[str, float]:
     """Minimum CPU ms per real scene of each part of the write path, in this process."""
-    import numpy as np
-
     from occflow_data.raster.compact import rasterize_compact
     from occflow_data.raster.config import RasterConfig
     from occflow_data.scratch import reuse_freed_memory
@@ -130,10 +132,11 @@ def inner_parts(repeats: int) -> dict[str, float]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--copies", type=int, default=30, help="copies of each real record (scenes = 2 x copies)")
+    ap.add_argument("--copies", type=int, default=100, help="copies of each real record (scenes = 2 x copies)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--formats", nargs="+", default=["zarr", "webdataset"])
     ap.add_argument("--startup-runs", type=int, default=3, help="runs of the one-copy job (its minimum is taken)")
+    ap.add_argument("--full-runs", type=int, default=3, help="runs of the whole job (the median steady figure)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     if not all((WOMD_DIR / f).is_file() for f in REAL_FILES.values()):
@@ -149,15 +152,18 @@ def main() -> int:
             # start-up varies by ~1 s CPU from run to run on the shared VM: its minimum over a few runs
             starts = [run_cli(one, tmp / f"start-{fmt}", fmt) for _ in range(args.startup_runs)]
             start = {k: min(s[k] for s in starts) for k in starts[0]}
-            run = run_cli(full, tmp / f"out-{fmt}", fmt)
+            runs = [run_cli(full, tmp / f"out-{fmt}", fmt) for _ in range(args.full_runs)]
             shards, total = disk_bytes(tmp / f"out-{fmt}")
-            steady_wall = (run["wall_s"] - start["wall_s"]) / (scenes - 2) * 1e3
-            steady_cpu = (run["cpu_s"] - start["cpu_s"]) / (scenes - 2) * 1e3
+            steady = {k: sorted((r[k] - start[k]) / (scenes - 2) * 1e3 for r in runs) for k in start}
+            run = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
             result[fmt] = {
                 "scenes": scenes, **run, "startup_wall_s": start["wall_s"], "startup_cpu_s": start["cpu_s"],
                 "per_scene_wall_ms": run["wall_s"] / scenes * 1e3, "per_scene_cpu_ms": run["cpu_s"] / scenes * 1e3,
-                "steady_wall_ms": steady_wall, "steady_cpu_ms": steady_cpu,
-                "steady_sys_ms": (run["sys_s"] - start["sys_s"]) / (scenes - 2) * 1e3,
+                "steady_wall_ms": float(np.median(steady["wall_s"])),
+                "steady_cpu_ms": float(np.median(steady["cpu_s"])),
+                "steady_cpu_ms_range": [steady["cpu_s"][0], steady["cpu_s"][-1]],
+                "steady_wall_ms_range": [steady["wall_s"][0], steady["wall_s"][-1]],
+                "steady_sys_ms": float(np.median(steady["sys_s"])),
                 "shard_mb_per_sample": shards / scenes / 1e6, "dir_mb_per_sample": total / scenes / 1e6,
             }
     try:
@@ -171,7 +177,8 @@ def main() -> int:
         print(f"{fmt:>10}: {r['scenes']} scenes {r['wall_s']:.1f} s wall / {r['cpu_s']:.1f} s CPU "
               f"({r['per_scene_wall_ms']:.0f} / {r['per_scene_cpu_ms']:.0f} ms per scene); start-up "
               f"{r['startup_wall_s']:.2f} s wall / {r['startup_cpu_s']:.2f} s CPU; steady "
-              f"{r['steady_wall_ms']:.1f} ms wall / {r['steady_cpu_ms']:.1f} ms CPU per scene "
+              f"{r['steady_wall_ms']:.1f} ms wall / {r['steady_cpu_ms']:.1f} ms CPU per scene (median of "
+              f"{args.full_runs}; CPU {r['steady_cpu_ms_range'][0]:.1f}-{r['steady_cpu_ms_range'][1]:.1f}) "
               f"({r['steady_sys_ms']:.1f} of it system); "
               f"{r['shard_mb_per_sample']:.4f} MB/sample shards, {r['dir_mb_per_sample']:.4f} MB/sample directory")
     print("inner parts, CPU ms per real scene:", result["inner_cpu_ms"])

@@ -76,7 +76,7 @@ def save_png(image: Image.Image, path: str | Path) -> Path:
     """Write `image` as PNG (parent directories created); returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    image.save(path, optimize=True)
+    image.save(path, compress_level=6)  # not optimize=True: ~5 % smaller, several times slower (BENCHMARKS.md)
     return path
 
 

@@ -16,6 +16,8 @@ import struct
 import numcodecs
 import numpy as np
 
+from ..errors import ShardError
+
 MAGIC = b"OFB2"
 MAX_HEADER_BYTES = 1 << 20
 ZSTD_MAGIC = 0xFD2FB528
@@ -23,7 +25,12 @@ _zstd = {level: numcodecs.Zstd(level=level) for level in (1, 3, 6, 9)}
 
 
 class BlobError(ValueError):
-    """Malformed or hostile blob bytes."""
+    """Malformed or hostile bytes of a stored sample: the one error type every occflow decoder raises for bad data
+    (the zarr codec, the webdataset handler, Dataset and the shard readers: docs/ENCODING.md, "Reading safely")."""
+
+
+class ShardBlobError(ShardError, BlobError):
+    """Bad bytes of a sample read from a shard: a ShardError naming the shard and sample, and a BlobError."""
 
 
 def compress(data: bytes | np.ndarray, level: int = 3) -> bytes:
@@ -68,7 +75,10 @@ def decompress(part: bytes | memoryview, expected: int, what: str = "part") -> b
     declared = frame_content_size(part)
     if declared != expected:
         raise BlobError(f"{what} declares {declared} bytes, expected {expected}")
-    out = _zstd[1].decode(part)
+    try:
+        out = _zstd[1].decode(part)
+    except (RuntimeError, ValueError, TypeError) as e:  # numcodecs' report of a corrupt frame
+        raise BlobError(f"{what} is a corrupt zstd frame: {e}") from None
     if len(out) != expected:
         raise BlobError(f"{what} inflated to {len(out)} bytes, expected {expected}")
     return bytes(out)
@@ -90,12 +100,14 @@ def read_header(blob: bytes | memoryview) -> tuple[dict, int]:
         raise BlobError(f"blob header of {hlen} bytes does not fit the blob of {len(mv)}")
     try:
         header = json.loads(bytes(mv[8 : 8 + hlen]))
-    except ValueError as e:
-        raise BlobError(f"blob header is not JSON: {e}") from None
+    except (ValueError, RecursionError) as e:  # (RecursionError: a header nested thousands deep)
+        raise BlobError(f"blob header is not JSON: {type(e).__name__}: {str(e)[:200]}") from None
     if not isinstance(header, dict) or not isinstance(header.get("parts"), list) or "kind" not in header:
         raise BlobError("blob header lacks kind or parts")
+    if not isinstance(header["kind"], str):
+        raise BlobError(f"blob kind {str(header['kind'])[:80]!r} is not a name")
     sizes = header["parts"]
-    if not all(isinstance(n, int) and n >= 0 for n in sizes):
+    if not all(type(n) is int and n >= 0 for n in sizes):
         raise BlobError("blob part sizes must be non-negative integers")
     if 8 + hlen + sum(sizes) != len(mv):
         raise BlobError(f"blob has {len(mv)} bytes, its header describes {8 + hlen + sum(sizes)}")

@@ -21,10 +21,11 @@ decompressing (blob.decompress).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 
+from . import checks
 from .blob import BlobError, compress, decompress, shuffle_bytes, unshuffle_bytes
 
 ONE_BITS = np.float32(1.0).view(np.uint32)
@@ -52,28 +53,47 @@ def smallest_int(lo: int, hi: int) -> np.dtype:
 
 
 class Parts:
-    """The parts of one blob, decompressed on first use and cached (groups share parts)."""
+    """The parts of one raster blob (C channels of P pixels), decompressed on first use and cached (groups share
+    parts), within a byte budget: what the parts inflate to and the tables derived from them, together, may not
+    exceed `budget` (budget.part_budget of the array), so no header can make a decode hold more than that."""
 
-    def __init__(self, parts: list, p: int, budget: int = 1 << 31):
+    def __init__(self, parts: list, p: int, budget: int, c: int = 1):
         self._parts = parts
         self.p = p
-        self._budget = budget  # bytes all parts may inflate to together (hostile headers)
+        self.c = c  # channels of the raster: no plane, table or group count of one of its headers exceeds it
+        self._budget = budget
         self._raw: dict[int, bytes] = {}
+        self._sizes: dict[int, int] = {}
         self._arrays: dict[tuple, np.ndarray] = {}
         self._planes: dict[int, np.ndarray] = {}
-        self._unions: dict[tuple, np.ndarray] = {}
+        self._derived: dict[tuple, object] = {}
+
+    @property
+    def count(self) -> int:
+        """Parts of the blob."""
+        return len(self._parts)
+
+    def ref(self, desc: dict, key: str) -> int:
+        """The part a group field names (BlobError unless the blob has it)."""
+        return checks.part_index(desc, key, len(self._parts))
+
+    def charge(self, nbytes: int, what: str) -> None:
+        """Count `nbytes` against the budget (BlobError, before anything is allocated, if they do not fit)."""
+        if nbytes > self._budget:
+            raise BlobError(f"{what} would need {nbytes} bytes, more than its array can need")
+        self._budget -= nbytes
 
     def raw(self, i: int, expected: int) -> bytes:
-        if not isinstance(i, int) or not 0 <= i < len(self._parts):
+        """The bytes of part i, which must inflate to `expected` bytes (each time it is read)."""
+        if not checks.is_int(i) or not 0 <= i < len(self._parts):
             raise BlobError(f"group refers to part {i!r}; the blob has {len(self._parts)}")
+        known = self._sizes.setdefault(i, expected)
+        if known != expected:
+            raise BlobError(f"part {i} is read as {expected} bytes and as {known}")
         got = self._raw.get(i)
         if got is None:
-            if expected > self._budget:
-                raise BlobError(f"part {i} would inflate to {expected} bytes, beyond what the array can need")
-            self._budget -= expected
+            self.charge(expected, f"part {i}")
             got = self._raw[i] = decompress(self._parts[i], expected, f"part {i}")
-        elif len(got) != expected:
-            raise BlobError(f"part {i} is read as {expected} bytes and as {len(got)}")
         return got
 
     def array(self, i: int, dtype: np.dtype, count: int, shuffled: bool = False) -> np.ndarray:
@@ -83,9 +103,11 @@ class Parts:
         got = self._arrays.get(key)
         if got is None:
             b = self.raw(i, dtype.itemsize * count)
-            got = (
-                unshuffle_bytes(b, dtype, count) if shuffled and dtype.itemsize > 1 else np.frombuffer(b, dtype, count)
-            )
+            if shuffled and dtype.itemsize > 1:
+                got = unshuffle_bytes(b, dtype, count)
+                del self._raw[i]  # the unshuffled copy replaces the bytes (a later raw read inflates, and pays, anew)
+            else:
+                got = np.frombuffer(b, dtype, count)
             self._arrays[key] = got
         return got
 
@@ -99,17 +121,21 @@ class Parts:
 
     def plane_pixels(self, i: int, nplanes: int, plane: int) -> np.ndarray:
         """Pixel indices (ascending) set in one plane of part i."""
-        return self.union(i, nplanes, [plane])
+        return set_bits(self.packed(i, nplanes)[plane], self.p)
 
     def union(self, i: int, nplanes: int, planes: list[int]) -> np.ndarray:
-        """Pixel indices (ascending) set in any of `planes` of part i."""
-        key = (i, tuple(planes))
-        got = self._unions.get(key)
+        """Pixel indices (ascending) set in any of `planes` (distinct, in [0, nplanes)) of part i."""
+        packed = self.packed(i, nplanes)
+        row = packed[planes[0]] if len(planes) == 1 else np.bitwise_or.reduce(packed[planes], axis=0)
+        return set_bits(row, self.p)
+
+    def derived(self, key: tuple, nbytes: int, what: str, make):
+        """make(), cached under `key` and charged `nbytes` once: what several groups derive from one part (a
+        cumulated id stream, a table and its non-zero entries) is made once per blob, never once per group."""
+        got = self._derived.get(key)
         if got is None:
-            packed = self.packed(i, nplanes)
-            _check_indices(planes, nplanes, "plane")
-            row = packed[planes[0]] if len(planes) == 1 else np.bitwise_or.reduce(packed[planes], axis=0)
-            got = self._unions[key] = set_bits(row, self.p)
+            self.charge(nbytes, what)
+            got = self._derived[key] = make()
         return got
 
 
@@ -130,18 +156,6 @@ def set_bits(packed: np.ndarray, p: int) -> np.ndarray:
         idx = np.flatnonzero(np.unpackbits(packed[nz]).view(bool))
         pix = nz[idx >> 3] * 8 + (idx & 7)
     return pix[pix < p] if len(pix) and pix[-1] >= p else pix
-
-
-def _check_indices(values, bound: int, what: str) -> None:
-    if not all(isinstance(v, int) and 0 <= v < bound for v in values):
-        raise BlobError(f"{what} indices {values} outside [0, {bound})")
-
-
-def _positive(desc: dict, key: str, limit: int = 1 << 40) -> int:
-    v = desc.get(key)
-    if not isinstance(v, int) or not 0 <= v <= limit:
-        raise BlobError(f"group field {key!r} = {v!r} is not a count")
-    return v
 
 
 # -- encoders of dense groups ------------------------------------------------------------------------------------
@@ -196,128 +210,178 @@ def encode_dense_group(x: np.ndarray, parts: list[bytes], codecs=("zeros", "bits
 
 
 # -- the one parser ----------------------------------------------------------------------------------------------
+#
+# Every group field is checked before it is used (checks.py): part references exist, counts are bounded by what
+# they count (pixels by P, planes and table rows by the raster's C channels, everything inflated by the budget of
+# Parts), index lists lie inside what they index and, where a repeat has no use (the planes of a mask union), are
+# distinct. check_groups has already made every group's rows distinct channels, each in one group only, so a
+# decode does each stored row's work once: the work and the memory of a decode are O(header) in Python plus
+# numpy work bounded by the inflated parts and rows x P.
 
 
-def group_rows(desc: dict, parts: Parts, rows: list[int],
+def check_groups(groups, c: int) -> list[dict]:
+    """The groups of a raster header: a list of {rows, codec, ...} whose rows are distinct channels in [0, c), no
+    channel in two groups (a channel in none is +0.0), each codec known."""
+    if not isinstance(groups, list):
+        raise BlobError(f"raster groups {str(groups)[:80]!r} are not a list")
+    seen: set[int] = set()
+    listed = 0
+    for g in groups:
+        if not isinstance(g, dict):
+            raise BlobError(f"raster group {str(g)[:80]!r} is not an object")
+        rows = checks.index_list(g.get("rows"), c, "group row")
+        if g.get("codec") not in _READERS:
+            raise BlobError(f"unknown channel codec {str(g.get('codec'))[:80]!r}")
+        listed += len(rows)
+        seen.update(rows)
+        if len(seen) != listed:
+            raise BlobError("raster groups list a channel twice (within a group or in two groups)")
+    return groups
+
+
+def group_rows(desc: dict, parts: Parts, want: Sequence[int] | None = None,
                zeros_ok: bool = False) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
     """The decoded group row by row: (row, ascending pixel indices, uint32 values there); all other pixels +0.0.
 
-    Values may be one uint32 scalar for all pixels (``bits``). Only the rows in `rows` (a subset of the group's)
-    are decoded. With `zeros_ok` the listed values may include +0.0 (what a scatter into zeros can take: it
-    saves filtering them out). The one place that parses the codecs: dense decoding scatters these, packing
-    keeps them.
+    Values may be one uint32 scalar for all pixels (``bits``). Only the rows at positions `want` of the group's
+    rows are decoded (None: all). With `zeros_ok` the listed values may include +0.0 (what a scatter into zeros
+    can take: it saves filtering them out). The one place that parses the codecs: dense decoding scatters these,
+    packing keeps them. `desc` must have passed check_groups.
     """
-    codec = desc.get("codec")
     group = desc["rows"]
-    p = parts.p
-    want = [i for i, r in enumerate(group) if r in rows]
-    if codec == "zeros" or not want:
-        return
-    if codec == "bits":
-        n = _positive(desc, "nplanes", 1 << 20)
-        planes = desc["planes"]
-        _check_indices(planes, n, "plane")
-        for i in want:
-            yield group[i], parts.plane_pixels(desc["part"], n, planes[i]), ONE_BITS
-        return
-    if codec in ("ids", "idmap", "palette"):
-        id_dtype = _ID_DTYPES.get(desc.get("id_bytes"))
-        if id_dtype is None:
-            raise BlobError(f"id_bytes {desc.get('id_bytes')!r} is not 1, 2 or 4")
-        if codec == "palette":
-            k = _positive(desc, "k", MAX_PALETTE)
-            table = parts.array(desc["table"], np.uint32, len(group) * k, shuffled=True).reshape(len(group), k)
-            table = np.concatenate([np.zeros((len(group), 1), np.uint32), table], axis=1)
-            trows, ids_part, k = list(range(len(group))), desc["ids"], k + 1
-            lut_nonzero = table != 0
-        else:
-            k, tn = _positive(desc, "k", 1 << 31), _positive(desc, "tn", 1 << 20)
-            trows = desc["trows"]
-            _check_indices(trows, tn, "table row")
-            if len(trows) != len(group):
-                raise BlobError("ids group has a table row per channel")
-            table = parts.array(desc["table"], np.uint32, tn * k, shuffled=True).reshape(tn, k)
-            if desc.get("table_delta"):  # entries stored as differences of successive bit patterns (mod 2**32)
-                table = np.cumsum(table, axis=1, dtype=np.uint32)
-            lut_nonzero = table != 0
-            ids_part = desc["ids"]
-        if codec == "ids":
-            pix = parts.union(desc["mask"], _positive(desc, "nplanes", 1 << 20), desc["planes"])
-            offset, count = _positive(desc, "offset"), _positive(desc, "count")
-            if count != len(pix):
-                raise BlobError(f"ids group has {count} ids for {len(pix)} pixels")
-            total = _positive(desc, "total")
-            if offset + count > total:
-                raise BlobError(f"ids [{offset}, {offset + count}) outside the {total} stored")
-            ids = parts.array(ids_part, id_dtype, total, shuffled=True)
-            if desc.get("ids_delta"):  # stored as differences of successive ids (mod 2**bits)
-                ids = np.cumsum(ids, dtype=id_dtype)
-            ids = ids[offset : offset + count]
-        else:
-            ids = parts.array(ids_part, id_dtype, p, shuffled=True)
-            pix = np.flatnonzero(ids != 0)  # (a scan of bools is several times faster than one of ints)
-            ids = ids[pix]
-        sel = ids.astype(np.intp)  # (fancy indexing is fastest with intp indices)
-        if sel.size and int(sel.max()) >= k:
-            raise BlobError(f"id {int(sel.max())} beyond the table's {k} entries")
-        used = None
-        for i in want:
-            lut = table[trows[i]]
-            nonzero = lut_nonzero[trows[i]]
-            count = np.count_nonzero(nonzero)
-            if count == 0:
-                continue
-            if not zeros_ok and used is None:  # the ids these pixels use: a +0.0 elsewhere in a table costs nothing
-                used = np.zeros(k, bool)
-                used[sel] = True
-            if zeros_ok or not np.any(used & ~nonzero):
-                yield group[i], pix, lut[sel]
-            else:  # only the non-zero values: fewer scattered stores and untouched zero pages
-                keep = np.flatnonzero(nonzero[sel])
-                yield group[i], pix[keep], lut[sel[keep]]
-        return
-    if codec == "sparse":
-        n = _positive(desc, "n", p)
-        pix = parts.plane_pixels(desc["mask"], 1, 0)
-        if len(pix) != n:
-            raise BlobError(f"sparse group mask has {len(pix)} pixels set, its header says {n}")
-        values = parts.array(desc["values"], np.uint32, len(group) * n, shuffled=True).reshape(len(group), n)
-        for i in want:
-            yield group[i], pix, values[i]
-        return
-    if codec == "ratio":
-        n = _positive(desc, "n", p)
-        pix = parts.plane_pixels(desc["mask"], 1, 0)
-        if len(pix) != n:
-            raise BlobError(f"ratio group mask has {len(pix)} pixels set, its header says {n}")
-        den_dtype = _ID_DTYPES.get(desc.get("den_bytes"))
-        q_dtype, r_dtype = _NUM_DTYPES.get(desc.get("q_bytes")), _NUM_DTYPES.get(desc.get("r_bytes"))
-        q_parts, r_parts = desc.get("q", ()), desc.get("r", ())
-        if den_dtype is None or q_dtype is None or r_dtype is None or not len(q_parts) == len(r_parts) == len(group):
-            raise BlobError("ratio group needs den_bytes, q_bytes, r_bytes and q and r parts per channel")
-        den_int = parts.array(desc["den"], den_dtype, n, shuffled=True).astype(np.int64)
-        den = den_int.astype(np.float64)
-        for i in want:
-            q = parts.array(q_parts[i], q_dtype, n, shuffled=True).astype(np.int64)
-            num = (q * den_int + parts.array(r_parts[i], r_dtype, n, shuffled=True)).astype(np.float64)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                values = (num / den).astype(np.float32).view(np.uint32)
-            if zeros_ok:
-                yield group[i], pix, values
-                continue
-            keep = np.flatnonzero(values != 0)
+    want = range(len(group)) if want is None else want
+    if len(want) == 0:
+        return iter(())
+    return _READERS[desc["codec"]](desc, parts, group, want, zeros_ok)
+
+
+def _zeros(desc, parts, group, want, zeros_ok):
+    return iter(())
+
+
+def _bits(desc, parts, group, want, zeros_ok):
+    n = checks.count(desc, "nplanes", parts.c, "bits group")
+    planes = checks.index_list(desc.get("planes"), n, "plane", length=len(group))
+    packed = parts.packed(parts.ref(desc, "part"), n)
+    for i in want:
+        yield group[i], set_bits(packed[planes[i]], parts.p), ONE_BITS
+
+
+def _table(desc: dict, parts: Parts, tn: int, k: int, delta: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(uint32 table [tn, k], whether each table row holds a non-zero entry) of an ids or idmap group."""
+    i = parts.ref(desc, "table")
+    raw = parts.array(i, np.uint32, tn * k, shuffled=True).reshape(tn, k)
+    table = raw
+    if delta:  # entries stored as differences of successive bit patterns (mod 2**32)
+        table = parts.derived(("table", i, tn, k), 4 * tn * k, f"part {i} cumulated",
+                              lambda: np.cumsum(raw, axis=1, dtype=np.uint32))
+    row_nonzero = parts.derived(("table_rows", i, tn, k, delta), tn * k, f"part {i} scanned",
+                                lambda: np.any(table != 0, axis=1))
+    return table, row_nonzero
+
+
+def _ids(desc, parts, group, want, zeros_ok):
+    codec = desc["codec"]
+    id_dtype = checks.choice(desc, "id_bytes", _ID_DTYPES)
+    if codec == "palette":
+        k = checks.count(desc, "k", MAX_PALETTE, "palette group")
+        i = parts.ref(desc, "table")
+        table = parts.array(i, np.uint32, len(group) * k, shuffled=True).reshape(len(group), k)  # ids 1..k
+        row_nonzero = np.any(table != 0, axis=1)
+        trows = range(len(group))
+    else:
+        tn, k = checks.count(desc, "tn", parts.c, "ids group"), checks.count(desc, "k", 1 << 31, "ids group")
+        trows = checks.index_list(desc.get("trows"), tn, "table row", length=len(group))
+        table, row_nonzero = _table(desc, parts, tn, k, checks.flag(desc, "table_delta"))
+    ids_part = parts.ref(desc, "ids")
+    if codec == "ids":
+        nplanes = checks.count(desc, "nplanes", parts.c, "ids group")
+        planes = checks.index_list(desc.get("planes"), nplanes, "mask plane", unique=True, nonempty=True)
+        pix = parts.union(parts.ref(desc, "mask"), nplanes, planes)
+        n = checks.count(desc, "count", parts.p, "ids group")
+        if n != len(pix):
+            raise BlobError(f"ids group has {n} ids for {len(pix)} pixels")
+        total = checks.count(desc, "total", 1 << 40, "ids group")
+        offset = checks.count(desc, "offset", total, "ids group")
+        if offset + n > total:
+            raise BlobError(f"ids [{offset}, {offset + n}) outside the {total} stored")
+        stream = parts.array(ids_part, id_dtype, total, shuffled=True)
+        if checks.flag(desc, "ids_delta"):  # stored as differences of successive ids (mod 2**bits)
+            plain = stream
+            stream = parts.derived(("ids", ids_part, id_dtype.str, total), stream.nbytes,
+                                   f"part {ids_part} cumulated", lambda: np.cumsum(plain, dtype=id_dtype))
+        ids = stream[offset : offset + n]
+    else:
+        ids = parts.array(ids_part, id_dtype, parts.p, shuffled=True)
+        pix = np.flatnonzero(ids != 0)  # (a scan of bools is several times faster than one of ints)
+        ids = ids[pix]
+    sel = ids.astype(np.intp)  # (fancy indexing is fastest with intp indices)
+    if codec == "palette":
+        sel -= 1  # palette id i > 0 is table column i - 1 (0: all zero, never listed)
+    if sel.size and int(sel.max()) >= k:
+        raise BlobError(f"id {int(sel.max())} beyond the table's {k} entries")
+    for i in want:
+        t = trows[i]
+        if not row_nonzero[t]:
+            continue
+        values = table[t][sel]
+        if zeros_ok:
+            yield group[i], pix, values
+            continue
+        keep = np.flatnonzero(values)
+        if len(keep) == len(values):
+            yield group[i], pix, values
+        else:  # only the non-zero values: fewer scattered stores and untouched zero pages
             yield group[i], pix[keep], values[keep]
-        return
-    raise BlobError(f"unknown channel codec {codec!r}")
 
 
-def decode_group(desc: dict, parts: Parts, out: np.ndarray, rows: list[int], row_of: dict[int, int] | None = None,
-                 written: list | None = None) -> None:
-    """Write the `rows` of a group into `out`, a uint32 [R, P] array that is all zero there (row r goes to
-    out[row_of[r]] when `row_of` is given, else to out[r]); `written` collects (output row, pixels) of every
-    store, what a reused buffer must clear."""
-    for r, pix, values in group_rows(desc, parts, rows, zeros_ok=True):
-        r = r if row_of is None else row_of[r]
+def _masked(desc, parts, what: str) -> tuple[int, np.ndarray]:
+    """(n, the n pixels of the group's one-plane mask part)."""
+    n = checks.count(desc, "n", parts.p, what)
+    pix = parts.plane_pixels(parts.ref(desc, "mask"), 1, 0)
+    if len(pix) != n:
+        raise BlobError(f"{what} mask has {len(pix)} pixels set, its header says {n}")
+    return n, pix
+
+
+def _sparse(desc, parts, group, want, zeros_ok):
+    n, pix = _masked(desc, parts, "sparse group")
+    values = parts.array(parts.ref(desc, "values"), np.uint32, len(group) * n, shuffled=True).reshape(len(group), n)
+    for i in want:
+        yield group[i], pix, values[i]
+
+
+def _ratio(desc, parts, group, want, zeros_ok):
+    n, pix = _masked(desc, parts, "ratio group")
+    den_dtype = checks.choice(desc, "den_bytes", _ID_DTYPES)
+    q_dtype, r_dtype = checks.choice(desc, "q_bytes", _NUM_DTYPES), checks.choice(desc, "r_bytes", _NUM_DTYPES)
+    q_parts = checks.index_list(desc.get("q"), parts.count, "q part", length=len(group))
+    r_parts = checks.index_list(desc.get("r"), parts.count, "r part", length=len(group))
+    den_int = parts.array(parts.ref(desc, "den"), den_dtype, n, shuffled=True).astype(np.int64)
+    den = den_int.astype(np.float64)
+    for i in want:
+        q = parts.array(q_parts[i], q_dtype, n, shuffled=True).astype(np.int64)
+        num = (q * den_int + parts.array(r_parts[i], r_dtype, n, shuffled=True)).astype(np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            values = (num / den).astype(np.float32).view(np.uint32)
+        if zeros_ok:
+            yield group[i], pix, values
+            continue
+        keep = np.flatnonzero(values != 0)
+        yield group[i], pix[keep], values[keep]
+
+
+_READERS = {"zeros": _zeros, "bits": _bits, "ids": _ids, "idmap": _ids, "palette": _ids, "sparse": _sparse,
+            "ratio": _ratio}
+
+
+def decode_group(desc: dict, parts: Parts, out: np.ndarray, want: Sequence[int] | None = None,
+                 row_of: np.ndarray | None = None, written: list | None = None) -> None:
+    """Write the rows at positions `want` of a group (None: all) into `out`, a uint32 [R, P] array that is all
+    zero there (row r goes to out[row_of[r]] when `row_of` is given, else to out[r]); `written` collects (output
+    row, pixels) of every store, what a reused buffer must clear."""
+    for r, pix, values in group_rows(desc, parts, want, zeros_ok=True):
+        r = r if row_of is None else int(row_of[r])
         if written is not None:
             written.append((r, pix))
         out[r][pix] = values

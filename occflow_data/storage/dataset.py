@@ -11,13 +11,13 @@ import pyarrow as pa
 
 from ..errors import ShardError
 from ..schema import channels as ch
-from ..schema.sample import sample_keys
+from .blob import ShardBlobError
+from .budget import schema_shapes
 from .checksums import crc32c
-from .encoding import INPUT_3D
 from .file_reads import as_shard_error, read_window
 from .layout import decode_members, members_for
 from .manifest import read_manifest
-from .metadata import check_schema_version, grid_from_metadata, gt_classes_from_metadata, read_dataset_metadata
+from .metadata import check_schema_version, read_dataset_metadata
 from .names import MANIFEST_NAME, METADATA_NAME
 from .packed import is_raster_key
 from .reuse import OutputPool
@@ -147,15 +147,9 @@ class Dataset(Sequence):
         self._file_of = file_of.reshape(files.shape)
 
     def _expected_shapes(self) -> dict[str, tuple]:
-        """What each stored array must be (checked before decoding: hostile shards)."""
-        try:
-            spec = sample_keys(grid_from_metadata(self.metadata), gt_classes_from_metadata(self.metadata))
-        except (ValueError, KeyError, TypeError):
-            return {}
-        out = {k: s.shape for k, s in spec.items() if None not in s.shape and s.dtype != "str"}
-        size = spec["input_2d"].shape[-1]
-        out[INPUT_3D] = (ch.INPUT_3D_TIME_STEPS, size, size)
-        return out
+        """What each stored array must be (checked before decoding: hostile shards); keys the metadata does not
+        size get the schema's envelope (storage.budget)."""
+        return schema_shapes(self.metadata)
 
     def _pooled_shapes(self) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
         """Dense raster outputs (input_2d, float32 gt_*) this dataset decodes into reused arrays."""
@@ -198,7 +192,7 @@ class Dataset(Sequence):
         for m in self._members:
             data = self._read(int(self._file_of[i, m]), int(self._offsets[i, m]), int(self._sizes[i, m]))
             if crc32c(data) != int(self._crcs[i, m]):
-                raise ShardError(f"{self._where(i)}: member {self.member_names[m]!r} fails its CRC-32C")
+                raise ShardBlobError(f"{self._where(i)}: member {self.member_names[m]!r} fails its CRC-32C")
             out[self.member_names[m]] = data
         return out
 

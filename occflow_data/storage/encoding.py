@@ -12,17 +12,20 @@ the rasterizer's compact layers (occflow_data.raster.compact), which never makes
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 
 import numpy as np
 
 from ..schema import channels as ch
 from ..schema.grids import NUM_HISTORY_STEPS
 from ..schema.voxels import NUM_FEATURES, voxels_from_codes
+from . import checks
 from .blob import BlobError, compress, pack_blob, shuffle_bytes, unpack_blob
+from .budget import MAX_ELEMENTS, MAX_OTHER_BYTES, RASTER_KEYS_DTYPE, expected_shape, is_schema_raster, part_budget
 from .codecs import (
     ONE_BITS,
     Parts,
+    check_groups,
     decode_group,
     encode_dense_group,
     group_rows,
@@ -38,7 +41,8 @@ ENCODING_VERSION = 2
 INPUT_3D_KEYS = ("input_3d_coords", "input_3d_feats")
 INPUT_3D = "input_3d"  # the stored key of the 3D input (both SPEC keys)
 ROAD_CODE_BITS = (3, 4, 5)  # road centre, road edge, other road: the same at every t
-MAX_ELEMENTS = 1 << 28  # no stored array may declare more elements (hostile headers)
+RASTER_KINDS = "iufSUV"  # numpy kinds of the 4-byte arrays a raster blob holds (encode_array)
+RAW_KINDS = "biufcmMSUV"  # numpy kinds of the arrays a raw blob holds: anything but objects
 
 
 def _input_2d_groups() -> list[list[int]]:
@@ -100,75 +104,77 @@ def encode_raster(a: np.ndarray, channel_axis: int | None = None, groups: list[l
     return pack_blob(header, parts)
 
 
-def _raster_meta(header: dict) -> tuple[tuple[int, ...], np.dtype, int | None, int, int]:
-    shape, dtype, axis = header.get("shape"), header.get("dtype"), header.get("channel_axis")
-    if not isinstance(shape, list) or not all(isinstance(n, int) and n >= 0 for n in shape):
-        raise BlobError(f"raster shape {shape!r} is not a list of sizes")
-    if math.prod(shape) > MAX_ELEMENTS:
-        raise BlobError(f"raster shape {shape} is too big")
-    try:
-        dtype = np.dtype(dtype)
-    except TypeError:
-        raise BlobError(f"raster dtype {dtype!r} unknown") from None
-    if dtype.itemsize != 4 or dtype.hasobject or axis not in (None, 0, -1) or (axis is not None and not shape):
+def raster_meta(header: dict) -> tuple[tuple[int, ...], np.dtype, int | None, int, int]:
+    dtype = checks.dtype_of(header.get("dtype"), "raster", RASTER_KINDS, 4)
+    shape = checks.shape_of(header.get("shape"), "raster", MAX_ELEMENTS)
+    axis = header.get("channel_axis")
+    if not (axis is None or (checks.is_int(axis) and axis in (0, -1))) or (axis is not None and not shape):
         raise BlobError(f"raster of {dtype} with channel axis {axis!r} is not stored this way")
     c, p = _geometry(shape, axis)
-    return tuple(shape), dtype, axis, c, p
+    return shape, dtype, axis, c, p
 
 
 def _budget(c: int, p: int) -> int:
-    """Bytes the parts of a C x P raster may inflate to: twice its own size (its codecs never need more)."""
-    return 8 * c * p + (1 << 16)
+    """Bytes the parts of a C x P raster may inflate to (budget.part_budget of its 4-byte values)."""
+    return part_budget(4 * c * p)
 
 
-def _select(
-    groups: list[dict], c: int, channels: Sequence[int] | None, full: bool = False
-) -> tuple[list[int], dict[int, int] | None]:
-    """(stored rows to decode, stored row -> output row or None for the identity: all rows, or `full` layout)."""
-    for g in groups:
-        rows = g.get("rows") if isinstance(g, dict) else None
-        if not isinstance(rows, list) or not all(isinstance(r, int) and 0 <= r < c for r in rows):
-            raise BlobError(f"group rows {rows!r} outside the raster's {c} channels")
+def _selection(c: int, channels: Sequence[int] | None, full: bool) -> tuple[np.ndarray | None, int]:
+    """(output row of every stored row, -1 where not read; None when all are read in place, output channels)."""
     if channels is None:
-        return list(range(c)), None
-    if any(not isinstance(r, (int, np.integer)) or not 0 <= r < c for r in channels):
-        raise BlobError(f"channels {list(channels)} outside the raster's {c}")
-    return [int(r) for r in channels], None if full else {int(r): i for i, r in enumerate(channels)}
+        return None, c
+    sel = np.asarray(channels)
+    if sel.ndim != 1 or (sel.size and sel.dtype.kind not in "iu"):
+        raise BlobError(f"channels {str(channels)[:80]} are not a list of channel indices")
+    if sel.size and (int(sel.min()) < 0 or int(sel.max()) >= c):
+        raise BlobError(f"channels {str(list(channels))[:80]} outside the raster's {c}")
+    order = np.full(c, -1, np.int32 if c < 1 << 31 else np.int64)
+    order[sel] = sel if full else np.arange(len(sel))
+    if np.count_nonzero(order >= 0) != len(sel):
+        raise BlobError(f"channels {str(list(channels))[:80]} repeat")
+    return order, c if full else len(sel)
+
+
+def _wanted(rows: list[int], order: np.ndarray | None) -> np.ndarray | None:
+    """Positions in a group's rows of the rows a selection reads (None: all of them)."""
+    return None if order is None else np.flatnonzero(order[np.asarray(rows, np.int64)] >= 0)
 
 
 def decode_raster(header: dict, parts: list, out: np.ndarray | None = None, channels: Sequence[int] | None = None,
-                  expect_shape: Sequence[int] | None = None, full: bool = False,
+                  expect_shape: Sequence | None = None, full: bool = False,
                   written: list | None = None) -> np.ndarray:
     """The array of a raster blob; only `channels` (of the channel axis, in that order) when given, or with
     `full` all channels with only `channels` decoded (the others +0.0).
 
     Args:
         out: an all-zero C-contiguous writable array of the output's dtype and shape to decode into.
-        expect_shape: BlobError unless the stored shape is this (what the reader knows the array must be).
+        expect_shape: BlobError unless the stored shape fits this (checks.check_shape: what the reader knows the
+            array must be).
         written: collects (row of the uint32 [C, P] view, pixel indices) of every store (storage.reuse).
     """
-    shape, dtype, axis, c, p = _raster_meta(header)
-    if expect_shape is not None and tuple(expect_shape) != shape:
-        raise BlobError(f"stored raster is {list(shape)}, expected {list(expect_shape)}")
+    shape, dtype, axis, c, p = raster_meta(header)
+    checks.check_shape(shape, expect_shape, "raster")
     if channels is not None and axis is None:
         raise BlobError("channels selected in a raster without a channel axis")
-    rows, row_of = _select(header["groups"], c, channels, full)
+    groups = check_groups(header.get("groups"), c)
+    order, out_c = _selection(c, channels, full)
+    row_of = None if full else order
     if row_of is not None:
-        shape = (len(rows), *shape[1:]) if axis == 0 else (*shape[:-1], len(rows))
+        shape = (out_c, *shape[1:]) if axis == 0 else (*shape[:-1], out_c)
     if out is None:
         out = np.zeros(shape, dtype)  # (huge pages: a dense decode touches most of them; docs/BENCHMARKS.md)
     elif out.shape != shape or out.dtype != dtype or not out.flags.c_contiguous or not out.flags.writeable:
         raise ValueError(f"output buffer {out.dtype}{list(out.shape)} does not fit the stored {dtype}{list(shape)} "
                          "(C-contiguous, writable)")
     x = _channels_view(out.view(np.uint32), axis)
-    store = Parts(parts, p, _budget(c, p))
-    wanted = set(rows)
+    store = Parts(parts, p, _budget(c, p), c)
     stores: list | None = None if written is None else []
     if written is not None:
         written.append((axis, stores))
-    for g in header["groups"]:
-        if wanted.intersection(g["rows"]):
-            decode_group(g, store, x, rows, row_of, stores)
+    for g in groups:
+        want = _wanted(g["rows"], order)
+        if want is None or len(want):
+            decode_group(g, store, x, want, row_of, stores)
     return out
 
 
@@ -181,29 +187,32 @@ def clear_written(out: np.ndarray, written: list) -> None:
     written.clear()
 
 
-def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None, full: bool = False) -> PackedRaster:
+def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None, full: bool = False,
+                expect_shape: Sequence | None = None) -> PackedRaster:
     """The stored entries of a raster blob (only `channels`: renumbered in that order, or in place with `full`)
     without a dense array."""
-    shape, dtype, axis, c, p = _raster_meta(header)
+    shape, dtype, axis, c, p = raster_meta(header)
+    checks.check_shape(shape, expect_shape, "raster")
     if channels is not None and axis is None:
         raise BlobError("channels selected in a raster without a channel axis")
-    rows, row_of = _select(header["groups"], c, channels, full)
+    groups = check_groups(header.get("groups"), c)
+    order, out_c = _selection(c, channels, full)
+    row_of = None if full else order
     if row_of is not None:
-        shape = (len(rows), *shape[1:]) if axis == 0 else (*shape[:-1], len(rows))
-    out_c = len(rows) if row_of is not None else c
+        shape = (out_c, *shape[1:]) if axis == 0 else (*shape[:-1], out_c)
     size = math.prod(shape)
     index_dtype = np.int32 if size < 1 << 31 else np.int64
-    store = Parts(parts, p, _budget(c, p))
+    store = Parts(parts, p, _budget(c, p), c)
     found = []
-    wanted = set(rows)
-    for g in header["groups"]:
-        if wanted.intersection(g["rows"]):
-            found.extend(group_rows(g, store, rows))
+    for g in groups:
+        want = _wanted(g["rows"], order)
+        if want is None or len(want):
+            found.extend(group_rows(g, store, want))
     n = sum(len(pix) for _, pix, _ in found)
     index, vals = np.empty(n, index_dtype), np.empty(n, np.uint32)
     start = 0
     for r, pix, v in found:  # each row's entries straight into the two outputs, in the same order as ever
-        r = r if row_of is None else row_of[r]
+        r = r if row_of is None else int(row_of[r])
         stop = start + len(pix)
         if axis == -1:
             np.multiply(pix, out_c, out=index[start:stop], casting="unsafe")
@@ -433,70 +442,89 @@ def _try_voxel_planes(coords: np.ndarray, feats: np.ndarray, size: int | None) -
     return blob
 
 
-def _voxel_meta(header: dict) -> tuple[int, int, int]:
+def _voxel_meta(header: dict, expect_shape: Sequence | None = None) -> tuple[int, int, int]:
     t_n, h, w = header.get("t"), header.get("h"), header.get("w")
-    if not all(isinstance(v, int) and 0 < v <= 1 << 16 for v in (t_n, h, w)) or t_n * h * w > MAX_ELEMENTS:
-        raise BlobError(f"voxel grid {t_n} x {h} x {w} is not a size")
+    if not all(checks.is_int(v) and 0 < v <= 1 << 16 for v in (t_n, h, w)) or t_n * h * w > MAX_ELEMENTS:
+        raise BlobError(f"voxel grid {t_n!r} x {h!r} x {w!r} is not a size")
+    checks.check_shape((t_n, h, w), expect_shape, "voxel grid")
     return t_n, h, w
 
 
-def _voxel_pixels(header: dict, parts: list, expect_shape: Sequence[int] | None) -> tuple[np.ndarray, np.ndarray]:
-    """(codes uint8 [T, U] at the pixels with a voxel at some step, those pixels int64 [U] ascending)."""
-    t_n, h, w = _voxel_meta(header)
-    if expect_shape is not None and tuple(expect_shape) != (t_n, h, w):
-        raise BlobError(f"stored voxel grid is {[t_n, h, w]}, expected {list(expect_shape)}")
-    store = Parts(parts, h * w, 5 * t_n * packed_bytes(h * w) + (1 << 16))
+VOXEL_WINDOW_BYTES = 32 << 20  # temporaries of one window of pixels (its gathered bits of every plane)
+
+
+def _voxel_windows(header: dict, parts: list, expect_shape: Sequence | None) -> Iterator[tuple[np.ndarray,
+                                                                                                  np.ndarray]]:
+    """(codes uint8 [T, U] at the pixels with a voxel at some step, those pixels int64 [U] ascending) of each
+    window of pixels in turn: a window's temporaries (the bits of its listed pixels in all 3T + 3 planes) stay
+    under VOXEL_WINDOW_BYTES whatever the grid; a real scene is one window."""
+    t_n, h, w = _voxel_meta(header, expect_shape)
+    p = h * w
+    store = Parts(parts, p, part_budget(t_n * p))  # ((3T + 3) planes of P bits: well under 2 x T x P bytes)
     agents, road = store.packed(0, 3 * t_n), store.packed(1, 3)
-    union = np.bitwise_or.reduce(agents, axis=0) | np.bitwise_or.reduce(road, axis=0)
-    pixels = set_bits(union, h * w)
-    byte, shift = pixels >> 3, (7 - (pixels & 7)).astype(np.uint8)
-    # the bit of every listed pixel in every plane: one gather of their bytes, one shift ([3T + 3, U])
-    bits = np.concatenate([agents, road]).take(byte, axis=1)
-    bits >>= shift
-    bits &= 1
-    codes = bits[:t_n]
-    for j in range(1, 3):
-        codes |= bits[j * t_n : (j + 1) * t_n] << j
-    codes |= (bits[3 * t_n] << 3) | (bits[3 * t_n + 1] << 4) | (bits[3 * t_n + 2] << 5)
-    return codes, pixels
+    planes = 3 * t_n + 3
+    window = max(64, VOXEL_WINDOW_BYTES // (planes + 17) // 512 * 64)  # packed bytes per window (8 px each)
+    for b0 in range(0, agents.shape[1], window):
+        a, r = agents[:, b0 : b0 + window], road[:, b0 : b0 + window]
+        union = np.bitwise_or.reduce(a, axis=0) | np.bitwise_or.reduce(r, axis=0)
+        local = set_bits(union, min(p - 8 * b0, 8 * a.shape[1]))
+        byte, shift = local >> 3, (7 - (local & 7)).astype(np.uint8)
+        # the bit of every listed pixel in every plane: one gather of their bytes, one shift ([3T + 3, U])
+        bits = np.concatenate([a, r]).take(byte, axis=1)
+        bits >>= shift
+        bits &= 1
+        codes = bits[:t_n]
+        for j in range(1, 3):
+            codes |= bits[j * t_n : (j + 1) * t_n] << j
+        codes |= (bits[3 * t_n] << 3) | (bits[3 * t_n + 1] << 4) | (bits[3 * t_n + 2] << 5)
+        yield codes, local + 8 * b0 if b0 else local
 
 
-def voxel_codes(header: dict, parts: list, expect_shape: Sequence[int] | None = None) -> np.ndarray:
+def _voxel_pixels(header: dict, parts: list, expect_shape: Sequence | None) -> tuple[np.ndarray, np.ndarray]:
+    """(codes uint8 [T, U] at the pixels with a voxel at some step, those pixels int64 [U] ascending)."""
+    got = list(_voxel_windows(header, parts, expect_shape))
+    if len(got) == 1:
+        return got[0]
+    return np.concatenate([c for c, _ in got], axis=1), np.concatenate([x for _, x in got])
+
+
+def voxel_codes(header: dict, parts: list, expect_shape: Sequence | None = None) -> np.ndarray:
     """uint8 [T, H, W] voxel codes (bit j = feature j) of a voxel_planes blob."""
-    t_n, h, w = _voxel_meta(header)
-    at, pixels = _voxel_pixels(header, parts, expect_shape)
+    t_n, h, w = _voxel_meta(header, expect_shape)
     codes = np.zeros((t_n, h * w), np.uint8)
-    codes[:, pixels] = at
+    for at, pixels in _voxel_windows(header, parts, expect_shape):
+        codes[:, pixels] = at
     return codes.reshape(t_n, h, w)
 
 
-def decode_voxels(header: dict, parts: list, packed: bool = False, expect_shape: Sequence[int] | None = None):
+def decode_voxels(header: dict, parts: list, packed: bool = False, expect_shape: Sequence | None = None):
     """The SPEC pair (coords, feats) of a voxel_planes blob, or its PackedVoxels when `packed`."""
-    t_n, h, w = _voxel_meta(header)
+    t_n, h, w = _voxel_meta(header, expect_shape)
     at, pixels = _voxel_pixels(header, parts, expect_shape)
     if packed:
         return pack_voxel_codes(at, pixels, h, w)
     return voxels_from_codes(at, pixels, w)
 
 
-def decode_voxel_table(header: dict, parts: list) -> tuple[np.ndarray, np.ndarray]:
-    """The two arrays of a voxel_table blob."""
-    store = Parts(parts, 0)
-    out = []
-    for i, key in enumerate(("coords", "feats")):
-        try:
-            dtype, shape = np.dtype(header[key][0]), tuple(header[key][1])
-        except (KeyError, TypeError, IndexError, ValueError):
-            raise BlobError(f"voxel table lacks a {key} dtype and shape") from None
-        if (
-            len(shape) != 2
-            or dtype.hasobject
-            or not all(isinstance(n, int) and n >= 0 for n in shape)
-            or math.prod(shape) > MAX_ELEMENTS
-        ):
-            raise BlobError(f"voxel table {key} {dtype}{list(shape)} is not stored this way")
-        n = math.prod(shape)
-        out.append(store.array(i, dtype, n, shuffled=True).reshape(shape).copy())
+def decode_voxel_table(header: dict, parts: list, expect_shape: Sequence | None = None) -> tuple[np.ndarray,
+                                                                                                np.ndarray]:
+    """The two arrays of a voxel_table blob: coords [N, 3] and feats [N, 6], N at most the voxels of the grid
+    `expect_shape` (checks.check_shape) allows."""
+    limit = MAX_ELEMENTS // NUM_FEATURES if expect_shape is None else math.prod(checks.largest(expect_shape))
+    specs = []
+    for key, width in (("coords", 3), ("feats", NUM_FEATURES)):
+        spec = header.get(key)
+        if not isinstance(spec, list) or len(spec) != 2:
+            raise BlobError(f"voxel table lacks a {key} dtype and shape")
+        dtype = checks.dtype_of(spec[0], f"voxel table {key}", "iuf")
+        shape = checks.shape_of(spec[1], f"voxel table {key}", MAX_ELEMENTS)
+        if len(shape) != 2 or shape[1] != width or shape[0] > limit:
+            raise BlobError(f"voxel table {key} {dtype}{list(shape)} is not [N <= {limit}, {width}]")
+        specs.append((dtype, shape))
+    if specs[0][1][0] != specs[1][1][0]:
+        raise BlobError(f"voxel table has {specs[0][1][0]} coords and {specs[1][1][0]} feats")
+    store = Parts(parts, 0, part_budget(sum(math.prod(s) * d.itemsize for d, s in specs)))
+    out = [store.array(i, d, math.prod(s), shuffled=True).reshape(s).copy() for i, (d, s) in enumerate(specs)]
     return out[0], out[1]
 
 
@@ -510,14 +538,16 @@ def encode_raw(a: np.ndarray) -> bytes:
     )
 
 
-def decode_raw(header: dict, parts: list) -> np.ndarray:
-    try:
-        dtype, shape = np.dtype(header["dtype"]), tuple(header["shape"])
-    except (KeyError, TypeError, ValueError):
-        raise BlobError("raw blob lacks dtype or shape") from None
-    if dtype.hasobject or not all(isinstance(n, int) and n >= 0 for n in shape) or math.prod(shape) > MAX_ELEMENTS:
-        raise BlobError(f"raw blob {dtype}{list(shape)} is not stored this way")
-    return Parts(parts, 0).array(0, dtype, math.prod(shape)).reshape(shape).copy()
+def decode_raw(header: dict, parts: list, expect_shape: Sequence | None = None,
+               max_bytes: int | None = None) -> np.ndarray:
+    """The array of a raw blob (of a shape that fits `expect_shape`, and of at most `max_bytes` when given)."""
+    dtype = checks.dtype_of(header.get("dtype"), "raw", RAW_KINDS)
+    shape = checks.shape_of(header.get("shape"), "raw", MAX_ELEMENTS)
+    checks.check_shape(shape, expect_shape, "array")
+    n = math.prod(shape)
+    if max_bytes is not None and n * dtype.itemsize > max_bytes:
+        raise BlobError(f"raw blob {dtype}{list(shape)} is bigger than the {max_bytes} bytes allowed")
+    return Parts(parts, 0, part_budget(n * dtype.itemsize)).array(0, dtype, n).reshape(shape).copy()
 
 
 # -- one array key <-> one blob ----------------------------------------------------------------------------------
@@ -538,34 +568,67 @@ def encode_array(key: str, value: np.ndarray, size: int | None = None) -> bytes:
     return encode_raw(value)
 
 
+def _raster_bytes(header: dict) -> int:
+    shape = checks.shape_of(header.get("shape"), "raster", MAX_ELEMENTS)
+    return 4 * math.prod(shape)
+
+
 def decode_blob(key: str, blob: bytes | memoryview, out: np.ndarray | None = None, packed: bool = False,
-                channels: Sequence[int] | None = None, expect_shape: Sequence[int] | None = None,
+                channels: Sequence[int] | None = None, expect_shape: Sequence | None = None,
                 full: bool = False, written: list | None = None) -> dict:
     """The sample keys of one array blob: {key: array} ({input_3d_coords, input_3d_feats} for the 3D input, or
-    {input_3d: PackedVoxels} when `packed`); raster keys come as PackedRaster when `packed`."""
-    header, parts = unpack_blob(blob)
-    kind = header["kind"]
-    if kind == "raster":
-        if channels is not None and not full:
-            expect_shape = None if expect_shape is None else (len(channels), *expect_shape[1:])
-            stored = header.get("shape")
-            if expect_shape is not None and isinstance(stored, list) and stored[1:] != list(expect_shape[1:]):
-                raise BlobError(f"stored raster is {stored}, expected [..., {list(expect_shape[1:])}]")
-            expect_shape = None
-        if packed:
-            if expect_shape is not None and header.get("shape") != list(expect_shape):
-                raise BlobError(f"stored raster is {header.get('shape')}, expected {list(expect_shape)}")
-            return {key: pack_raster(header, parts, channels, full)}
-        return {key: decode_raster(header, parts, out, channels, expect_shape, full, written)}
-    if kind == "voxel_planes":
-        if packed:
-            return {INPUT_3D: decode_voxels(header, parts, True, expect_shape)}
-        return dict(zip(INPUT_3D_KEYS, decode_voxels(header, parts, False, expect_shape)))
-    if kind == "voxel_table":
-        return dict(zip(INPUT_3D_KEYS, decode_voxel_table(header, parts)))
-    if kind == "raw":
-        return {key: decode_raw(header, parts)}
-    raise BlobError(f"unknown blob kind {kind!r}")
+    {input_3d: PackedVoxels} when `packed`); raster keys come as PackedRaster when `packed`.
+
+    The stored array must fit `expect_shape` (what the caller's metadata says; default: budget.expected_shape of
+    `key`, the schema's envelope), a schema key must be of its kind and dtype, and any other key of at most
+    budget.MAX_OTHER_BYTES when nothing sizes it. Every failure is a BlobError, whatever the bytes.
+    """
+    try:
+        header, parts = unpack_blob(blob)
+        kind = header["kind"]
+        expect = expected_shape(key) if expect_shape is None else expect_shape
+        _check_kind(key, kind, header)
+        if kind == "raster":
+            if expect is None and _raster_bytes(header) > MAX_OTHER_BYTES:
+                raise BlobError(f"raster of shape {header.get('shape')} is bigger than the {MAX_OTHER_BYTES} bytes "
+                                f"allowed for {key!r}")
+            if packed:
+                return {key: pack_raster(header, parts, channels, full, expect)}
+            return {key: decode_raster(header, parts, out, channels, expect, full, written)}
+        if kind == "voxel_planes":
+            if packed:
+                return {INPUT_3D: decode_voxels(header, parts, True, expect)}
+            return dict(zip(INPUT_3D_KEYS, decode_voxels(header, parts, False, expect)))
+        if kind == "voxel_table":
+            return dict(zip(INPUT_3D_KEYS, decode_voxel_table(header, parts, expect)))
+        return {key: decode_raw(header, parts, expect, MAX_OTHER_BYTES if expect is None else None)}
+    except BlobError:
+        raise
+    except MemoryError:
+        raise
+    except Exception as e:  # a check missed: still the one documented type (the fuzz tests look for these)
+        raise BlobError(f"malformed {key} blob ({type(e).__name__}: {str(e)[:200]})") from e
+
+
+_KINDS = {"raster", "voxel_planes", "voxel_table", "raw"}
+
+
+def _check_kind(key: str, kind: str, header: dict) -> None:
+    """BlobError unless a blob of `kind` may hold `key` (and a schema raster is float32)."""
+    if kind not in _KINDS:
+        raise BlobError(f"unknown blob kind {kind[:80]!r}")
+    if key == INPUT_3D:
+        allowed = ("voxel_planes", "voxel_table")
+    elif is_schema_raster(key):
+        allowed = ("raster",)
+        if kind == "raster" and header.get("dtype") != RASTER_KEYS_DTYPE:
+            raise BlobError(f"{key} is stored as {str(header.get('dtype'))[:40]!r}, not float32 ({RASTER_KEYS_DTYPE})")
+    elif key in ("scenario_id", "sdc_pose"):
+        allowed = ()
+    else:
+        allowed = ("raster", "raw")
+    if kind not in allowed:
+        raise BlobError(f"{key} cannot be a {kind!r} blob" + (f" (only {', '.join(allowed)})" if allowed else ""))
 
 
 def member_keys(member: str) -> tuple[str, ...]:

@@ -16,8 +16,12 @@ from ..errors import OccflowError, ShardError
 
 def read_window(fd: int, path: Path | str, offset: int, size: int) -> bytes:
     """The `size` bytes at `offset` of the open file `fd` (the shard file `path`), without moving its position;
-    a failed or short read is a ShardError naming `path` and the window."""
+    a failed or short read, or a window outside the file (checked before anything is allocated: the window comes
+    from a manifest or an index, which may be hostile), is a ShardError naming `path` and the window."""
     with as_shard_error(path, f"cannot read bytes [{offset}, {offset + size})"):
+        end = os.fstat(fd).st_size
+        if 0 <= offset < 1 << 62 and 0 <= size and offset + size > end:  # (pread would allocate `size` first)
+            raise ShardError(f"short read: {max(0, end - offset)} of {size} bytes", path, offset=offset)
         data = os.pread(fd, size, offset)
     if len(data) != size:
         raise ShardError(f"short read: {len(data)} of {size} bytes", path, offset=offset)

@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import struct
 from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
+from numpy.lib import format as npy_format
 
 from ..errors import ShardError
-from .blob import BlobError
+from . import checks
+from .blob import BlobError, ShardBlobError
 from .encoding import (
     INPUT_3D,
     INPUT_3D_KEYS,
@@ -36,6 +39,7 @@ ZARR_STRING_EXT = "vlen"  # zarr's vlen-utf8 chunk of one string
 ZARR_POSE_EXT = "f8"  # zarr's bytes codec chunk of one little-endian float64 row
 SDC_POSE_SHAPE = (4,)
 MAX_ID_BYTES = 4096
+MAX_JSON_BYTES = 1 << 20  # a JSON member of any other key (a sample's extra values)
 
 
 def _order(key: str) -> tuple[int, str]:
@@ -174,32 +178,68 @@ def _decode_vlen(data: bytes | memoryview) -> str:
     count, n = struct.unpack_from("<II", mv, 0)
     if count != 1 or n > MAX_ID_BYTES or 8 + n != len(mv):
         raise BlobError(f"string chunk holds {count} items of {n} bytes in {len(mv)}")
-    return bytes(mv[8:]).decode("utf-8")
+    try:
+        return bytes(mv[8:]).decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise BlobError(f"string chunk is not UTF-8: {e}") from None
 
 
-def _decode_npy(data: bytes | memoryview) -> np.ndarray:
-    return np.load(io.BytesIO(bytes(data)), allow_pickle=False)
+def _decode_json(key: str, data: bytes | memoryview):
+    limit = 6 * MAX_ID_BYTES + 2 if key == "scenario_id" else MAX_JSON_BYTES  # (\uXXXX: 6 characters each)
+    if len(data) > limit:
+        raise BlobError(f"{key}.json has {len(data)} bytes, more than the {limit} allowed")
+    try:
+        value = json.loads(bytes(data))
+    except (ValueError, RecursionError) as e:  # (UnicodeDecodeError is a ValueError)
+        raise BlobError(f"{key}.json is not JSON: {type(e).__name__}: {str(e)[:200]}") from None
+    if key == "scenario_id" and not isinstance(value, str):
+        raise BlobError(f"scenario_id.json holds a {type(value).__name__}, not a string")
+    return value
+
+
+_NPY_HEADERS = {(1, 0): npy_format.read_array_header_1_0, (2, 0): npy_format.read_array_header_2_0,
+                (3, 0): npy_format.read_array_header_2_0}
+
+
+def _decode_npy(key: str, data: bytes | memoryview) -> np.ndarray:
+    """A `.npy` member, its header checked first: no objects (never unpickled), exactly the bytes it declares,
+    sdc_pose float64 [4]."""
+    raw = bytes(data)
+    fp = io.BytesIO(raw)
+    try:
+        version = npy_format.read_magic(fp)
+        shape, _, dtype = _NPY_HEADERS[version](fp, max_header_size=10000)
+    except (ValueError, KeyError, TypeError, SyntaxError, EOFError) as e:
+        raise BlobError(f"{key}.npy has no valid npy header: {str(e)[:200]}") from None
+    if dtype.hasobject or len(shape) > checks.MAX_NDIM:
+        raise BlobError(f"{key}.npy holds {dtype}{list(shape)}, not a numeric array")
+    if key == "sdc_pose" and (dtype != np.float64 or tuple(shape) != SDC_POSE_SHAPE):
+        raise BlobError(f"sdc_pose.npy holds {dtype}{list(shape)}, expected float64 {list(SDC_POSE_SHAPE)}")
+    if fp.tell() + math.prod(shape) * dtype.itemsize != len(raw):
+        raise BlobError(f"{key}.npy has {len(raw) - fp.tell()} data bytes, its header declares {dtype}{list(shape)}")
+    return np.load(io.BytesIO(raw), allow_pickle=False)
 
 
 def decode_member(name: str, data: bytes | memoryview, out: Mapping[str, np.ndarray] | None = None,
                   packed: bool = False, channels: Sequence[int] | None = None,
                   expect: Mapping[str, tuple] | None = None, full: bool = False,
                   written: Mapping[str, list] | None = None) -> dict:
-    """Decode one member to its sample keys.
+    """Decode one member to its sample keys; BlobError for any bytes that are not what the member must hold.
 
     Args:
         out: for raster keys, an all-zero C-contiguous array (stored dtype, output shape) to decode into.
         packed: give the raster keys (input_2d, gt_*) as PackedRaster and the 3D input as PackedVoxels.
         channels: input_2d channels to decode (in this order); the others are never decoded. With `full`, input_2d
             keeps all its channels, the others +0.0.
-        expect: key -> the shape the stored array must have (hostile shards: checked before decoding).
+        expect: key -> the shape the stored array must have (budget.schema_shapes of the dataset's metadata:
+            checked before decoding); a key without one gets the schema's envelope (budget.expected_shape).
         written: raster key -> a list that collects where its decode stored values (encoding.clear_written).
     """
     key, _, ext = name.partition(".")
     if ext == "json":
-        return {key: json.loads(bytes(data))}
+        return {key: _decode_json(key, data)}
     if ext == "npy":
-        return {key: _decode_npy(data)}
+        return {key: _decode_npy(key, data)}
     if ext == ZARR_STRING_EXT:
         return {key: _decode_vlen(data)}
     if ext == ZARR_POSE_EXT:
@@ -207,7 +247,7 @@ def decode_member(name: str, data: bytes | memoryview, out: Mapping[str, np.ndar
             raise BlobError(f"{name} has {len(data)} bytes, expected {8 * SDC_POSE_SHAPE[0]}")
         return {key: np.frombuffer(bytes(data), "<f8").astype(np.float64)}
     if ext != "ofb":
-        raise BlobError(f"unknown member type {name!r}")
+        raise BlobError(f"unknown member type {name[:100]!r} (an occflow sample holds .ofb, .json and .npy members)")
     want_packed = packed and (key == INPUT_3D or is_raster_key(key))
     return decode_blob(key, data, None if out is None else out.get(key), want_packed,
                        channels if key == "input_2d" else None, None if expect is None else expect.get(key), full,
@@ -218,8 +258,8 @@ def decode_members(members: Mapping[str, bytes | memoryview], columns: Iterable[
                    where: str = "", out: Mapping[str, np.ndarray] | None = None, packed: bool = False,
                    channels: Sequence[int] | None = None, expect: Mapping[str, tuple] | None = None,
                    full: bool = False, written: Mapping[str, list] | None = None) -> dict:
-    """A sample dict from its members (only `columns` when given); ShardError naming `where` on bad bytes.
-    See decode_member for the other arguments."""
+    """A sample dict from its members (only `columns` when given); ShardBlobError (a ShardError and a BlobError)
+    naming `where` on bad bytes. See decode_member for the other arguments."""
     cols = None if columns is None else set(columns)
     sample: dict = {}
     for name in members_for(members, cols):
@@ -227,8 +267,11 @@ def decode_members(members: Mapping[str, bytes | memoryview], columns: Iterable[
             sample.update(decode_member(name, members[name], out, packed, channels, expect, full, written))
         except ShardError:
             raise
+        except MemoryError:
+            raise
         except Exception as e:  # any malformed byte surfaces as one named error
-            raise ShardError(f"cannot decode member {name!r}: {type(e).__name__}: {e}", where or None) from e
+            reason = str(e) if isinstance(e, BlobError) else f"{type(e).__name__}: {e}"
+            raise ShardBlobError(f"cannot decode member {name!r}: {reason}", where or None) from e
     if cols is not None:
         sample = {k: v for k, v in sample.items()
                   if k in cols or (k == PACKED_3D_KEY and cols & {INPUT_3D, *INPUT_3D_KEYS})}

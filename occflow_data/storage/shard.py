@@ -11,10 +11,12 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from ..atomic import replace_durably, temp_path, with_path
+from .budget import schema_shapes
 from .checksums import crc32c_concat, shard_files
 from .encoding import encoding_metadata
 from .layout import decode_members, encode_values, sample_counts, sample_has_ground_truth, tar_members, zarr_members
 from .tar_shard import TarShardWriter, iter_tar_members
+from .zarr_shard import ATTRS_KEY as ZARR_ATTRS_KEY
 from .zarr_shard import ZarrShardWriter, iter_zarr_members
 
 FORMATS = ("zarr", "webdataset")
@@ -174,8 +176,22 @@ def iter_shard_members(path: Path) -> Iterator[tuple[int, dict[str, memoryview],
     return iter_tar_members(path)
 
 
+def shard_expectations(path: Path) -> dict[str, tuple]:
+    """The stored shapes a lone shard's own metadata gives (a zarr group's attributes name its dataset's grid and
+    ground truth); {} for a tar, whose samples then get the schema's envelope (storage.budget)."""
+    if shard_format(path) != "zarr":
+        return {}
+    try:
+        doc = json.loads((Path(path) / "zarr.json").read_bytes()[: 1 << 20])
+        meta = doc["attributes"][ZARR_ATTRS_KEY]["dataset"]
+    except (OSError, ValueError, KeyError, TypeError, RecursionError):
+        return {}
+    return schema_shapes(meta) if isinstance(meta, dict) else {}
+
+
 def iter_shard(path: Path, columns: Iterable[str] | None = None) -> Iterator[dict]:
     """Decoded samples of one shard (only `columns` when given), in order, without a manifest."""
     cols = None if columns is None else list(columns)
+    expect = shard_expectations(path)
     for index, members, _ in iter_shard_members(path):
-        yield decode_members(members, cols, where=f"{path}: sample {index}")
+        yield decode_members(members, cols, where=f"{path}: sample {index}", expect=expect)

@@ -7,6 +7,7 @@ decodes partially: a selection of input_2d channels decodes only the channel gro
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -17,7 +18,7 @@ from zarr.registry import register_codec
 
 from ..lazy_zeros import lazy_zeros
 from .blob import BlobError, unpack_blob
-from .encoding import decode_raster, decode_raw, encode_raw, encode_raster, voxel_codes
+from .encoding import raster_meta, decode_raster, decode_raw, encode_raster, encode_raw, voxel_codes
 
 if TYPE_CHECKING:
     from zarr.core.array_spec import ArraySpec
@@ -27,36 +28,54 @@ CODEC_NAME = "occflow"
 
 
 def decode_chunk(
-    data: bytes | memoryview, shape: tuple[int, ...], dtype: np.dtype, channels: list[int] | None = None
+    data: bytes | memoryview, shape: tuple[int, ...], dtype: np.dtype, channels: Sequence[int] | None = None
 ) -> np.ndarray:
-    """A chunk [1, ...] of `shape` and `dtype` from its blob (with `channels`, only those of axis 1 decoded)."""
+    """A chunk [1, ...] of `shape` and `dtype` from its blob (with `channels`, only those of axis 1 decoded).
+
+    The chunk shape is what the array's metadata says the array is: the blob must declare exactly that (and its
+    dtype) before anything is allocated. Every failure is a BlobError.
+    """
+    try:
+        return _decode_chunk(data, tuple(shape), np.dtype(dtype), channels)
+    except BlobError:
+        raise
+    except MemoryError:
+        raise
+    except Exception as e:  # a check missed: still the one documented type (the fuzz tests look for these)
+        raise BlobError(f"malformed chunk ({type(e).__name__}: {str(e)[:200]})") from e
+
+
+def _decode_chunk(data, shape: tuple[int, ...], dtype: np.dtype, channels) -> np.ndarray:
     header, parts = unpack_blob(data)
-    kind, inner = header["kind"], tuple(shape[1:])
+    kind, inner = header["kind"], shape[1:]
+    if shape[:1] != (1,):
+        raise BlobError(f"an occflow chunk holds one sample, this array's chunks are {list(shape)}")
     if kind == "raster":
+        stored, got = raster_meta(header)[1], tuple(header["shape"])
+        if stored != dtype or got != inner:
+            raise BlobError(f"chunk holds {stored}{list(got)}, the array's chunk is {dtype}{list(inner)}")
         if header.get("channel_axis") != 0:
             channels = None  # channel groups are along axis 1 of the array only for channels-first blobs
-        out = lazy_zeros(inner, np.dtype(header.get("dtype", "<f4")))
-        if out.dtype != dtype:
-            raise BlobError(f"chunk holds {out.dtype}, the array is {dtype}")
+        out = lazy_zeros(inner, stored)
         decode_raster(header, parts, out=out, channels=channels, expect_shape=inner, full=channels is not None)
         return out.reshape(shape)
     if kind == "voxel_planes":
-        codes = voxel_codes(header, parts, expect_shape=inner)
-        return codes.reshape(shape).astype(dtype, copy=False)
+        if dtype != np.uint8:
+            raise BlobError(f"a voxel chunk holds uint8 codes, this array is {dtype}")
+        return voxel_codes(header, parts, expect_shape=inner).reshape(shape)
     if kind == "raw":
-        a = decode_raw(header, parts)
-        if a.shape != inner or a.dtype != dtype:
+        a = decode_raw(header, parts, expect_shape=inner)
+        if a.dtype != dtype:
             raise BlobError(f"chunk holds {a.dtype}{list(a.shape)}, the array's chunk is {dtype}{list(inner)}")
         return a.reshape(shape)
-    raise BlobError(f"a zarr chunk cannot be a {kind!r} blob")
+    raise BlobError(f"a zarr chunk cannot be a {str(kind)[:80]!r} blob")
 
 
-def _channels_of(selection, shape: tuple[int, ...]) -> list[int] | None:
-    """Channels (axis 1) a chunk selection touches, or None for all."""
+def _channels_of(selection, shape: tuple[int, ...]) -> np.ndarray | None:
+    """Channels (axis 1) a chunk selection touches, ascending, or None for all."""
     if len(shape) < 3 or len(selection) < 2:
         return None
-    picked = np.arange(shape[1])[selection[1]]
-    return sorted({int(c) for c in np.atleast_1d(picked)})
+    return np.unique(np.atleast_1d(np.arange(shape[1])[selection[1]]))
 
 
 @dataclass(frozen=True)

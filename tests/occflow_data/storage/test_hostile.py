@@ -47,7 +47,7 @@ def test_group_fields_are_bounded(builders):
     header, parts = unpack_blob(encode_raster(a, channel_axis=0, groups=[[0, 1, 2]]))
     bad = dict(header)
     bad["groups"] = [{**header["groups"][0], "nplanes": 1 << 19}]
-    with pytest.raises(BlobError, match="inflate|declares"):
+    with pytest.raises(BlobError, match="inflate|declares|not a count"):
         decode_raster(bad, parts)
     bad["groups"] = [{**header["groups"][0], "rows": [0, 1, 7]}]
     with pytest.raises(BlobError, match="outside"):

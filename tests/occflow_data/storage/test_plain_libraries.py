@@ -108,7 +108,7 @@ def test_plain_webdataset_decodes_with_the_exported_handler(tmp_path, builders, 
         import json, numpy as np, webdataset as wds
         from occflow_data.storage import occflow_decoder
         out = []
-        for s in wds.WebDataset({urls!r}, shardshuffle=False).decode(occflow_decoder):
+        for s in wds.WebDataset({urls!r}, shardshuffle=False).decode(occflow_decoder, pre=[], post=[]):
             out.append({{"key": s["__key__"], "id": s["scenario_id.json"], "pose": s["sdc_pose.npy"].tolist(),
                         "x": [str(s["input_2d.ofb"].dtype), list(s["input_2d.ofb"].shape),
                               float(s["input_2d.ofb"].sum())],
@@ -130,14 +130,15 @@ def test_webdataset_handler_gives_spec_arrays_and_splits_by_worker(tmp_path, bui
 
     root = builders.write_dataset(tmp_path / "ds", "webdataset", challenge_samples, per_shard=2)
     urls = sorted(str(p) for p in (root / "shards").glob("*.tar"))
-    samples = [sample_from_webdataset(s) for s in wds.WebDataset(urls, shardshuffle=False).decode(occflow_decoder)]
+    ds = wds.WebDataset(urls, shardshuffle=False).decode(occflow_decoder, pre=[], post=[])
+    samples = [sample_from_webdataset(s) for s in ds]
     for s, expected in zip(samples, challenge_samples, strict=True):
         builders.assert_same_sample(expected, s)
     # node splitting: each node reads its own shards, together all of them once
     parts = []
     for rank in range(2):
         node = lambda src, rank=rank: (u for i, u in enumerate(src) if i % 2 == rank)  # noqa: E731
-        ds = wds.WebDataset(urls, shardshuffle=False, nodesplitter=node).decode(occflow_decoder)
+        ds = wds.WebDataset(urls, shardshuffle=False, nodesplitter=node).decode(occflow_decoder, pre=[], post=[])
         parts.append([s["__key__"] for s in ds])
     assert sorted(parts[0] + parts[1]) == sorted(s["scenario_id"] for s in challenge_samples)
     assert not set(parts[0]) & set(parts[1])

@@ -63,15 +63,21 @@ def expected_shape(key: str, known: Mapping[str, tuple] | None = None) -> tuple 
 
 def schema_shapes(meta: Mapping) -> dict[str, tuple]:
     """The exact shape of every stored array of a dataset with metadata `meta` (its grid and ground truth), the 3D
-    input as its voxel grid [T, H, W]; {} when the metadata does not say (readers then use the envelope)."""
+    input as its voxel grid [T, H, W]; {} when the metadata names no grid (readers then use the envelope).
+
+    Raises:
+        ValueError: a grid or ground-truth entry that is not one (hostile metadata is refused, not ignored).
+    """
     from ..schema.sample import sample_keys
     from .encoding import INPUT_3D
     from .metadata import grid_from_metadata, gt_classes_from_metadata
 
+    if meta.get("grid") is None:
+        return {}
     try:
         spec = sample_keys(grid_from_metadata(meta), gt_classes_from_metadata(meta))
-    except (ValueError, KeyError, TypeError):
-        return {}
+    except (KeyError, TypeError) as e:
+        raise ValueError(f"metadata grid or gt_classes unreadable: {type(e).__name__}: {e}") from None
     out = {k: s.shape for k, s in spec.items() if None not in s.shape and s.dtype != "str"}
     size = spec["input_2d"].shape[-1]
     out[INPUT_3D] = (ch.INPUT_3D_TIME_STEPS, size, size)

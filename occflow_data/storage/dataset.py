@@ -149,7 +149,10 @@ class Dataset(Sequence):
     def _expected_shapes(self) -> dict[str, tuple]:
         """What each stored array must be (checked before decoding: hostile shards); keys the metadata does not
         size get the schema's envelope (storage.budget)."""
-        return schema_shapes(self.metadata)
+        try:
+            return schema_shapes(self.metadata)
+        except ValueError as e:
+            raise ShardError(str(e), self.root / METADATA_NAME) from None
 
     def _pooled_shapes(self) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
         """Dense raster outputs (input_2d, float32 gt_*) this dataset decodes into reused arrays."""

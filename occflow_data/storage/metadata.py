@@ -11,7 +11,7 @@ from ..atomic import write_text_atomic
 from ..errors import NoGroundTruthError, SchemaMismatchError, ShardError
 from ..raster.config import RasterConfig
 from ..raster.sample import raster_metadata
-from ..schema import GT_CLASSES, SCHEMA_VERSION, GridPreset, describe_dataset, get_grid
+from ..schema import GRID_PRESETS, GT_CLASSES, SCHEMA_VERSION, GridPreset, describe_dataset, get_grid
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
 from .encoding import encoding_metadata
 from .names import METADATA_NAME, SHARDS_DIR
@@ -103,8 +103,16 @@ def grid_from_metadata(meta: dict) -> GridPreset:
     if isinstance(g, str):
         return get_grid(g)
     if not isinstance(g, dict) or not {"name", "supersample", "margin"} <= set(g):
-        raise ValueError(f"metadata grid {g!r} lacks name/supersample/margin")
-    return GridPreset(name=g["name"], supersample=int(g["supersample"]), margin=int(g["margin"]))
+        raise ValueError(f"metadata grid {str(g)[:200]!r} lacks name/supersample/margin")
+    ss, margin = g["supersample"], g["margin"]
+    if type(ss) is not int or type(margin) is not int or not (1 <= ss <= 64 and 0 <= margin <= 4096):
+        raise ValueError(f"metadata grid supersample {str(ss)[:20]!r} and margin {str(margin)[:20]!r} are not a grid's")
+    grid = GridPreset(name=str(g["name"]), supersample=ss, margin=margin)
+    known = GRID_PRESETS.get(grid.name)
+    if known is not None and known != grid:  # a dataset's numbers are its preset's (hostile metadata: checked)
+        raise ValueError(f"metadata grid {grid.name!r} has supersample {grid.supersample} and margin {grid.margin}, "
+                         f"the preset has {known.supersample} and {known.margin}")
+    return grid
 
 
 def dataset_grid(directory: str | Path) -> str:

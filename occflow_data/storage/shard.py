@@ -184,9 +184,9 @@ def shard_expectations(path: Path) -> dict[str, tuple]:
     try:
         doc = json.loads((Path(path) / "zarr.json").read_bytes()[: 1 << 20])
         meta = doc["attributes"][ZARR_ATTRS_KEY]["dataset"]
+        return schema_shapes(meta) if isinstance(meta, dict) else {}
     except (OSError, ValueError, KeyError, TypeError, RecursionError):
-        return {}
-    return schema_shapes(meta) if isinstance(meta, dict) else {}
+        return {}  # (the envelope then bounds every array)
 
 
 def iter_shard(path: Path, columns: Iterable[str] | None = None) -> Iterator[dict]:

@@ -17,6 +17,7 @@ stream) is refused at its first block.
 from __future__ import annotations
 
 import sys
+import tarfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
@@ -166,4 +167,17 @@ def open_webdataset(urls, metadata: Mapping | str | Path | None = None, **kwargs
     if len(at) != 1:
         raise RuntimeError(f"webdataset {webdataset.__version__}: cannot find the stage that opens shards")
     ds.pipeline[at[0]] = _plain_tars(ds.pipeline[at[0]])
-    return ds.map(OccflowDecoder(metadata).sample)
+    return ds.map(OccflowDecoder(metadata).sample).compose(_tar_errors_as_blob_errors)
+
+
+def _tar_errors_as_blob_errors(source):
+    """The samples of `source`; a malformed tar (tarfile's errors, a tar cut short) as a ShardBlobError."""
+    it = iter(source)
+    while True:
+        try:
+            sample = next(it)
+        except StopIteration:
+            return
+        except (tarfile.TarError, EOFError) as e:  # (webdataset appends the shard's url to the message)
+            raise ShardBlobError(f"malformed tar: {' '.join(map(str, e.args))[:300]}") from e
+        yield sample

@@ -27,3 +27,15 @@ def test_dataset_grid_and_check_grid(dataset_dir, tmp_path):
         dataset_grid(bad)
     with pytest.raises(ShardError, match="no metadata.json"):
         dataset_grid(tmp_path)
+
+
+def test_a_preset_named_with_other_numbers_is_refused():
+    """Hostile metadata: a grid called "challenge" with a margin that makes every expected array 9 GB."""
+    from occflow_data.storage.metadata import grid_from_metadata
+
+    meta = {"grid": {"name": "challenge", "supersample": 1, "margin": 2000}}
+    with pytest.raises(ValueError, match="the preset has 1 and 0"):
+        grid_from_metadata(meta)
+    with pytest.raises(ValueError, match="not a grid's"):
+        grid_from_metadata({"grid": {"name": "mine", "supersample": "2", "margin": 0}})
+    assert grid_from_metadata({"grid": {"name": "mine", "supersample": 2, "margin": 4}}).input_size == 528

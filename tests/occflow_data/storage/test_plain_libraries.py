@@ -160,3 +160,91 @@ def test_open_webdataset_yields_schema_dicts(tmp_path, builders, challenge_sampl
     for s, expected in zip(got, challenge_samples[:3], strict=True):
         assert s.pop("__key__") == expected["scenario_id"]  # (webdataset's map keeps the key)
         builders.assert_same_sample(expected, s)
+
+
+def _run_measured(code: str) -> dict:
+    """Run `code` in a fresh interpreter; its last stdout line is a JSON object, to which this adds "rss_mb", the
+    child's peak resident memory, and "start_mb", its peak after the imports the code's first line makes."""
+    wrapped = textwrap.dedent(code)
+    first, _, rest = wrapped.partition("\n")
+    probe = ("import resource as _r, json as _j\n" + first + "\n_start = _r.getrusage(_r.RUSAGE_SELF).ru_maxrss\n"
+             + rest + "\nprint(_j.dumps({**_out, 'rss_mb': _r.getrusage(_r.RUSAGE_SELF).ru_maxrss / 1024, "
+             "'start_mb': _start / 1024}))\n")
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_a_gz_member_is_refused_without_being_inflated(tmp_path):
+    """The documented pipeline runs without webdataset's gunzip pre-handler: a .gz member that would inflate to
+    256 MiB is refused as a BlobError, the process never holding it (the default pre-handlers inflate it first)."""
+    from occflow_testing.hostile import gz_member_tar
+
+    tar = gz_member_tar(tmp_path / "gz.tar", inflated=256 << 20)
+    assert tar.stat().st_size < 2 << 20
+    got = _run_measured(f"""
+        import webdataset as wds; from occflow_data.storage import occflow_decoder, open_webdataset
+        from occflow_data.storage.blob import BlobError
+        _out = {{}}
+        try:
+            list(wds.WebDataset([{str(tar)!r}], shardshuffle=False).decode(occflow_decoder, pre=[], post=[]))
+        except wds.autodecode.DecodingError as e:
+            _out["decode"] = [type(e.__cause__).__name__, isinstance(e.__cause__, BlobError), str(e.__cause__)]
+        try:
+            list(open_webdataset([{str(tar)!r}]))
+        except BlobError as e:
+            _out["open"] = [type(e).__name__, str(e)]
+    """)
+    assert got["decode"][:2] == ["BlobError", True] and ".gz" in got["decode"][2], got
+    assert got["open"][0] == "BlobError" and "refusing to read it" in got["open"][1], got
+    assert got["rss_mb"] - got["start_mb"] < 64, got  # (gunzipped: 256 MiB more)
+
+
+def test_the_old_decode_call_with_the_gunzip_pre_handler_is_refused(tmp_path, builders, challenge_samples):
+    root = builders.write_dataset(tmp_path / "ds", "webdataset", challenge_samples[:1], per_shard=1)
+    urls = sorted(str(p) for p in (root / "shards").glob("*.tar"))
+    got = _run(f"""
+        import json, webdataset as wds
+        from occflow_data.storage import occflow_decoder
+        try:
+            next(iter(wds.WebDataset({urls!r}, shardshuffle=False).decode(occflow_decoder)))
+        except wds.autodecode.DecodingError as e:
+            print(json.dumps([type(e.__cause__).__name__, str(e.__cause__)]))
+    """)
+    assert got[0] == "RuntimeError" and "pre=[], post=[]" in got[1], got
+
+
+def test_open_webdataset_refuses_a_compressed_tar_at_its_first_block(tmp_path):
+    """tarfile opens a gzip-compressed '.tar' transparently and reads each member whole: a 1 MB file holding a
+    member of 256 MiB of zeros. open_webdataset reads plain tars only."""
+    from occflow_testing.hostile import big_member_tar
+
+    tar = big_member_tar(tmp_path / "gzipped.tar", inflated=256 << 20)
+    assert tar.stat().st_size < 2 << 20
+    got = _run_measured(f"""
+        from occflow_data.storage import open_webdataset; from occflow_data.storage.blob import ShardBlobError
+        _out = {{}}
+        try:
+            list(open_webdataset([{str(tar)!r}]))
+        except ShardBlobError as e:
+            _out["error"] = str(e)
+    """)
+    assert "not a plain (ustar, uncompressed) tar" in got["error"], got
+    assert got["rss_mb"] - got["start_mb"] < 64, got
+
+
+def test_open_webdataset_checks_shapes_against_the_dataset_metadata(tmp_path, builders, challenge_samples):
+    from occflow_data.storage import open_webdataset
+    from occflow_data.storage.blob import ShardBlobError
+    from occflow_data.storage.encoding import encode_raster
+
+    from occflow_testing.hostile import rewrite_dataset
+
+    root = builders.write_dataset(tmp_path / "ds", "webdataset", challenge_samples[:1], per_shard=1)
+    urls = sorted(str(p) for p in (root / "shards").glob("*.tar"))
+    # a paper-grid input_2d in a challenge-grid dataset: inside the schema's envelope, not this dataset's shape
+    wrong = encode_raster(np.zeros((98, 768, 768), np.float32), channel_axis=0)
+    rewrite_dataset(root, {(0, "input_2d.ofb"): wrong})
+    assert next(iter(open_webdataset(urls)))["input_2d"].shape == (98, 768, 768)
+    with pytest.raises(ShardBlobError, match=r"expected \[98, 256, 256\]"):
+        next(iter(open_webdataset(urls, metadata=root)))

@@ -79,7 +79,10 @@ def test_missing_and_unlisted_shards(dataset_dir, fmt):
 
 def test_schema_faults(dataset_dir):
     meta = json.loads((dataset_dir / "metadata.json").read_text())
-    meta["grid"]["margin"] = 3  # samples no longer have the recorded grid's shape
+    meta["grid"]["margin"] = 3  # the "challenge" preset with other numbers: refused as such
+    (dataset_dir / "metadata.json").write_text(json.dumps(meta))
+    assert any("the preset has 1 and 0" in f.reason for f in validate_dataset(dataset_dir).faults)
+    meta["grid"]["name"] = "challenge-margin-3"  # a grid of its own: samples no longer have its shape
     (dataset_dir / "metadata.json").write_text(json.dumps(meta))
     report = validate_dataset(dataset_dir)
     # every sample's input_2d is refused before decoding: not the shape the recorded grid implies

@@ -26,6 +26,8 @@ import textwrap
 import time
 from pathlib import Path
 
+import occflow_data.storage  # noqa: F401  (first: tests/, which joins sys.path below, has a folder of that name)
+
 ROOT = Path(__file__).resolve().parents[1]
 CORPUS = ROOT / "tests" / "fixtures" / "hostile_blobs"
 
@@ -176,13 +178,13 @@ def main() -> None:
 
 
 CORPUS_CHILD = textwrap.dedent("""
-    import json, resource, sys, tracemalloc, time
+    import gzip, json, resource, sys, tracemalloc, time
     resource.setrlimit(resource.RLIMIT_AS, (8 << 30, 8 << 30))
     import occflow_data.storage
     sys.path.append(sys.argv[2])
     from occflow_testing import fuzz
     name, path = sys.argv[3], sys.argv[1]
-    data = open(path, "rb").read()
+    data = gzip.decompress(open(path, "rb").read())
     start = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     tracemalloc.start()
     out = [fuzz.run_one(door, dec, name, data).__dict__ for door, dec in fuzz.doors().items()]

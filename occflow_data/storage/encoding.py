@@ -453,11 +453,12 @@ def _voxel_meta(header: dict, expect_shape: Sequence | None = None) -> tuple[int
 VOXEL_WINDOW_BYTES = 32 << 20  # temporaries of one window of pixels (its gathered bits of every plane)
 
 
-def _voxel_windows(header: dict, parts: list, expect_shape: Sequence | None) -> Iterator[tuple[np.ndarray,
-                                                                                                  np.ndarray]]:
+def _voxel_windows(header: dict, parts: list, expect_shape: Sequence | None, dense_codes: np.ndarray | None = None
+                   ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """(codes uint8 [T, U] at the pixels with a voxel at some step, those pixels int64 [U] ascending) of each
     window of pixels in turn: a window's temporaries (the bits of its listed pixels in all 3T + 3 planes) stay
-    under VOXEL_WINDOW_BYTES whatever the grid; a real scene is one window."""
+    under VOXEL_WINDOW_BYTES whatever the grid; a real scene is one window. With `dense_codes` (all-zero uint8
+    [T, H * W]) a window where most pixels hold a voxel is written there plane by plane instead (no gather)."""
     t_n, h, w = _voxel_meta(header, expect_shape)
     p = h * w
     store = Parts(parts, p, part_budget(t_n * p))  # ((3T + 3) planes of P bits: well under 2 x T x P bytes)
@@ -467,7 +468,11 @@ def _voxel_windows(header: dict, parts: list, expect_shape: Sequence | None) -> 
     for b0 in range(0, agents.shape[1], window):
         a, r = agents[:, b0 : b0 + window], road[:, b0 : b0 + window]
         union = np.bitwise_or.reduce(a, axis=0) | np.bitwise_or.reduce(r, axis=0)
-        local = set_bits(union, min(p - 8 * b0, 8 * a.shape[1]))
+        n_px = min(p - 8 * b0, 8 * a.shape[1])
+        if dense_codes is not None and 4 * int(np.bitwise_count(union).sum(dtype=np.int64)) > n_px:
+            _dense_window(a, r, t_n, dense_codes[:, 8 * b0 : 8 * b0 + n_px])
+            continue
+        local = set_bits(union, n_px)
         byte, shift = local >> 3, (7 - (local & 7)).astype(np.uint8)
         # the bit of every listed pixel in every plane: one gather of their bytes, one shift ([3T + 3, U])
         bits = np.concatenate([a, r]).take(byte, axis=1)
@@ -478,6 +483,20 @@ def _voxel_windows(header: dict, parts: list, expect_shape: Sequence | None) -> 
             codes |= bits[j * t_n : (j + 1) * t_n] << j
         codes |= (bits[3 * t_n] << 3) | (bits[3 * t_n + 1] << 4) | (bits[3 * t_n + 2] << 5)
         yield codes, local + 8 * b0 if b0 else local
+
+
+def _dense_window(agents: np.ndarray, road: np.ndarray, t_n: int, out: np.ndarray) -> None:
+    """Codes of one window, every pixel, into out [T, n] (all zero): bit j of code[t] is agent plane j * T + t,
+    bits 3-5 the road planes (the same at every t); the same codes as the gather, pixel for pixel."""
+    n = out.shape[1]
+    road_code = np.zeros(n, np.uint8)
+    for k in range(3):
+        road_code |= np.unpackbits(road[k], count=n) << np.uint8(3 + k)
+    for t in range(t_n):
+        row = out[t]
+        row |= road_code
+        for j in range(3):
+            row |= np.unpackbits(agents[j * t_n + t], count=n) << np.uint8(j)
 
 
 def _voxel_pixels(header: dict, parts: list, expect_shape: Sequence | None) -> tuple[np.ndarray, np.ndarray]:
@@ -492,7 +511,7 @@ def voxel_codes(header: dict, parts: list, expect_shape: Sequence | None = None)
     """uint8 [T, H, W] voxel codes (bit j = feature j) of a voxel_planes blob."""
     t_n, h, w = _voxel_meta(header, expect_shape)
     codes = np.zeros((t_n, h * w), np.uint8)
-    for at, pixels in _voxel_windows(header, parts, expect_shape):
+    for at, pixels in _voxel_windows(header, parts, expect_shape, dense_codes=codes):
         codes[:, pixels] = at
     return codes.reshape(t_n, h, w)
 

@@ -177,3 +177,25 @@ def test_voxel_planes_of_another_size_are_refused_before_inflating():
     )
     with pytest.raises(ShardError, match="part 0 declares 1048576 bytes, expected 6"):  # 6 planes of 1 byte
         decode_sample({INPUT_3D_MEMBER: big})
+
+
+@pytest.mark.parametrize("density", [0.02, 0.9])
+@pytest.mark.parametrize("window", [32 << 20, 2048])
+def test_voxel_codes_are_the_same_in_windows_sparse_or_dense(monkeypatch, density, window):
+    """The 3D input decodes in windows of pixels (bounded temporaries), each gathered at its voxels or, where most
+    pixels hold one, unpacked plane by plane: the same codes either way, for grids that are not multiples of 8."""
+    import occflow_data.storage.encoding as enc
+
+    monkeypatch.setattr(enc, "VOXEL_WINDOW_BYTES", window)
+    rng = np.random.default_rng(3)
+    for size in (61, 200):
+        codes = ((rng.random((11, size, size)) < density) * rng.integers(1, 8, (11, size, size))).astype(np.uint8)
+        codes |= ((rng.random((size, size)) < density) * rng.integers(0, 8, (size, size)) << 3).astype(np.uint8)
+        coords = np.argwhere(codes).astype(np.int32)
+        feats = ((codes[tuple(coords.T)][:, None] >> np.arange(6)) & 1).astype(np.float32)
+        header, parts = unpack_blob(encode_input_3d(coords, feats, size=size))
+        assert header["kind"] == "voxel_planes"
+        np.testing.assert_array_equal(enc.voxel_codes(header, parts), codes)
+        got_coords, got_feats = enc.decode_voxels(header, parts)
+        np.testing.assert_array_equal(got_coords, coords)
+        np.testing.assert_array_equal(got_feats, feats)

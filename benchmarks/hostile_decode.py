@@ -39,7 +39,8 @@ CHILD = textwrap.dedent("""
     import occflow_data.storage
     from occflow_data.storage.layout import decode_member
     from occflow_data.storage.zarr_codec import decode_chunk
-    from occflow_data.storage import occflow_decoder
+    from occflow_data.storage import occflow_decoder, open_webdataset, validate_dataset
+    import webdataset as wds  # (imports torch when it is installed: before the baseline, like the rest)
     door, path, arg = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
     def usage():
         r = resource.getrusage(resource.RUSAGE_SELF)
@@ -56,17 +57,14 @@ CHILD = textwrap.dedent("""
         elif door == "packed":
             decode_member(arg["member"], data, packed=True)
         elif door == "validate":
-            from occflow_data.storage import validate_dataset
             report = validate_dataset(path)
             outcome = f"{len(report.faults)} faults"
             error = report.faults[0].reason if report.faults else ""
         elif door in ("webdataset", "webdataset_default"):
-            import webdataset as wds
             kw = {"pre": [], "post": []} if door == "webdataset" else {}
             for _ in wds.WebDataset([path], shardshuffle=False).decode(occflow_decoder, **kw):
                 pass
         elif door == "open_webdataset":
-            from occflow_data.storage import open_webdataset
             for _ in open_webdataset([path]):
                 pass
     except BaseException as e:
@@ -82,7 +80,7 @@ def run_child(door: str, path: Path, arg: dict, timeout: float) -> dict:
     t0 = time.monotonic()
     try:
         proc = subprocess.run([sys.executable, "-c", CHILD, door, str(path), json.dumps(arg)], capture_output=True,
-                              text=True, timeout=timeout, env=env)
+                              text=True, timeout=timeout, env=env, cwd=path.parent)  # (not the checkout: PYTHONPATH)
     except subprocess.TimeoutExpired:
         return {"outcome": f"killed after {timeout:.0f} s", "error": "", "cpu_s": None, "rss_mb": None,
                 "start_mb": None}
@@ -118,16 +116,18 @@ def crafted_inputs(tmp: Path) -> list[tuple[str, str, Path, dict]]:
     out.append(("  the same, webdataset handler (no metadata)", "handler", f, {"member": "extra.ofb"}))
     f = blob("planes", hostile.repeated_planes_blob(repeats=100_000))
     out.append(("input_2d: an ids mask union of plane 0 x 100,000", "handler", f, {"member": "input_2d.ofb"}))
-    f = blob("voxels", hostile.voxel_bomb_blob(1, 1 << 14))
-    out.append((f"a {f.stat().st_size / 1024:.0f} KB voxel chunk of 1 x 16384 x 16384, every bit set", "zarr", f,
-                {"shape": [1, 1, 1 << 14, 1 << 14], "dtype": "uint8"}))
+    f = blob("voxels", hostile.voxel_bomb_blob(4, 8192))
+    out.append((f"a {f.stat().st_size / 1024:.0f} KB voxel chunk of 4 x 8192 x 8192, every agent bit set", "zarr", f,
+                {"shape": [1, 4, 8192, 8192], "dtype": "uint8"}))
     ds = crafted_dataset(tmp / "crafted_ds")
     size = sum(p.stat().st_size for p in ds.rglob("*") if p.is_file())
     out.append((f"a {size / 1e6:.1f} MB paper-grid dataset: ids masks repeating a plane", "validate", ds, {}))
     gz = hostile.gz_member_tar(tmp / "gz.tar", inflated=2 << 30)
     out.append((f"a {gz.stat().st_size / 1e6:.1f} MB tar: input_2d.ofb.gz inflating to 2 GiB", "webdataset", gz, {}))
+    out.append(("  the same, with webdataset's default pre-handlers (the old documented call)", "webdataset_default",
+                gz, {}))
     first = hostile.gz_member_tar(tmp / "gz_first.tar", inflated=2 << 30, gz_first=True)
-    out.append(("  the same, .gz first, with webdataset's default pre-handlers", "webdataset_default", first, {}))
+    out.append(("  the same, .gz first, with the default pre-handlers", "webdataset_default", first, {}))
     out.append(("  the same, open_webdataset", "open_webdataset", first, {}))
     big = hostile.big_member_tar(tmp / "gzipped.tar", inflated=2 << 30)
     out.append((f"a {big.stat().st_size / 1e6:.1f} MB gzip-compressed '.tar' of one 2 GiB member", "open_webdataset",

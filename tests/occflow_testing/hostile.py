@@ -137,12 +137,13 @@ def repeated_planes_blob(size: int = 256, repeats: int = 100_000) -> bytes:
                       "groups": [group]}, [rle_frame(22 * (p // 8), 0), b"", compress(np.zeros(1, np.uint32))])
 
 
-def voxel_bomb_blob(t: int = 1, side: int = 1 << 14) -> bytes:
-    """A voxel_planes blob of a t x side x side grid, every plane all set (a few KB of RLE frames): unchecked, its
-    decode to codes held int64 pixel lists and gathered bits of every voxel, ~10 x its 256 MB output."""
+def voxel_bomb_blob(t: int = 4, side: int = 8192) -> bytes:
+    """A voxel_planes blob of a t x side x side grid, every agent plane all set and no road (a few KB of RLE
+    frames): unchecked, its decode to codes held int64 lists of every pixel and the gathered bits of every plane,
+    ~10 x its output (2.5 GB for the 256 MB of 4 x 8192 x 8192)."""
     packed = side * side // 8
     return pack_blob({"kind": "voxel_planes", "t": t, "h": side, "w": side},
-                     [rle_frame(3 * t * packed, 255), rle_frame(3 * packed, 255)])
+                     [rle_frame(3 * t * packed, 255), rle_frame(3 * packed, 0)])
 
 
 def trusted_planes_blob(blob: bytes, header_bytes: int = 900_000) -> bytes:

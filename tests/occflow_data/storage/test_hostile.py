@@ -190,19 +190,19 @@ def test_a_wide_raster_without_groups_builds_no_python_lists():
 
 
 def test_a_voxel_chunk_decodes_in_bounded_windows():
-    """A 4 KB voxel chunk of a 1 x 8192 x 8192 grid, every bit set: its 64 MB of codes, the 48 MB its planes
-    inflate to and one window of temporaries (unchecked: int64 lists of every pixel, ~10 x the output)."""
+    """A 4 KB voxel chunk of a 4 x 4096 x 4096 grid, every agent bit set: its 64 MB of codes, the 24 MB its
+    planes inflate to and one window of temporaries (unchecked: int64 lists of every pixel, ~10 x the output)."""
     from occflow_data.storage.zarr_codec import decode_chunk
 
     from occflow_testing.hostile import voxel_bomb_blob
 
-    blob = voxel_bomb_blob(1, 8192)
+    blob = voxel_bomb_blob(4, 4096)
     assert len(blob) < 4096
     doors = _every_door("input_3d.ofb", blob)
     assert all(isinstance(g, BlobError) and "voxel grid" in str(g) for g, _, _ in doors.values()), doors
-    got, peak, _ = _peak_and_cpu(lambda: decode_chunk(blob, (1, 1, 8192, 8192), np.dtype(np.uint8)))
-    assert isinstance(got, np.ndarray) and got.shape == (1, 1, 8192, 8192) and int(got.min()) == 63
-    assert peak < 4 * (64 << 20), peak >> 20
+    got, peak, _ = _peak_and_cpu(lambda: decode_chunk(blob, (1, 4, 4096, 4096), np.dtype(np.uint8)))
+    assert isinstance(got, np.ndarray) and got.shape == (1, 4, 4096, 4096) and int(got.min()) == 7
+    assert peak < 2.5 * (64 << 20), peak >> 20
 
 
 @pytest.mark.parametrize("header, reason", [

@@ -94,22 +94,25 @@ def test_schema_faults(dataset_dir):
 
 
 def test_validate_of_a_crafted_dataset_reports_faults_in_bounded_memory(tmp_path):
-    """A dataset whose input_2d masks repeat a plane ~100,000 times (the decoded arrays unchanged, manifest and
+    """A dataset whose input_2d masks repeat a plane ~18,000 times each (the decoded arrays unchanged, manifest and
     checksums consistent): an unchecked validate gathered every repeat (GBs at the paper grid) and reported
-    "0 faults". `occflow-data validate` now reports a fault per sample, exit 1, within a small RSS."""
+    "0 faults". validate now reports a fault per sample and inspect fails, exit 1, within a small RSS."""
     import subprocess
     import sys
 
     from occflow_testing.hostile import trusted_planes_dataset
 
     root = trusted_planes_dataset(tmp_path / "crafted", n=2, header_bytes=400_000)
+    shard = sorted((root / "shards").glob("*.tar"))[0]
     code = ("import json, resource, sys\nfrom occflow_data.cli.main import cli\n"
-            "start = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
-            f"try:\n    cli.main(args=['validate', {str(root)!r}])\nexcept SystemExit as e:\n    rc = e.code\n"
-            "print(json.dumps({'rc': rc, 'rss_mb': (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - start)"
+            "start = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\nrcs = []\n"
+            f"for args in (['validate', {str(root)!r}], ['inspect', {str(root)!r}, '--stats'],"
+            f" ['inspect', 'shard', {str(shard)!r}]):\n"
+            "    try:\n        cli.main(args=args)\n    except SystemExit as e:\n        rcs.append(e.code)\n"
+            "print(json.dumps({'rcs': rcs, 'rss_mb': (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - start)"
             " / 1024}))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     got = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert got["rc"] == 1, (proc.stdout, proc.stderr)
-    assert (proc.stdout + proc.stderr).count("repeat") >= 2, proc.stdout + proc.stderr
+    assert got["rcs"] == [1, 1, 1], (proc.stdout, proc.stderr)
+    assert (proc.stdout + proc.stderr).count("repeat") >= 4, proc.stdout + proc.stderr  # validate: 2, inspect: 1 each
     assert got["rss_mb"] < 200, got

@@ -122,6 +122,15 @@ def _parse_override(text: str) -> tuple[str, object]:
         return key.strip(), value
 
 
+def _section(d: dict, name: str, what: str = "config ") -> dict:
+    """d[name], a dict (created if missing): flags are merged into it; ValueError if the config file made it
+    something else."""
+    sub = d.setdefault(name, {})
+    if not isinstance(sub, dict):
+        raise ValueError(f"{what}{name}: {type(sub).__name__} is not an object of fields")
+    return sub
+
+
 def resolve_train_config(
     config_file: str | None, flags: dict, model_options: tuple[str, ...] = (), pretrained: str | None = None
 ) -> TrainConfig:
@@ -141,12 +150,12 @@ def resolve_train_config(
         if value is None:
             continue
         *section, name = _FLAG_FIELDS[flag].split(".")
-        (d.setdefault(section[0], {}) if section else d)[name] = value
+        (_section(d, section[0]) if section else d)[name] = value
     for text in model_options:
         key, value = _parse_override(text)
-        d.setdefault("model", {}).setdefault("overrides", {})[key] = value
+        _section(_section(d, "model"), "overrides", "config model.")[key] = value
     if pretrained:
-        d.setdefault("model", {}).setdefault("overrides", {})["swin_pretrained_file"] = pretrained
+        _section(_section(d, "model"), "overrides", "config model.")["swin_pretrained_file"] = pretrained
     cfg = config_from_dict(d)
     missing = [n for n, v in (("--shards", cfg.data.shards), ("--out", cfg.out)) if not v]
     if missing:
@@ -194,10 +203,13 @@ def train_main(config_file, model_options, pretrained, quiet, verbose, **flags) 
 
     from occflow_data.errors import NoGroundTruthError
 
+    from .preflight import preflight_train
+
     _setup_logging(quiet, verbose)
     cfg = resolve_train_config(config_file, flags, model_options, pretrained)
     if quiet:
         cfg.progress = False
+    preflight_train(cfg)  # every value, weight file and the run directory, before any work
     try:
         result = train(cfg)
     except NoGroundTruthError as e:

@@ -3,12 +3,34 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, fields
 
-from occflow_data.dataclass_dicts import check_known_keys
+from occflow_data.dataclass_dicts import Range, check_known_keys, check_values
 
 SPARSE_BACKENDS = ("auto", "dense", "spconv")
 LATENT_SAMPLES = ("present", "future")
+
+# The range of every number of a HopeConfig (docs/MODEL.md, "Checked before any work"): far beyond the presets, so
+# only a typo or a crafted file is refused; a value of the wrong type or not finite is refused as well.
+CHANNELS = Range(1, 4096)
+WEIGHT = Range(0.0, 1e6)
+VALUE_RANGES = {
+    "tta_weight": Range(0.0, 1.0),
+    "regnet_depth": Range(1, 64), "regnet_w0": Range(8, 4096), "regnet_wa": Range(0.0, 4096.0),
+    "regnet_wm": Range(1.0, 16.0, lo_open=True), "regnet_group_size": CHANNELS, "regnet_stem_width": CHANNELS,
+    "swin_patch_size": Range(1, 16), "swin_window_size": Range(1, 64), "swin_embed_dim": CHANNELS,
+    "swin_depths": Range(1, 64), "swin_num_heads": Range(1, 256), "sparse_channels": CHANNELS,
+    "fpn_channels": CHANNELS, "bifpn_layers": Range(1, 16), "latent_channels": CHANNELS,
+    "latent_global_channels": CHANNELS, "latent_flow_scale": Range(0.0, 1e6, lo_open=True),
+    "decoder_channels": Range(2, 4096), "decoder_groups": CHANNELS, "decoder_dilations": Range(1, 64),
+    "lstm_channels": CHANNELS, "head_channels": CHANNELS, "flow_output_scale": Range(0.0, 1e6, lo_open=True),
+    "occ_weight": WEIGHT, "flow_weight": WEIGHT, "traced_weight": WEIGHT, "prob_weight": WEIGHT,
+    "observed_weight": WEIGHT, "occluded_weight": WEIGHT, "traced_ce_weight": WEIGHT, "traced_focal_weight": WEIGHT,
+    "traced_flow_floor": Range(0.0, 1.0, hi_open=True), "focal_alpha": Range(-1.0, 1.0),
+    "focal_gamma": Range(0.0, 100.0),
+}
+_SHA256 = re.compile(r"[0-9a-fA-F]{64}")
 
 
 def variant_name(use_swin: bool, use_3d: bool) -> str:
@@ -97,6 +119,22 @@ class HopeConfig:
     focal_gamma: float = 2.0
 
     def __post_init__(self) -> None:
+        from occflow_data.schema.grids import GRID_PRESETS
+
+        check_values(self, "model option ", VALUE_RANGES)
+        if self.grid not in GRID_PRESETS:
+            raise ValueError(f"model option grid: {self.grid!r} is not one of {sorted(GRID_PRESETS)}")
+        for name, family in (("regnet", "regnet"), ("swin", "swinv2_")):
+            if not getattr(self, name).startswith(family):
+                raise ValueError(f"model option {name}: {getattr(self, name)!r} is not a timm {family}* model")
+        if self.regnet_w0 is not None and self.regnet_w0 % 8:
+            raise ValueError(f"model option regnet_w0: {self.regnet_w0} is not a multiple of 8 (timm's RegNet rule)")
+        for name in ("swin_depths", "swin_num_heads"):
+            if getattr(self, name) is not None and len(getattr(self, name)) != 4:
+                raise ValueError(f"model option {name}: {list(getattr(self, name))} does not have 4 stages")
+        if self.swin_pretrained_sha256 is not None and not _SHA256.fullmatch(self.swin_pretrained_sha256):
+            raise ValueError(f"model option swin_pretrained_sha256: {self.swin_pretrained_sha256!r} is not 64 hex "
+                             "digits")
         if self.latent_sample not in LATENT_SAMPLES:
             raise ValueError(f"unknown latent_sample {self.latent_sample!r}; choose one of {LATENT_SAMPLES}")
         if self.sparse_backend not in SPARSE_BACKENDS:

@@ -43,12 +43,26 @@ def config_path(name_or_path: str | Path, relative_to: Path | None = None) -> Pa
     )
 
 
+MAX_CONFIG_BYTES = 1 << 20  # the packaged configs are ~1 KB
+MAX_EXTENDS = 32
+
+
 def _read(path: Path) -> dict:
-    text = path.read_text()
+    kind = "TOML" if path.suffix == ".toml" else "JSON"
     try:
-        d = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
+        if path.stat().st_size > MAX_CONFIG_BYTES:
+            raise ValueError(f"{path}: {path.stat().st_size} bytes, more than a config file holds "
+                             f"({MAX_CONFIG_BYTES} at most)")
+        text = path.read_text(encoding="utf-8")
+        d = tomllib.loads(text) if kind == "TOML" else json.loads(text)
+    except RecursionError:  # json and tomllib recurse per nesting level
+        raise ValueError(f"{path}: not valid {kind}: nested too deeply") from None
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not valid {kind}: not UTF-8 text (byte {e.start})") from None
     except (ValueError, tomllib.TOMLDecodeError) as e:
-        raise ValueError(f"{path}: not valid {'TOML' if path.suffix == '.toml' else 'JSON'}: {e}") from e
+        if str(e).startswith(str(path)):
+            raise
+        raise ValueError(f"{path}: not valid {kind}: {e}") from e
     if not isinstance(d, dict):
         raise ValueError(f"{path}: a config file holds one object of TrainConfig sections")
     return d
@@ -71,8 +85,12 @@ def load_config(name_or_path: str | Path, _seen: tuple[Path, ...] = ()) -> dict:
     path = config_path(name_or_path, _seen[-1].parent if _seen else None).resolve()
     if path in _seen:
         raise ValueError(f"{path}: 'extends' loops back to itself ({' -> '.join(p.name for p in _seen + (path,))})")
+    if len(_seen) >= MAX_EXTENDS:
+        raise ValueError(f"{path}: 'extends' chain longer than {MAX_EXTENDS} files")
     d = _read(path)
     parent = d.get("extends")
+    if parent is not None and not isinstance(parent, str):
+        raise ValueError(f"{path}: 'extends' is {type(parent).__name__}, not the name or path of a config")
     body = {k: v for k, v in d.items() if k not in META_KEYS}
     if parent is None:
         return body

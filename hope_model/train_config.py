@@ -3,12 +3,33 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 
-from occflow_data.dataclass_dicts import check_known_keys, dataclass_from_dict
+from occflow_data.dataclass_dicts import Range, check_known_keys, check_values, dataclass_from_dict
 
 PRIMARY_METRIC = "vehicles_flow_warped_occupancy_auc"
 DEFAULT_MAX_STEPS = 1000
+# The metrics a run can keep its best checkpoint by (higher is better; the flow EPE is not one of them).
+BEST_METRICS = ("vehicles_observed_auc", "vehicles_observed_iou", "vehicles_occluded_auc", "vehicles_occluded_iou",
+                PRIMARY_METRIC, "vehicles_flow_warped_occupancy_iou")
+DEVICE_PATTERN = re.compile(r"auto|cpu|cuda(:\d{1,3})?")
+
+# The range of every number of a config (docs/MODEL.md, "Checked before any work"), far beyond the recipes' values;
+# a value outside, of another type (a string for a number, true for a count) or not finite is refused with one line
+# naming the key and the value before anything runs.
+MAX_COUNT = 10**9  # steps, epochs, samples
+POSITIVE = Range(0.0, lo_open=True)
+AT_LEAST_0, AT_LEAST_1 = Range(0), Range(1)
+COUNT = Range(1, MAX_COUNT)
+SEED = Range(0, 2**32 - 1)  # numpy's seed range
+DATA_RANGES = {"fraction": Range(0.0, 1.0, lo_open=True), "subset_seed": SEED, "batch_size": Range(1, 65536),
+               "num_workers": Range(0, 256), "max_eval_samples": COUNT}
+OPTIM_RANGES = {"lr": POSITIVE, "weight_decay": AT_LEAST_0, "betas": Range(0.0, 1.0, hi_open=True),
+                "warmup_steps": Range(0, MAX_COUNT), "min_lr": AT_LEAST_0, "grad_clip": AT_LEAST_0}
+SWA_RANGES = {"epochs": Range(0, 10**6), "lr": POSITIVE, "snapshots_per_epoch": Range(1, 10**6)}
+TRAIN_RANGES = {"max_steps": COUNT, "epochs": Range(1, 10**6), "seed": SEED, "log_every": COUNT,
+                "eval_every": Range(0, MAX_COUNT), "ckpt_every": COUNT}
 
 
 @dataclass
@@ -28,6 +49,14 @@ class DataConfig:
     max_eval_samples: int | None = None  # validate on the first N samples only
     record_samples: bool = False  # each rank appends its batches' scenario ids to RUN/samples-rank<r>.jsonl
 
+    def __post_init__(self) -> None:
+        check_values(self, "config data.", DATA_RANGES)
+        for what, value in (("shards", self.shards), ("val_shards", self.val_shards)):
+            if value is not None and any(not s for s in ([value] if isinstance(value, str) else value)):
+                if what == "shards" and value in ("", []):
+                    continue  # not given yet: the command line says it is missing
+                raise ValueError(f"config data.{what}: {value!r} holds an empty path")
+
 
 @dataclass
 class ModelConfig:
@@ -39,9 +68,24 @@ class ModelConfig:
     overrides: dict = field(default_factory=dict)  # HopeConfig fields
 
     def __post_init__(self) -> None:
+        from occflow_data.schema.grids import GRID_PRESETS
+
+        from .registry import PRESETS, list_models
+
+        check_values(self, "config model.")
+        for name, value, valid in (("variant", self.variant, list_models()), ("preset", self.preset, sorted(PRESETS)),
+                                   ("grid", self.grid, [None, *GRID_PRESETS])):
+            if value not in valid:
+                raise ValueError(f"config model.{name}: {value!r} is not one of {valid}")
         if "variant" in self.overrides:
             raise ValueError("model.overrides sets 'variant', which is no HopeConfig field: choose the factory with "
                              "model.variant (--variant), or set the encoder switches use_swin / use_3d")
+        from .registry import model_config
+
+        try:  # every override's type and range (HopeConfig checks them), before any work
+            model_config(self.variant, self.preset, self.grid or "paper", **self.overrides)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"config model.overrides: {e}") from None
 
 
 @dataclass
@@ -56,6 +100,14 @@ class OptimConfig:
     grad_clip: float = 1.0  # max gradient norm; 0 disables clipping (not in the report: off in its configs)
     decay_norms_and_biases: bool = False  # False: no weight decay on biases and norm scales (not in the report)
 
+    def __post_init__(self) -> None:
+        if isinstance(self.betas, list):
+            self.betas = tuple(self.betas)
+        check_values(self, "config optim.", OPTIM_RANGES)
+        if self.min_lr > self.lr:
+            raise ValueError(f"config optim.min_lr: {self.min_lr} is above optim.lr ({self.lr}): the cosine ends at "
+                             "min_lr")
+
 
 @dataclass
 class SwaConfig:
@@ -64,6 +116,9 @@ class SwaConfig:
     epochs: int = 0
     lr: float = 2.5e-5
     snapshots_per_epoch: int = 4
+
+    def __post_init__(self) -> None:
+        check_values(self, "config swa.", SWA_RANGES)
 
 
 @dataclass
@@ -90,12 +145,13 @@ class TrainConfig:
     best_metric: str = PRIMARY_METRIC
 
     def __post_init__(self) -> None:
+        check_values(self, "config ", TRAIN_RANGES)
         if self.max_steps is not None and self.epochs is not None:
             raise ValueError(f"give max_steps ({self.max_steps}) or epochs ({self.epochs}), not both")
-        for name in ("max_steps", "epochs"):
-            value = getattr(self, name)
-            if value is not None and value < 1:
-                raise ValueError(f"{name} must be at least 1, got {value}")
+        if not DEVICE_PATTERN.fullmatch(self.device):
+            raise ValueError(f"config device: {self.device!r} is not auto, cpu, cuda or cuda:N")
+        if self.best_metric not in BEST_METRICS:
+            raise ValueError(f"config best_metric: {self.best_metric!r} is not one of {list(BEST_METRICS)}")
 
     def main_steps(self, steps_per_epoch: int) -> int:
         """Optimizer steps of the main (cosine) phase."""
@@ -114,12 +170,14 @@ _SECTIONS = {"data": DataConfig, "model": ModelConfig, "optim": OptimConfig, "sw
 
 def config_from_dict(d: dict) -> TrainConfig:
     """Build a TrainConfig from nested dicts (a --config file or a checkpoint); unknown keys raise ValueError."""
+    if not isinstance(d, dict):
+        raise ValueError(f"a config is an object of TrainConfig sections, not {type(d).__name__}")
     check_known_keys(TrainConfig, d, "config")
     kwargs = {}
     for k, v in d.items():
         if k in _SECTIONS:
+            if not isinstance(v, dict):
+                raise ValueError(f"config {k}: {type(v).__name__} is not an object of {_SECTIONS[k].__name__} fields")
             v = dataclass_from_dict(_SECTIONS[k], v, f"config section {k!r}")
-            if isinstance(v, OptimConfig):
-                v.betas = tuple(v.betas)
         kwargs[k] = v
     return TrainConfig(**kwargs)

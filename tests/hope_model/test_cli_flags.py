@@ -37,6 +37,10 @@ def test_each_flag_sets_its_field(flag):
         value = expected = "paper"
     elif flag.dest in ("max_steps", "epochs"):
         value = expected = 3
+    elif flag.dest == "val_shards":
+        value = expected = "val"
+    elif flag.dest == "device":
+        value = expected = "cuda:1"  # a valid value other than the default (values are checked)
     elif isinstance(current, float):
         value = expected = current / 2 + 0.125
     elif isinstance(current, int) or current is None:

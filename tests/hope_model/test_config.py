@@ -31,8 +31,8 @@ def test_unknown_fields_and_values_raise():
 
 
 def test_the_variant_is_what_the_encoder_switches_say():
-    assert [HopeConfig(use_swin=s, use_3d=t).variant for s, t in ((1, 0), (0, 1), (0, 0), (1, 1))] == [
-        "swin", "3d", "regnet", "swin+3d"]
+    switches = ((True, False), (False, True), (False, False), (True, True))
+    assert [HopeConfig(use_swin=s, use_3d=t).variant for s, t in switches] == ["swin", "3d", "regnet", "swin+3d"]
     assert HopeConfig().variant == "swin" and "variant" not in HopeConfig().to_dict()
     with pytest.raises(TypeError, match="variant"):
         HopeConfig(variant="3d")  # no field: a label beside the switches could contradict them

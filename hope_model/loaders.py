@@ -8,11 +8,14 @@ batch index; its `plan.num_batches` is the epoch length), `make_train_loader` wr
 
 from __future__ import annotations
 
+import functools
+import os
 from typing import TYPE_CHECKING
 
 import torch
 from torch.utils.data import DataLoader, Subset
 
+from occflow_data.parallel.lifetime import end_with_parent_worker
 from occflow_data.schema import gt_key
 from occflow_data.torch_adapters import ShardDataset, collate_samples
 
@@ -43,6 +46,12 @@ def model_channels(hope_cfg) -> list[int] | None:
     return [int(c) for c in torch.nonzero(basic_input_mask()).flatten().tolist()]
 
 
+def worker_init(num_workers: int):
+    """The DataLoader `worker_init_fn`: its workers end with this process, even when it is killed outright
+    (occflow_data.parallel.lifetime)."""
+    return functools.partial(end_with_parent_worker, os.getpid()) if num_workers else None
+
+
 def make_eval_loader(data: DataConfig, seed: int, dist: DistInfo, columns: list[str],
                      channels: list[int] | None = None) -> DataLoader | None:
     """This rank's share of `data.val_shards` (every world_size-th sample, no padding); None without val_shards."""
@@ -58,6 +67,7 @@ def make_eval_loader(data: DataConfig, seed: int, dist: DistInfo, columns: list[
         num_workers=data.num_workers,
         collate_fn=collate_samples,
         pin_memory=dist.device.type == "cuda",
+        worker_init_fn=worker_init(data.num_workers),
         generator=torch.Generator().manual_seed(seed),  # never draws from the global RNG
     )
 
@@ -92,5 +102,6 @@ def make_train_loader(stream: MultiShardBatchStream, data: DataConfig, seed: int
         num_workers=workers,
         pin_memory=dist.device.type == "cuda",
         prefetch_factor=2 if workers else None,
+        worker_init_fn=worker_init(workers),
         generator=torch.Generator().manual_seed(seed + epoch),  # never draws from the global RNG
     )

@@ -239,7 +239,7 @@ def iter_predictions(
     with_truth = bool(cfg.render_dir) and has_ground_truth_from_metadata(read_dataset_metadata(Path(cfg.shards)))
     if with_truth:
         columns += [gt_key("vehicles", f) for f in truth_keys]
-    from .loaders import model_channels
+    from .loaders import model_channels, worker_init
 
     wanted = [model_channels(m.hope_cfg) for m in models]
     channels = None if any(w is None for w in wanted) else sorted({c for w in wanted for c in w})
@@ -248,7 +248,7 @@ def iter_predictions(
         rows, _ = select_rows(cfg)
     loader = DataLoader(
         Subset(ds, rows), batch_size=cfg.batch_size, shuffle=False, num_workers=cfg.num_workers,
-        collate_fn=collate_samples, pin_memory=device.type == "cuda",
+        collate_fn=collate_samples, pin_memory=device.type == "cuda", worker_init_fn=worker_init(cfg.num_workers),
     )
     amp = cfg.amp and device.type == "cuda"
     weights = list(cfg.weights) if cfg.weights is not None else None

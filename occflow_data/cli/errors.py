@@ -10,12 +10,14 @@ Exit codes (docs/BAD_INPUT.md):
     3    the system: a file or directory that cannot be read or written (missing, permissions, a full or
          read-only disk), or out of memory
     70   internal error: a bug (its type and message on the line; --debug for the traceback)
-    130  interrupted (Ctrl-C)
+    130  interrupted (Ctrl-C, SIGINT); 143 terminated (SIGTERM), 129 hung up (SIGHUP): the command's child processes
+         are stopped first, and what it had half written is removed (occflow_data.parallel.lifetime)
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import traceback
 from typing import Any
@@ -23,6 +25,7 @@ from typing import Any
 import click
 
 from ..errors import OccflowError
+from ..parallel.lifetime import Terminated, stop_signals_raise
 
 EXIT_BAD_INPUT, EXIT_USAGE, EXIT_SYSTEM, EXIT_INTERNAL, EXIT_INTERRUPTED = 1, 2, 3, 70, 130
 DEBUG_ENV = "OCCFLOW_DEBUG"
@@ -66,6 +69,8 @@ def tool_error(exc: BaseException, user_errors: tuple[type[BaseException], ...] 
     """The ToolError an exception that reached a tool's surface stands for (see the module docstring)."""
     if isinstance(exc, ToolError):
         return exc
+    if isinstance(exc, click.Abort) and isinstance(exc.__cause__, KeyboardInterrupt):
+        exc = exc.__cause__  # click turns Ctrl-C (and a stop signal, lifetime.Terminated) into Abort
     if isinstance(exc, click.UsageError):
         hint = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
         return ToolError(exc.format_message() + hint, EXIT_USAGE)
@@ -75,12 +80,22 @@ def tool_error(exc: BaseException, user_errors: tuple[type[BaseException], ...] 
         return ToolError(_without_worker_traceback(str(exc)) or type(exc).__name__, EXIT_BAD_INPUT)
     if isinstance(exc, OSError):
         return ToolError(_os_message(exc), EXIT_SYSTEM)
-    if isinstance(exc, MemoryError):
-        return ToolError("out of memory", EXIT_SYSTEM)
+    if isinstance(exc, MemoryError) or _is_out_of_memory(exc):
+        detail = "" if isinstance(exc, MemoryError) else f" ({one_line(str(exc))[:300]})"
+        return ToolError(f"out of memory{detail}", EXIT_SYSTEM)
+    if isinstance(exc, Terminated) and exc.signum != signal.SIGINT:
+        return ToolError(f"stopped by {signal.Signals(exc.signum).name}", exc.exit_code)
     if isinstance(exc, (KeyboardInterrupt, click.Abort)):
         return ToolError("interrupted", EXIT_INTERRUPTED)
     return ToolError(f"internal error (a bug, please report it): {type(exc).__name__}: {exc} "
                      f"(rerun with --debug for the traceback)", EXIT_INTERNAL)
+
+
+def _is_out_of_memory(exc: BaseException) -> bool:
+    """torch's allocation failures: torch.OutOfMemoryError (CUDA), or the RuntimeError of its CPU allocator."""
+    if type(exc).__name__ == "OutOfMemoryError":
+        return True
+    return isinstance(exc, RuntimeError) and ("can't allocate memory" in str(exc) or "out of memory" in str(exc))
 
 
 def debug_requested(args: list[str] | tuple[str, ...] | None) -> bool:
@@ -110,7 +125,8 @@ class OneLineErrors:
         if not standalone_mode:  # embedded: the caller handles exceptions
             return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         try:
-            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+            with stop_signals_raise():  # SIGTERM / SIGHUP unwind like Ctrl-C: the command's children are stopped
+                rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except SystemExit:
             raise
         except BaseException as exc:

@@ -31,7 +31,6 @@ A job that ends with no sample at all writes no dataset (only rejects.jsonl) and
 from __future__ import annotations
 
 import dataclasses
-import fcntl
 import json
 import logging
 import os
@@ -50,6 +49,7 @@ from ..storage.names import REJECTS_NAME as REJECTS
 from ..storage.names import RESOLVED_CONFIG_NAME as RESOLVED_CONFIG
 from .config import JobConfigError, RasterizeJobConfig
 from .executors import make_executor
+from .lock import DirectoryLock
 from .inputs import expand_inputs, input_fingerprint, inputs_have_future, task_name
 from .parts import _recorded_exclusions, _remove, jsonl_bytes, read_jsonl, required_exclusions, task_is_complete
 from .progress import JobProgress, QueueReporter
@@ -230,13 +230,10 @@ def rasterize_dataset(config: RasterizeJobConfig) -> JobResult:
         raise JobConfigError(f"{out_dir} is not empty and holds no {RESOLVED_CONFIG}: not a rasterize output directory")
     out_dir.mkdir(parents=True, exist_ok=True)
 
-    with open(out_dir / LOCK, "a") as lock:
-        try:
-            fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise JobConfigError(f"another rasterize run is writing {out_dir}") from None
+    with DirectoryLock(out_dir) as lock:  # removed when the job ends, if no task process still holds it
         _check_output_dir(out_dir, config, set(names))
         _clean_merge_temps(out_dir)
+        lock.share()  # the tasks hold it too while they write (jobs.lock)
         return _run(config, out_dir, inputs, names, t0)
 
 

@@ -15,6 +15,7 @@ from ..schema.ids import id_for_log
 from .inputs import input_fingerprint
 from ..atomic import write_bytes_atomic
 from .parts import PARTS_DIR, SHARDS_DIR, _task_record_path, clean_task_outputs, jsonl_bytes, shard_name
+from .lock import task_lock
 from .progress import QueueReporter
 
 
@@ -109,7 +110,13 @@ def _check_kind(scenario, with_gt: bool) -> None:
 
 
 def run_task(task: RasterizeTask) -> TaskResult:
-    """Rasterize one input file into its shards, then write its part files (atomically, the manifest part last)."""
+    """Rasterize one input file into its shards, then write its part files (atomically, the manifest part last),
+    holding the directory's lock shared (jobs.lock: refused if the run it belongs to has ended)."""
+    with task_lock(task.out_dir):
+        return _run_task(task)
+
+
+def _run_task(task: RasterizeTask) -> TaskResult:
     from occflow_data.raster.compact import rasterize_compact
     from occflow_data.scratch import reuse_freed_memory
     from occflow_data.readers.womd import iter_scenarios

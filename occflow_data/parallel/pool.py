@@ -4,11 +4,14 @@ keeps a bounded number of items in flight and hands results back as they finish.
 from __future__ import annotations
 
 import multiprocessing
+import os
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from itertools import islice
 from multiprocessing.context import BaseContext
 from typing import Any, TypeVar
+
+from .lifetime import child_start, run_in_child, stop_processes, stopping
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -42,23 +45,34 @@ def map_completed(fn: Callable[[T], R], items: Iterable[T], workers: int, *, in_
     caller may free an item's resources when its result arrives. An exception raised by `fn` is raised here as it
     was raised; then, or when the caller stops early (`close()`), the items not yet queued to a worker are cancelled
     and the pool is shut down (running and queued items finish first). Items finished together come back in index order.
+
+    The workers end with this process (`lifetime.child_start`): when a stop signal or Ctrl-C interrupts the loop
+    (`lifetime.Terminated`, KeyboardInterrupt), they are stopped at once (running items unwind and remove their
+    temporaries) and gone when this returns; a SIGKILL of this process ends them within moments.
     """
     in_flight = 2 * workers if in_flight is None else in_flight
     if workers < 1 or in_flight < 1:
         raise ValueError(f"workers and in_flight must be >= 1, got {workers} and {in_flight}")
     source = enumerate(items)
-    pool = ProcessPoolExecutor(workers, mp_context=worker_context(), initializer=initializer, initargs=initargs)
+    pool = ProcessPoolExecutor(workers, mp_context=worker_context(), initializer=child_start,
+                               initargs=(os.getpid(), initializer, initargs))
     pending: dict[Future, tuple[int, T]] = {}
+    interrupted = False
     try:
         while True:
             for i, item in islice(source, in_flight - len(pending)):
-                pending[pool.submit(fn, item)] = (i, item)
+                pending[pool.submit(run_in_child, fn, item)] = (i, item)
             if not pending:
                 return
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for i, item, fut in sorted((*pending.pop(fut), fut) for fut in finished):
                 yield i, item, fut.result()
+    except BaseException as e:
+        interrupted = not isinstance(e, (Exception, GeneratorExit))  # Ctrl-C, a stop signal, SystemExit
+        raise
     finally:
+        if interrupted or stopping():
+            stop_processes(list((getattr(pool, "_processes", None) or {}).values()))
         pool.shutdown(wait=True, cancel_futures=True)
 
 
@@ -74,3 +88,13 @@ def in_order(indexed: Iterable[tuple[int, T]]) -> Iterator[T]:
             nxt += 1
     if held:
         raise ValueError(f"index {nxt} never came, but {min(held)} did")
+
+
+def start_manager() -> Any:
+    """A started multiprocessing SyncManager (its queues are picklable into workers) whose server process ends with
+    this one, like the pools' workers."""
+    from multiprocessing.managers import SyncManager
+
+    manager = SyncManager(ctx=worker_context())
+    manager.start(child_start, (os.getpid(),))
+    return manager

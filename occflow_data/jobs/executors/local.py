@@ -7,7 +7,7 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import closing
 from typing import Any
 
-from ...parallel import map_completed, worker_context
+from ...parallel import map_completed, start_manager
 
 
 class LocalExecutor:
@@ -39,7 +39,7 @@ class LocalExecutor:
         if self.workers == 1:
             return queue.SimpleQueue()
         if self._manager is None:
-            self._manager = worker_context().Manager()
+            self._manager = start_manager()
         return self._manager.Queue()
 
     def close(self) -> None:

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
+
+from ...parallel.lifetime import stopping
 
 log = logging.getLogger(__name__)
 
@@ -65,13 +68,21 @@ class RayExecutor:
         remote_apply = ray.remote(num_cpus=1, max_retries=0)(_apply)
         fn_ref = ray.put(fn)
         pending = [remote_apply.remote(fn_ref, item) for item in items]
+        interrupted = False
         try:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)
                 yield ray.get(done[0])
+        except BaseException as e:
+            interrupted = not isinstance(e, (Exception, GeneratorExit))  # Ctrl-C, a stop signal
+            raise
         finally:
+            # stopped by a signal: running tasks too (force kills their worker processes; the lock they hold, see
+            # jobs.lock, keeps a new run out until they are gone); else only the tasks not started yet
+            force = interrupted or stopping()
             for ref in pending:
-                ray.cancel(ref)
+                with contextlib.suppress(Exception):
+                    ray.cancel(ref, force=force)
 
     def progress_queue(self) -> None:
         """None: with Ray, progress is counted per completed task (a queue actor would cost a worker)."""

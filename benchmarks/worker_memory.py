@@ -66,6 +66,7 @@ def worker(path: str, out_dir: str, grid: str, fmt: str) -> None:
     from occflow_data.jobs import RasterizeJobConfig
     from occflow_data.jobs.driver import _dataset_meta
     from occflow_data.jobs.inputs import inputs_have_future
+    from occflow_data.jobs.lock import DirectoryLock
     from occflow_data.jobs.task import RasterizeTask, run_task
 
     config = RasterizeJobConfig(inputs=(path,), out=out_dir, format=fmt, grid=grid, progress=False)
@@ -84,7 +85,10 @@ def worker(path: str, out_dir: str, grid: str, fmt: str) -> None:
                          samples_per_shard=config.samples_per_shard, strict=False,
                          dataset_meta=_dataset_meta(config, inputs_have_future([Path(path)])), reporter=report)
     t0, c0 = time.perf_counter(), time.process_time()
-    res = run_task(task)
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    with DirectoryLock(out_dir) as lock:  # a task writes only while its run holds the directory's lock (jobs.lock)
+        lock.share()
+        res = run_task(task)
     print(json.dumps({
         "samples": res.num_samples, "rejects": len(res.rejects), "shards": len(res.shards),
         "seconds": round(time.perf_counter() - t0, 1), "cpu_seconds": round(time.process_time() - c0, 1),

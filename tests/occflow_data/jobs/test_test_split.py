@@ -118,7 +118,7 @@ def test_inputs_mixing_kinds_are_refused_before_anything_is_written(testing_file
                        r"\.tfrecord\) and test-split files without one \(2: testing\.tfrecord-00000-of-00150, "
                        r"testing_tfexample\.tfrecord-00000-of-00150\); .* separate --out directories"):
         run([scenario_file, *testing_files], out)
-    assert sorted(p.name for p in out.iterdir()) == [".rasterize.lock"]
+    assert sorted(p.name for p in out.iterdir()) == []  # not even the lock: it goes when the job ends
 
 
 def test_a_record_of_the_other_kind_inside_a_file_is_rejected(scenario_file, tmp_path):

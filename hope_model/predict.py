@@ -16,6 +16,7 @@ stops it, and so do method fields the challenge needs but that were not given (`
 from __future__ import annotations
 
 import logging
+import re
 from dataclasses import dataclass, field
 from functools import cache, partial
 from pathlib import Path
@@ -78,6 +79,17 @@ class PredictConfig:
     archive: str | None = None
     allow_missing_ids: bool = False
 
+    def __post_init__(self) -> None:
+        from occflow_data.dataclass_dicts import Range, check_values
+
+        from .train_config import DEVICE_PATTERN
+
+        check_values(self, "hope-predict ", {"batch_size": Range(1, 65536), "num_workers": Range(0, 256),
+                                             "num_shards": Range(1, 99999), "render_limit": Range(0, 10**6),
+                                             "weights": Range(0.0)})
+        if not DEVICE_PATTERN.fullmatch(self.device):
+            raise ValueError(f"hope-predict device: {self.device!r} is not auto, cpu, cuda or cuda:N")
+
 
 # SubmissionInfo fields the challenge needs from the user (the others have defaults from the models), and their
 # hope-predict options.
@@ -106,6 +118,9 @@ class PredictResult:
         num_scenarios: scenarios predicted (each in exactly one file).
         missing_ids: listed ids not in the dataset (only with allow_missing_ids; else the run stops).
         info: the method description in every file.
+        replaced: submission files of an earlier run (other -of-NNNNN counts) removed, so OUT holds this one only.
+        kept: files in OUT whose names start like a submission file's but are no name hope-predict writes (a
+            user's backup, notes): left alone.
     """
 
     files: tuple[Path, ...]
@@ -114,6 +129,8 @@ class PredictResult:
     num_scenarios: int
     missing_ids: tuple[str, ...]
     info: object
+    replaced: tuple[Path, ...] = ()
+    kept: tuple[Path, ...] = ()
 
     def summary(self) -> str:
         """Readable lines: the archive (path, size, scenario count), the files, the method, what is missing."""
@@ -132,7 +149,59 @@ class PredictResult:
         if self.missing_ids:
             lines.append(f"PARTIAL: {len(self.missing_ids)} listed scenario ids are not in the dataset and were not "
                          f"predicted (first: {', '.join(self.missing_ids[:3])})")
+        if self.replaced:
+            lines.append(f"replaced {len(self.replaced)} submission file(s) of an earlier run: "
+                         f"{_names(self.replaced)}")
+        if self.kept:
+            lines.append(f"left alone {len(self.kept)} file(s) not written by hope-predict: {_names(self.kept)}")
         return "\n".join(lines)
+
+
+def _names(paths: tuple[Path, ...]) -> str:
+    return ", ".join(p.name for p in paths[:3]) + (f" and {len(paths) - 3} more" if len(paths) > 3 else "")
+
+
+# The names hope-predict writes in OUT (occflow_data.metrics.submission.submission_file_name), and the temporaries
+# they are written under (occflow_data.atomic.temp_path: ".<name>.tmp-<pid>-<8 hex digits>").
+_SUBMISSION_NAME = re.compile(r"occupancy_flow_submission\.binproto-\d{5}-of-\d{5}")
+_SUBMISSION_TEMP = re.compile(r"\.(occupancy_flow_submission\.binproto-\d{5}-of-\d{5})\.tmp-(\d+)-[0-9a-f]{8}")
+
+
+def earlier_outputs(out: Path, written: list[Path]) -> tuple[list[Path], list[Path]]:
+    """(what to remove, what to leave) of the other entries of OUT named like submission files.
+
+    Removed: regular files (or links) of exactly the names hope-predict writes that this run did not write (an
+    earlier run's other -of-NNNNN count), and the temporaries of a killed run (its process gone). Left: everything
+    else, however it is named (`...binproto-00000-of-00001.bak`, notes, a directory).
+    """
+    from occflow_data.metrics.submission import FILE_PREFIX
+
+    remove, keep = [], []
+    mine = {p.name for p in written}
+    for entry in sorted(out.iterdir()) if out.is_dir() else []:
+        name = entry.name
+        if name in mine or FILE_PREFIX not in name:
+            continue
+        is_file = entry.is_symlink() or entry.is_file()
+        if is_file and _SUBMISSION_NAME.fullmatch(name):
+            remove.append(entry)
+        elif is_file and (m := _SUBMISSION_TEMP.fullmatch(name)) and not _process_alive(int(m.group(2))):
+            remove.append(entry)
+        elif not name.startswith("."):
+            keep.append(entry)
+    return remove, keep
+
+
+def _process_alive(pid: int) -> bool:
+    import os
+
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 @dataclass
@@ -296,8 +365,9 @@ def context_reader(shards: str | Path) -> Callable[[int], dict[int, np.ndarray]]
 def predict(cfg: PredictConfig) -> PredictResult:
     """Write the submission files of `cfg.checkpoints` on `cfg.shards` into `cfg.out`, and the upload archive.
 
-    Submission files of an earlier run left in `cfg.out` (other -of-NNNNN counts) are removed, so the directory
-    and the archive hold this submission only.
+    Submission files of an earlier run left in `cfg.out` (other -of-NNNNN counts: exactly the names this tool
+    writes) are removed, so the directory and the archive hold this submission only; any other file is left alone
+    (`earlier_outputs`), and the result says what was removed and what was kept.
 
     Raises:
         SchemaMismatchError: a checkpoint's grid preset differs from the dataset's (or the schema version does).
@@ -307,7 +377,6 @@ def predict(cfg: PredictConfig) -> PredictResult:
     """
     from occflow_data.metrics.submission import (
         ARCHIVE_NAME,
-        FILE_PREFIX,
         ScenarioPredictionArrays,
         SubmissionInfo,
         write_submission_archive,
@@ -358,12 +427,15 @@ def predict(cfg: PredictConfig) -> PredictResult:
     info = SubmissionInfo(**_submission_defaults(cfg, models))
     out = Path(cfg.out)
     files = write_submission_files(out, arrays(), info, num_shards)
-    for stale in sorted(out.glob(f"{FILE_PREFIX}-*")):
-        if stale not in files:
-            log.warning("removing %s, a submission file of an earlier run", stale)
-            stale.unlink()
+    replaced, kept = earlier_outputs(out, files)
+    for stale in replaced:
+        log.info("removing %s, a submission file of an earlier run", stale)
+        stale.unlink(missing_ok=True)
+    for other in kept:
+        log.warning("leaving %s alone: not a file hope-predict writes", other)
     archive = write_submission_archive(files, Path(cfg.archive) if cfg.archive else out / ARCHIVE_NAME)
-    return PredictResult(tuple(files), archive, archive.stat().st_size, count, tuple(missing), info)
+    return PredictResult(tuple(files), archive, archive.stat().st_size, count, tuple(missing), info,
+                         tuple(p for p in replaced if not p.name.startswith(".")), tuple(kept))
 
 
 def _submission_defaults(cfg: PredictConfig, models: list[LoadedModel]) -> dict:

@@ -1,8 +1,9 @@
 """What hope-train and hope-predict check before any work, so a bad option or file costs one line and no time.
 
 - Every config value has its type and range checked where the config is built (`train_config`, `HopeConfig`).
-- The model the options describe is built on the meta device (no memory is allocated): options that do not make
-  a model, or make one of more than MAX_PARAMETERS parameters, are refused naming them (`dry_build`).
+- The model the options describe is built on the meta device (no memory is allocated) and run on a meta batch:
+  options that do not make a model, make one of more than MAX_PARAMETERS parameters, or one whose forward pass fails
+  on shapes, are refused naming them (`dry_build`).
 - Weight files given as inputs (`--pretrained`, `regnet_pretrained_file`) are opened the way the model will open
   them, tensors only: a pickle that would run code, a damaged or foreign file is refused (`check_weights_file`).
 - The run directory: a new run never overwrites another run's files (`check_run_dir`).
@@ -91,7 +92,28 @@ def dry_build(model_args: dict) -> int:
     if n > MAX_PARAMETERS:
         raise ValueError(f"the model options {_options(args)} make a model of {n / 1e9:.1f} billion parameters "
                          f"(more than {MAX_PARAMETERS / 1e9:g} billion: the paper's has 0.15)")
+    try:  # shapes that only meet in the forward pass (heads that do not divide a width): on meta tensors too
+        with torch.no_grad():
+            model.eval()(_meta_batch(args.get("grid", "paper")))
+    except Exception as e:
+        if "meta" not in str(e).lower():  # a data-dependent step (the sparse path) cannot run on meta tensors
+            raise ValueError(f"the model options {_options(args)} do not make a working model: its forward pass "
+                             f"fails ({_reason(e)})") from None
     return n
+
+
+def _meta_batch(grid: str) -> dict:
+    """A one-sample batch of the model's inputs at `grid`, as meta tensors (shapes only)."""
+    import torch
+
+    from occflow_data.schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
+    from occflow_data.schema.grids import get_grid
+
+    size = get_grid(grid).input_size
+    meta = torch.device("meta")
+    return {"input_2d": torch.empty(1, len(INPUT_2D_CHANNELS), size, size, device=meta),
+            "input_3d_coords": torch.empty(8, 4, dtype=torch.int32, device=meta),
+            "input_3d_feats": torch.empty(8, len(INPUT_3D_FEATURES), device=meta)}
 
 
 def _options(args: dict) -> str:

@@ -352,8 +352,19 @@ def test_debug_shows_the_traceback(files: Files):
     assert res.exit_code == EXIT_BAD_INPUT and "Traceback" in res.stderr
 
 
+def _aborted_by(exc: BaseException) -> click.Abort:
+    """What click makes of a KeyboardInterrupt (a stop signal is one) when not in standalone mode."""
+    abort = click.Abort()
+    abort.__cause__ = exc
+    return abort
+
+
 def test_every_kind_of_exception_maps_to_one_line_and_its_code():
     import errno
+    import signal
+    from concurrent.futures.process import BrokenProcessPool
+
+    from occflow_data.parallel import Terminated
 
     from occflow_data.cli.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, tool_error
     from occflow_data.errors import ShardError
@@ -363,7 +374,15 @@ def test_every_kind_of_exception_maps_to_one_line_and_its_code():
         (OSError(errno.ENOSPC, "No space left on device", "/d/x.tar"), EXIT_SYSTEM,
          "/d/x.tar: No space left on device"),
         (MemoryError(), EXIT_SYSTEM, "out of memory"),
+        (RuntimeError("[enforce fail at alloc_cpu.cpp:127] DefaultCPUAllocator: can't allocate memory: you tried to "
+                      "allocate 96000000000 bytes."), EXIT_SYSTEM, "out of memory ([enforce fail"),
         (KeyboardInterrupt(), EXIT_INTERRUPTED, "interrupted"),
+        (Terminated(signal.SIGINT), EXIT_INTERRUPTED, "interrupted"),
+        (Terminated(signal.SIGTERM), 143, "stopped by SIGTERM"),
+        (click.Abort().with_traceback(None), EXIT_INTERRUPTED, "interrupted"),
+        (_aborted_by(Terminated(signal.SIGHUP)), 129, "stopped by SIGHUP"),
+        (BrokenProcessPool("A process in the process pool was terminated abruptly"), EXIT_SYSTEM,
+         "a worker process ended abruptly"),
         (RuntimeError("boom"), EXIT_INTERNAL, "internal error (a bug, please report it): RuntimeError: boom"),
         (ValueError("a bug here"), EXIT_INTERNAL, "ValueError: a bug here"),
         (ShardError("Caught ShardError in DataLoader worker process 0.\nOriginal Traceback (most recent call "

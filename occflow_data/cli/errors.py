@@ -20,6 +20,7 @@ import os
 import signal
 import sys
 import traceback
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 import click
@@ -83,6 +84,9 @@ def tool_error(exc: BaseException, user_errors: tuple[type[BaseException], ...] 
     if isinstance(exc, MemoryError) or _is_out_of_memory(exc):
         detail = "" if isinstance(exc, MemoryError) else f" ({one_line(str(exc))[:300]})"
         return ToolError(f"out of memory{detail}", EXIT_SYSTEM)
+    if isinstance(exc, BrokenProcessPool):
+        return ToolError("a worker process ended abruptly (killed by a signal, or by the system when memory ran "
+                         "out); what was complete is kept: rerun to finish", EXIT_SYSTEM)
     if isinstance(exc, Terminated) and exc.signum != signal.SIGINT:
         return ToolError(f"stopped by {signal.Signals(exc.signum).name}", exc.exit_code)
     if isinstance(exc, (KeyboardInterrupt, click.Abort)):

@@ -193,7 +193,7 @@ def read_scenario_ids(path: Path) -> list[str]:
 
     Raises:
         ScenarioIdsError: naming the file and line: not a regular file, bytes that are not UTF-8, an id schema.ids
-            refuses (control characters, too long), an id listed twice.
+            refuses (control characters, too long), an id listed twice; or no id at all (empty, blank lines only).
     """
     path = Path(path)
     try:
@@ -218,6 +218,9 @@ def read_scenario_ids(path: Path) -> list[str]:
                                    f"{first_line[line]}", path=path)
         first_line[line] = n
         ids.append(line)
+    if not ids:  # an upload of no scenario, or a score of none, is never what was meant
+        raise ScenarioIdsError(f"lists no scenario id ({'an empty file' if not data else 'blank lines only'})",
+                               path=path)
     return ids
 
 

@@ -70,7 +70,9 @@ def test_leaderboard_submission_from_test_split_records(setup):
                         f"(occupancy_flow_submission.binproto-00000-of-00003 ... "
                         f"occupancy_flow_submission.binproto-00002-of-00003) in {out}")
     assert lines[1].startswith("method: 'hope-test' by A. Author, B. Author (Lab), account me@example.com, ")
-    assert len(lines) == 2  # nothing missing, nothing partial
+    # nothing missing, nothing partial; the earlier run's file replaced, and said so
+    assert lines[2:] == ["replaced 1 submission file(s) of an earlier run: "
+                         "occupancy_flow_submission.binproto-00000-of-00007"]
     assert not stale.exists()  # the directory holds this submission only
     files = sorted(out.glob("occupancy_flow_submission.binproto-*"))
     assert [f.name for f in files] == [f"occupancy_flow_submission.binproto-{k:05d}-of-00003" for k in range(3)]

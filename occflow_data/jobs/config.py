@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..dataclass_dicts import check_known_keys, dataclass_from_dict
+from ..dataclass_dicts import Range, check_known_keys, check_values, dataclass_from_dict
 from ..raster.config import RasterConfig
 from ..schema import GRID_PRESETS, GT_CLASSES
 from .executors import EXECUTORS
@@ -18,6 +18,12 @@ from .executors import EXECUTORS
 
 class JobConfigError(ValueError):
     """The job cannot start as configured: missing inputs, bad options, or an output dir written differently."""
+
+
+# Every value of a job config is of its field's type and inside these ranges (far beyond real jobs), whatever file
+# it comes from (--config, resolved_config.json): one line naming the key and the value otherwise.
+JOB_RANGES = {"workers": Range(1, 4096), "samples_per_shard": Range(1, 10**6), "window_stride": Range(0, 1000)}
+RASTER_RANGES = {"line_width_m": Range(0.0, 10.0, lo_open=True), "stop_sign_radius_m": Range(0.0, 100.0, lo_open=True)}
 
 
 @dataclass(frozen=True)
@@ -57,8 +63,11 @@ class RasterizeJobConfig:
     def __post_init__(self) -> None:
         from occflow_data.storage import FORMATS
 
-        object.__setattr__(self, "inputs", tuple(str(p) for p in self.inputs))
-        object.__setattr__(self, "out", str(self.out))
+        if isinstance(self.inputs, (list, tuple)):
+            object.__setattr__(self, "inputs", tuple(str(p) if isinstance(p, os.PathLike) else p for p in self.inputs))
+        if isinstance(self.out, os.PathLike):
+            object.__setattr__(self, "out", str(self.out))
+        check_values(self, "job config ", JOB_RANGES, JobConfigError)
         if not self.inputs:
             raise JobConfigError("no INPUT files given")
         if self.format not in FORMATS:
@@ -71,14 +80,6 @@ class RasterizeJobConfig:
             raise JobConfigError(
                 f"address {self.address!r} is only used by the ray executor (executor={self.executor!r})"
             )
-        if not isinstance(self.workers, int) or self.workers < 1:
-            raise JobConfigError(f"workers must be an integer >= 1, got {self.workers!r}")
-        if not isinstance(self.samples_per_shard, int) or self.samples_per_shard < 1:
-            raise JobConfigError(f"samples_per_shard must be an integer >= 1, got {self.samples_per_shard!r}")
-        if not isinstance(self.window_stride, int) or isinstance(self.window_stride, bool) or self.window_stride < 0:
-            raise JobConfigError(f"window_stride must be an integer >= 0 (0: no windows), got {self.window_stride!r}")
-        if not isinstance(self.raster, RasterConfig):
-            raise JobConfigError(f"raster must be a RasterConfig, got {type(self.raster).__name__}")
         bad = [c for c in self.raster.gt_classes if c not in GT_CLASSES]
         if bad or not self.raster.gt_classes:
             raise JobConfigError(f"unknown ground-truth classes {bad or '(none given)'}; choose from {GT_CLASSES}")
@@ -97,12 +98,7 @@ class RasterizeJobConfig:
     @classmethod
     def from_json_file(cls, path: str | os.PathLike, **overrides: Any) -> RasterizeJobConfig:
         """Read a JSON config file; `overrides` (e.g. command-line flags that were given) replace its values."""
-        if not Path(path).is_file():  # a FIFO would block the read
-            raise JobConfigError(f"config file {path} is not a regular file")
-        try:
-            d = json.loads(Path(path).read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise JobConfigError(f"cannot read config file {path}: {e}") from None
+        d = read_json_file(path, "config file")
         if not isinstance(d, dict):
             raise JobConfigError(f"config file {path} must hold a JSON object, got {type(d).__name__}")
         return cls.from_dict({**d, **overrides})
@@ -116,13 +112,34 @@ class RasterizeJobConfig:
 
     def output_settings(self) -> dict[str, Any]:
         """The options that decide the bytes written: a directory is only ever extended with the same ones."""
-        return {
-            "format": self.format,
-            "grid": self.grid,
-            "samples_per_shard": self.samples_per_shard,
-            "raster": self.raster.to_metadata(),
-            "window_stride": self.window_stride,
-        }
+        return output_settings(self.format, self.grid, self.samples_per_shard, self.raster, self.window_stride)
+
+
+def output_settings(fmt: str, grid: str, samples_per_shard: int, raster: RasterConfig,
+                    window_stride: int) -> dict[str, Any]:
+    """The options that decide a task's bytes, as JSON types: what resolved_config.json and every task record hold,
+    so a directory is only ever extended, and a finished task only ever kept, with the same ones."""
+    return json.loads(json.dumps({"format": fmt, "grid": grid, "samples_per_shard": samples_per_shard,
+                                  "raster": raster.to_metadata(), "window_stride": window_stride}))
+
+
+MAX_JSON_BYTES = 16 << 20  # a job config is ~1 KB; resolved_config.json lists the inputs (~100 bytes each)
+
+
+def read_json_file(path: str | os.PathLike, what: str) -> Any:
+    """The JSON document in `path`; JobConfigError naming the file for anything else: not a regular file, too
+    large, not UTF-8, not JSON, nested too deeply."""
+    path = Path(path)
+    if not path.is_file():  # a FIFO would block the read
+        raise JobConfigError(f"{what} {path} is not a regular file")
+    try:
+        if path.stat().st_size > MAX_JSON_BYTES:
+            raise JobConfigError(f"{what} {path} is {path.stat().st_size} bytes, more than such a file holds")
+        return json.loads(path.read_text(encoding="utf-8"))
+    except RecursionError:
+        raise JobConfigError(f"cannot read {what} {path}: JSON nested too deeply") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise JobConfigError(f"cannot read {what} {path}: {e}") from None
 
 
 def raster_config_from_dict(d: Mapping[str, Any] | RasterConfig) -> RasterConfig:
@@ -135,5 +152,7 @@ def raster_config_from_dict(d: Mapping[str, Any] | RasterConfig) -> RasterConfig
     d = dict(d)
     if "gt_classes" in d:
         gt = d["gt_classes"]
-        d["gt_classes"] = tuple(gt.split(",")) if isinstance(gt, str) else tuple(gt)
-    return RasterConfig(**d)
+        d["gt_classes"] = tuple(gt.split(",")) if isinstance(gt, str) else tuple(gt) if isinstance(gt, list) else gt
+    raster = RasterConfig(**d)
+    check_values(raster, "raster config ", RASTER_RANGES, JobConfigError)
+    return raster

@@ -34,6 +34,7 @@ import dataclasses
 import json
 import logging
 import os
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,17 +42,26 @@ from pathlib import Path
 from .. import errors
 from ..atomic import write_bytes_atomic
 from ..schema.ids import id_for_log
+from ..storage.names import CHECKSUMS_NAME as CHECKSUMS
 from ..storage.names import LOCK_NAME as LOCK
 from ..storage.names import MANIFEST_NAME as MANIFEST
 from ..storage.names import METADATA_NAME as METADATA
 from ..storage.names import PARTS_DIR
 from ..storage.names import REJECTS_NAME as REJECTS
 from ..storage.names import RESOLVED_CONFIG_NAME as RESOLVED_CONFIG
-from .config import JobConfigError, RasterizeJobConfig
+from .config import JobConfigError, RasterizeJobConfig, read_json_file
 from .executors import make_executor
 from .lock import DirectoryLock
 from .inputs import expand_inputs, input_fingerprint, inputs_have_future, task_name
-from .parts import _recorded_exclusions, _remove, jsonl_bytes, read_jsonl, required_exclusions, task_is_complete
+from .parts import (
+    _recorded_exclusions,
+    _remove,
+    jsonl_bytes,
+    read_jsonl,
+    read_task_record,
+    required_exclusions,
+    task_is_complete,
+)
 from .progress import JobProgress, QueueReporter
 from .task import RasterizeTask, run_task
 
@@ -92,20 +102,31 @@ class JobResult:
 def _check_output_dir(out_dir: Path, config: RasterizeJobConfig, task_names: set[str]) -> None:
     """Refuse to extend a directory written with other output settings, by another tool, or from other inputs."""
     resolved = out_dir / RESOLVED_CONFIG
+    new_s = config.output_settings()
     if resolved.is_file():
         try:
-            old = RasterizeJobConfig.from_dict(json.loads(resolved.read_text())["config"])
+            doc = read_json_file(resolved, "the job record")
+            if not isinstance(doc, dict) or not isinstance(doc.get("config"), dict):
+                raise JobConfigError("it holds no job config object")
+            old = RasterizeJobConfig.from_dict(doc["config"])
         except (KeyError, ValueError, TypeError) as e:
             raise JobConfigError(f"{resolved} is unreadable ({e}); use another --out or remove it") from None
-        new_s, old_s = config.output_settings(), old.output_settings()
-        diff = [f"{k}: {old_s[k]!r} there, {new_s[k]!r} now" for k in new_s if new_s[k] != old_s[k]]
+        diff = _settings_diff(old.output_settings(), new_s)
         if diff:
             raise JobConfigError(
-                f"{out_dir} was rasterized with other settings ({'; '.join(diff)}); "
-                "use another --out directory or remove this one"
+                f"{out_dir} was rasterized with other settings ({diff}); use another --out directory or remove this one"
             )
     elif any(e.name != LOCK for e in out_dir.iterdir()):
         raise JobConfigError(f"{out_dir} is not empty and holds no {RESOLVED_CONFIG}: not a rasterize output directory")
+    for name in sorted(task_names):  # per task too: resolved_config.json may have been edited or replaced
+        record = read_task_record(out_dir, name)
+        settings = record.get("settings") if record else None
+        if isinstance(settings, dict) and (diff := _settings_diff(settings, new_s)):
+            raise JobConfigError(
+                f"{out_dir / PARTS_DIR / (name + '.json')}: the task of {record.get('input', name)} was rasterized "
+                f"with other settings ({diff}) than this run's; one dataset holds one kind of sample: use another "
+                "--out directory or remove this one"
+            )
     parts = out_dir / PARTS_DIR
     if parts.is_dir():
         stale = sorted(e[: -len(".parquet")] for e in os.listdir(parts)
@@ -115,6 +136,12 @@ def _check_output_dir(out_dir: Path, config: RasterizeJobConfig, task_names: set
                 f"{out_dir} holds outputs of input files not given in this run (tasks {stale[:5]}"
                 f"{' ...' if len(stale) > 5 else ''}); pass all of its inputs again, or use another --out"
             )
+
+
+def _settings_diff(there: dict, now: dict) -> str:
+    """The settings that differ, "grid: 'paper' there, 'challenge' now; ..." ('' when none do)."""
+    keys = sorted(set(there) | set(now))
+    return "; ".join(f"{k}: {there.get(k)!r} there, {now.get(k)!r} now" for k in keys if there.get(k) != now.get(k))
 
 
 def _write_resolved_config(out_dir: Path, config: RasterizeJobConfig, inputs: list[Path]) -> None:
@@ -237,18 +264,23 @@ def rasterize_dataset(config: RasterizeJobConfig) -> JobResult:
         return _run(config, out_dir, inputs, names, t0)
 
 
+_MERGE_FINALS = "|".join(map(re.escape, (MANIFEST, METADATA, REJECTS, RESOLVED_CONFIG, CHECKSUMS, "zarr.json")))
+_MERGE_TEMP = re.compile(rf"\.(?:{_MERGE_FINALS})\.tmp-\d+-[0-9a-f]{{8}}")
+
+
 def _clean_merge_temps(out_dir: Path) -> None:
-    """Remove temp files a killed run left beside the merged files (their finals are written by rename)."""
-    finals = (MANIFEST, METADATA, REJECTS, RESOLVED_CONFIG)
+    """Remove temp files a killed run left beside the merged files (their finals are written by rename): exactly
+    the names occflow_data.atomic.temp_path gives them, never another file."""
     for entry in os.listdir(out_dir):
-        if any(entry.startswith(f".{final}.tmp-") for final in finals):
+        if _MERGE_TEMP.fullmatch(entry):
             _remove(out_dir / entry)
 
 
 def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path], names: list[str], t0: float) -> JobResult:
     ground_truth = inputs_have_future(inputs)  # before anything is written: a mix of kinds stops the job here
     fingerprints = {n: input_fingerprint(p) for p, n in zip(inputs, names)}
-    todo = [(p, n) for p, n in zip(inputs, names) if not task_is_complete(out_dir, n, fingerprints[n])]
+    settings = config.output_settings()
+    todo = [(p, n) for p, n in zip(inputs, names) if not task_is_complete(out_dir, n, fingerprints[n], settings)]
     if todo or not (out_dir / RESOLVED_CONFIG).is_file():  # a rerun with nothing to do rewrites nothing
         _write_resolved_config(out_dir, config, inputs)
     log.info("%d input files, %d already done, %d to rasterize into %s",

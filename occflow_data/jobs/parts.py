@@ -17,6 +17,7 @@ import shutil
 from pathlib import Path
 
 from ..storage.names import PARTS_DIR, SHARDS_DIR
+from .config import JobConfigError
 
 log = logging.getLogger(__name__)
 
@@ -38,20 +39,35 @@ def jsonl_bytes(rows: list[dict]) -> bytes:
 
 
 def read_jsonl(path: Path) -> list[dict]:
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    """The objects of a JSON-lines file; JobConfigError naming the file and line for anything else."""
+    rows = []
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except (ValueError, RecursionError) as e:
+            raise JobConfigError(f"{path}: line {n} is not a JSON object ({type(e).__name__}); remove the file to "
+                                 "redo its task") from None
+        if not isinstance(row, dict):
+            raise JobConfigError(f"{path}: line {n} is not a JSON object; remove the file to redo its task")
+        rows.append(row)
+    return rows
 
 
 def _owned_by(name: str, entry: str) -> bool:
     """Whether a file name in shards/ or _parts/ (final or temp) is one task `name` writes.
 
     Only its exact names: "<name>-<5 digits>.zarr|.tar" (shards), "<name>.parquet|.rejects.jsonl|.json" (parts),
-    and the hidden temp names ".<one of those>.tmp-<id>" / ".old-<id>" (storage and this module). Task names end
-    in "-<8 hex digits>", so these cannot be another task's; any other file (a user's notes, a backup copy) is not
-    the task's and is never removed.
+    and the hidden temp names of those as occflow_data.atomic.temp_path makes them, ".<final>.tmp-<pid>-<8 hex>",
+    and ".<final>.old-<8 hex>" (storage.shard). Task names end in "-<8 hex digits>", so these cannot be another
+    task's; any other file (a user's notes, a backup copy, ".<final>.tmp-mine") is not the task's and is never
+    removed.
     """
     finals = (rf"{re.escape(name)}-\d{{{SHARD_INDEX_DIGITS}}}(?:{'|'.join(map(re.escape, _SHARD_SUFFIXES))})"
               rf"|{re.escape(name)}(?:{'|'.join(map(re.escape, _PART_SUFFIXES))})")
-    return re.fullmatch(rf"(?:{finals})|\.(?:{finals})\.(?:tmp|old)-[A-Za-z0-9_-]+", entry) is not None
+    temps = r"\.tmp-\d+-[0-9a-f]{8}|\.old-[0-9a-f]{8}"
+    return re.fullmatch(rf"(?:{finals})|\.(?:{finals})(?:{temps})", entry) is not None
 
 
 def _remove(path: Path) -> None:
@@ -81,10 +97,11 @@ def _task_record_path(out_dir: Path, name: str) -> Path:
 
 
 def read_task_record(out_dir: Path, name: str) -> dict | None:
-    """The task record of `name` (fingerprint, candidates, excluded), or None if missing or unreadable."""
+    """The task record of `name` (fingerprint, candidates, excluded, settings), or None if missing or unreadable
+    (then the task is redone)."""
     try:
         record = json.loads(_task_record_path(out_dir, name).read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         return None
     return record if isinstance(record, dict) else None
 
@@ -108,11 +125,16 @@ def _part_shard_files(out_dir: Path, name: str) -> list[tuple[str, int]] | None:
 _UNSET = object()
 
 
-def task_is_complete(out_dir: Path, name: str, fingerprint: dict | None | object = _UNSET) -> bool:
+def task_is_complete(out_dir: Path, name: str, fingerprint: dict | None | object = _UNSET,
+                     settings: dict | None = None) -> bool:
     """Complete: the task record and both part files exist, every shard file the manifest part lists is present with
-    its size, and (when `fingerprint` is given) the input file still has the fingerprint the record holds."""
+    its size, (when `fingerprint` is given) the input file still has the fingerprint the record holds, and (when
+    `settings` are given) the record was written with them (a record of an older version, without settings, is not
+    complete: its task is redone)."""
     record = read_task_record(out_dir, name)
     if record is None or (fingerprint is not _UNSET and record.get("fingerprint") != fingerprint):
+        return False
+    if settings is not None and record.get("settings") != settings:
         return False
     files = _part_shard_files(out_dir, name)
     if files is None:

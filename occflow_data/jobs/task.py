@@ -15,6 +15,7 @@ from ..schema.ids import id_for_log
 from .inputs import input_fingerprint
 from ..atomic import write_bytes_atomic
 from .parts import PARTS_DIR, SHARDS_DIR, _task_record_path, clean_task_outputs, jsonl_bytes, shard_name
+from .config import output_settings
 from .lock import task_lock
 from .progress import QueueReporter
 
@@ -46,6 +47,10 @@ class RasterizeTask:
     reporter: QueueReporter | None = field(default=None, compare=False)
     window_stride: int = 0
     exclude: tuple[tuple[int, str, int], ...] = ()
+
+    def output_settings(self) -> dict[str, Any]:
+        """The settings its bytes depend on (jobs.config.output_settings), recorded in its task record."""
+        return output_settings(self.format, self.grid, self.samples_per_shard, self.raster, self.window_stride)
 
 
 @dataclass(frozen=True)
@@ -230,7 +235,7 @@ def _run_task(task: RasterizeTask) -> TaskResult:
         raise errors.RecordFormatError("the input file changed while it was read; run again to read it anew",
                                        task.input_path)
     record = {"input": task.input_path, "fingerprint": fingerprint, "candidates": sorted(candidates),
-              "excluded": sorted([r, p, f] for r, (p, f) in excluded.items())}
+              "excluded": sorted([r, p, f] for r, (p, f) in excluded.items()), "settings": task.output_settings()}
     write_bytes_atomic(_task_record_path(out_dir, task.name), (json.dumps(record, sort_keys=True) + "\n").encode())
     write_bytes_atomic(parts_dir / f"{task.name}.rejects.jsonl", jsonl_bytes(rejects))
     write_manifest(parts_dir, rows, filename=f"{task.name}.parquet")  # atomic; last, it marks the task done

@@ -37,8 +37,15 @@ def test_json_file_with_flag_overrides(tmp_path: Path):
         ({"format": "hdf5"}, r"unknown format 'hdf5'; choose one of \('zarr', 'webdataset'\)"),
         ({"grid": "huge"}, r"unknown grid preset 'huge'"),
         ({"executor": "dask"}, r"unknown executor 'dask'"),
-        ({"workers": 0}, r"workers must be an integer >= 1, got 0"),
-        ({"samples_per_shard": 0}, r"samples_per_shard must be an integer >= 1"),
+        ({"workers": 0}, r"job config workers: 0 is outside 1 <= x <= 4096"),
+        ({"workers": "2"}, r'job config workers: "2" is not an integer'),
+        ({"samples_per_shard": 0}, r"job config samples_per_shard: 0 is outside 1 <= x"),
+        ({"window_stride": True}, r"job config window_stride: true is not an integer"),
+        ({"strict": "no"}, r'job config strict: "no" is not true or false'),
+        ({"inputs": ["a", None]}, r'job config inputs: \["a", null\] holds null, which is not a string'),
+        ({"raster": {"line_width_m": float("inf")}}, r"raster config line_width_m: Infinity is not a finite number"),
+        ({"raster": {"stop_sign_radius_m": -1}}, r"raster config stop_sign_radius_m: -1 is outside 0 < x <= 100"),
+        ({"raster": {"with_input_3d": 0}}, r"raster config with_input_3d: 0 is not true or false"),
         ({"address": "1.2.3.4:6379"}, r"only used by the ray executor"),
         ({"inputs": []}, r"no INPUT files"),
         ({"raster": {"gt_classes": ["vehicles", "trucks"]}}, r"unknown ground-truth classes \['trucks'\]"),
@@ -99,9 +106,10 @@ def test_task_names_are_deterministic_and_unique(tmp_path: Path):
 
 def test_which_files_a_task_owns():
     name = "f.tfrecord-1a2b3c4d"
-    for entry in (f"{name}-00000.zarr", f"{name}-00012.tar", f".{name}-00001.tar.tmp-77", f"{name}.parquet",
-                  f".{name}.parquet.tmp-12", f"{name}.rejects.jsonl"):
+    for entry in (f"{name}-00000.zarr", f"{name}-00012.tar", f".{name}-00001.tar.tmp-77-0a1b2c3d", f"{name}.parquet",
+                  f".{name}.parquet.tmp-12-deadbeef", f"{name}.rejects.jsonl", f".{name}-00003.zarr.old-01234567"):
         assert _owned_by(name, entry), entry
     for entry in ("f.tfrecord-9a2b3c4d-00000.zarr", f"{name}x-00000.tar", f"{name}-000001.tar", "other.parquet",
-                  f"{name}-abc.tar"):
+                  f"{name}-abc.tar", f".{name}-00001.tar.tmp-77", f".{name}.parquet.tmp-mine", f"{name}.json.bak",
+                  f".{name}-00003.zarr.old-backup"):
         assert not _owned_by(name, entry), entry

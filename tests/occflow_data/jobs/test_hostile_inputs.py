@@ -17,7 +17,7 @@ from occflow_data.readers.scenario_proto import scenario_to_proto
 from occflow_data.readers.tfrecord import TFRecordWriter, iter_records
 from occflow_data.storage import read_dataset_metadata, read_manifest, validate_dataset
 from occflow_data.synth import generate_scenarios, write_example_tfrecord, write_scenario_tfrecord
-from occflow_data.jobs import EmptyDatasetError, RasterizeJobConfig, rasterize_dataset
+from occflow_data.jobs import EmptyDatasetError, JobConfigError, RasterizeJobConfig, rasterize_dataset
 from occflow_data.jobs.inputs import task_name
 
 
@@ -213,7 +213,9 @@ def test_a_users_files_beside_the_outputs_survive_a_redone_task(tmp_path: Path):
     run([path], out, samples_per_shard=1)
     name = task_name(path)
     mine = [out / "shards" / f"{name}-00000.tar.bak", out / "shards" / "notes.txt", out / "shards" / f"{name}.txt",
-            out / "_parts" / f"{name}.parquet.orig", out / "shards" / f"{name}-00000.tar.tmp-keep"]
+            out / "_parts" / f"{name}.parquet.orig", out / "shards" / f"{name}-00000.tar.tmp-keep",
+            out / "shards" / f".{name}-00000.tar.tmp-mine", out / "_parts" / f".{name}.json.old-mine",
+            out / ".manifest.parquet.tmp-keep", out / ".metadata.json.tmp-1-notes"]
     for p in mine:
         p.write_text("a user's file")
     write_scenario_tfrecord(path, generate_scenarios(1, seed=49))  # a changed input: its task is redone
@@ -241,3 +243,65 @@ def test_control_characters_in_an_id_are_rejected(tmp_path: Path):
     res = run([path], out)
     assert (res.num_samples, res.num_rejects) == (1, 1)
     assert "holds the control or unassigned character '\\n'" in rejects(out)[0]["reason"]
+
+
+def _edit_resolved_config(out: Path, **changes) -> None:
+    path = out / "resolved_config.json"
+    doc = json.loads(path.read_text())
+    doc["config"].update(changes)
+    path.write_text(json.dumps(doc))
+
+
+def test_an_edited_job_record_cannot_mix_settings_in_one_dataset(tmp_path: Path):
+    a, b = tmp_path / "a.tfrecord", tmp_path / "b.tfrecord"
+    write_scenario_tfrecord(a, generate_scenarios(1, seed=52))
+    write_scenario_tfrecord(b, _renamed(generate_scenarios(1, seed=53), "other"))
+    out = tmp_path / "ds"
+    run([a], out, grid="paper")
+    before = sorted(p.name for p in (out / "shards").iterdir())
+    _edit_resolved_config(out, grid="challenge")  # resolved_config.json now claims what the shards are not
+    with pytest.raises(JobConfigError, match=rf"{out / '_parts' / task_name(a)}\.json: the task of .*a\.tfrecord was "
+                       r"rasterized with other settings \(grid: 'paper' there, 'challenge' now\)"):
+        run([a, b], out, grid="challenge")
+    assert sorted(p.name for p in (out / "shards").iterdir()) == before  # b's task never started
+    assert read_dataset_metadata(out)["grid"]["name"] == "paper"
+
+
+def test_a_task_record_without_settings_is_redone(tmp_path: Path):
+    """Records of an older version hold no settings: their tasks are redone with this run's, never trusted."""
+    a = tmp_path / "a.tfrecord"
+    write_scenario_tfrecord(a, generate_scenarios(1, seed=54))
+    out = tmp_path / "ds"
+    run([a], out)
+    record_path = out / "_parts" / f"{task_name(a)}.json"
+    record = json.loads(record_path.read_text())
+    assert record["settings"]["grid"] == "challenge"
+    del record["settings"]
+    record_path.write_text(json.dumps(record))
+    assert run([a], out).tasks_run == 1
+    assert json.loads(record_path.read_text())["settings"]["grid"] == "challenge"
+
+
+@pytest.mark.parametrize("content, reason", [
+    ("[" * 100_000 + "]" * 100_000, "JSON nested too deeply"),
+    ('{"config": 5}', "it holds no job config object"),
+    ("[1, 2]", "it holds no job config object"),
+    ('{"config": {"inputs": ["x"], "out": "y", "workers": "2"}}', 'job config workers: "2" is not an integer'),
+    ("\xff not text", "cannot read the job record"),
+])
+def test_a_damaged_job_record_is_one_line_exit_1(tmp_path: Path, content: str, reason: str):
+    from click.testing import CliRunner
+
+    from occflow_data.cli.main import cli
+
+    a, b = tmp_path / "a.tfrecord", tmp_path / "b.tfrecord"
+    write_scenario_tfrecord(a, generate_scenarios(1, seed=55))
+    write_scenario_tfrecord(b, _renamed(generate_scenarios(1, seed=56), "other"))
+    out = tmp_path / "ds"
+    run([a], out)
+    (out / "resolved_config.json").write_bytes(content.encode("latin-1"))
+    res = CliRunner().invoke(cli, ["-q", "rasterize", str(a), str(b), "--out", str(out), "--grid", "challenge",
+                                   "--format", "webdataset"])
+    assert res.exit_code == 1, res.output
+    (line,) = [x for x in res.output.splitlines() if x.startswith("Error: ")]
+    assert f"{out / 'resolved_config.json'} is unreadable" in line and reason in line, line

@@ -1,5 +1,7 @@
 """webdataset tar shards: one tar member per sample member, named ``<key>.<member>`` with key = the scenario id
-made safe for file names (schema.ids.id_filename), so keys are unique across a dataset of unique scenario ids.
+made safe for file names (schema.ids.id_filename), so keys are unique across a dataset of unique scenario ids; a
+key that would make a member name longer than a tar name holds (100 bytes) is shortened the same way (safe
+characters + "+" + 16 hex digits of the id's SHA-256), so any id the readers accept (up to 256 characters) is stored.
 
 Members are written with fixed metadata (mtime 0, mode 0444, uid/gid 0) in the ustar format, so equal samples give
 equal bytes. The data offset of every member is recorded, so one sample is read with a seek and a read.
@@ -7,8 +9,10 @@ equal bytes. The data offset of every member is recorded, so one sample is read 
 
 from __future__ import annotations
 
+import hashlib
 import io
 import os
+import re
 import tarfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -20,12 +24,25 @@ BLOCK = tarfile.BLOCKSIZE
 MAX_MEMBER_BYTES = 1 << 30
 
 
-def sample_key(scenario_id: str, used: set[str]) -> str:
-    """The webdataset key of a sample: id_filename(scenario_id); a repeat within the shard gets '-<n>' appended."""
+NAME_BYTES = tarfile.LENGTH_NAME  # a ustar member name; without a "/" in it no prefix field can take the rest
+_DIGEST_CHARS = 16
+
+
+def sample_key(scenario_id: str, used: set[str], longest_member: int = 0) -> str:
+    """The webdataset key of a sample: id_filename(scenario_id), shortened where "<key>.<member>" would be longer
+    than NAME_BYTES for a member name of `longest_member` characters; a repeat within the shard gets '-<n>'."""
+    budget = NAME_BYTES - 1 - longest_member
+    if budget < _DIGEST_CHARS + 8:
+        raise ValueError(f"a sample member name of {longest_member} characters leaves no room for a tar key")
     key = id_filename(scenario_id)
+    if len(key) > budget:
+        digest = hashlib.sha256(scenario_id.encode("utf-8", "surrogatepass")).hexdigest()[:_DIGEST_CHARS]
+        stem = re.sub(r"[^A-Za-z0-9_-]+", "_", scenario_id).strip("_")[: budget - _DIGEST_CHARS - 1] or "id"
+        key = f"{stem}+{digest}"
     n, base = 1, key
     while key in used:
-        key, n = f"{base}-{n}", n + 1
+        suffix = f"-{n}"
+        key, n = f"{base[: budget - len(suffix)]}{suffix}", n + 1
     used.add(key)
     return key
 
@@ -47,7 +64,7 @@ class TarShardWriter:
             self.member_names = names
         elif names != self.member_names:
             raise ValueError(f"{self.path}: sample members {names} differ from the shard's {self.member_names}")
-        key = sample_key(scenario_id, self._keys)
+        key = sample_key(scenario_id, self._keys, max(len(name.encode()) for name in names))
         offsets = []
         for name, data in members.items():
             info = tarfile.TarInfo(f"{key}.{name}")

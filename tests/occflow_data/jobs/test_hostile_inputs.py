@@ -305,3 +305,36 @@ def test_a_damaged_job_record_is_one_line_exit_1(tmp_path: Path, content: str, r
     assert res.exit_code == 1, res.output
     (line,) = [x for x in res.output.splitlines() if x.startswith("Error: ")]
     assert f"{out / 'resolved_config.json'} is unreadable" in line and reason in line, line
+
+
+LONG_IDS = ["a" * 100, "b" * 256, "é" * 256, "c" * 87, "x-" * 50, "637f20cafde22ff8"]
+
+
+@pytest.mark.parametrize("fmt", ["webdataset", "zarr"])
+def test_ids_as_long_as_allowed_are_stored_in_both_formats(tmp_path: Path, fmt: str):
+    """Ids up to the 256 characters the readers accept: a tar key that would not fit a tar name (100 bytes, with the
+    longest member name, all ground-truth classes) is shortened to a safe name; zarr stores ids in an array."""
+    import tarfile
+
+    from occflow_data.jobs.config import raster_config_from_dict
+    from occflow_data.storage import open_dataset
+
+    path = tmp_path / "in.tfrecord"
+    write_scenario_tfrecord(path, _renamed(generate_scenarios(len(LONG_IDS), seed=57), *LONG_IDS))
+    out = tmp_path / "ds"
+    raster = raster_config_from_dict({"gt_classes": ["vehicles", "pedestrians", "cyclists"]})
+    res = run([path], out, format=fmt, raster=raster, samples_per_shard=4)
+    assert (res.num_samples, res.num_rejects) == (len(LONG_IDS), 0)
+    assert [k[0] for k in manifest_keys(out)] == LONG_IDS
+    assert [s["scenario_id"] for s in open_dataset(out, columns=["scenario_id"])] == LONG_IDS
+    assert validate_dataset(out).ok
+    if fmt == "webdataset":
+        import webdataset as wds
+
+        names = [n for t in sorted((out / "shards").glob("*.tar")) for n in tarfile.open(t).getnames()]
+        assert max(len(n.encode()) for n in names) <= 100
+        keys = list(dict.fromkeys(n.split(".")[0] for n in names))
+        assert keys[-1] == "637f20cafde22ff8" and len(set(keys)) == len(LONG_IDS)  # WOMD's ids stay the keys
+        urls = sorted(str(t) for t in (out / "shards").glob("*.tar"))
+        got = [json.loads(s["scenario_id.json"]) for s in wds.WebDataset(urls, shardshuffle=False)]
+        assert got == LONG_IDS  # webdataset groups each sample's members by the shortened key

@@ -1,6 +1,8 @@
 """`occflow-data inspect PATH`: summarize a dataset, its shards/ directory or one shard; `--render` draws a scenario.
 
-`inspect shard PATH` (the older form) is the same command.
+`inspect shard PATH` (an older form, no longer in the usage line) is still the same command. A shard cut short (a
+dataset's shard smaller than when it was written, a lone tar shard without its end blocks) is said in the summary
+and makes the command fail (exit 1), whatever could be read before the cut.
 """
 
 from __future__ import annotations
@@ -133,7 +135,7 @@ def render(sample: dict, out: Path, view: str, panels: list[str] | None, scale: 
 
 
 @click.command("inspect")
-@click.argument("paths", nargs=-1, required=True, metavar="[shard] PATH", type=click.Path(path_type=Path))
+@click.argument("paths", nargs=-1, required=True, metavar="PATH", type=click.Path(path_type=Path))
 @click.option("--stats", is_flag=True, help="Also per-channel occupancy and value ranges (decodes the samples).")
 @click.option("--max-samples", type=click.IntRange(min=1), default=None, help="--stats over at most this many samples.")
 @click.option("--render", "render_to", type=click.Path(dir_okay=False, path_type=Path),
@@ -196,7 +198,7 @@ def inspect(paths: tuple[Path, ...], stats: bool, max_samples: int | None, rende
 def _inspect(path: Path, dataset: Path | None, shard: Path | None, stats: bool, max_samples: int | None,
              render_to: Path | None, view: str | None, panels: str | None, scale: float | None, index: int | None,
              scenario_id: str | None, waypoint: int, predictions: tuple[Path, ...]) -> None:
-    from ..storage.inspect import summarize
+    from ..storage.inspect import summarize, truncation_faults
     from ..viz.sheet import check_groups, check_panels
 
     target = shard or dataset
@@ -204,6 +206,11 @@ def _inspect(path: Path, dataset: Path | None, shard: Path | None, stats: bool, 
         click.echo(f"({path} is the shards/ directory of {target}: inspecting the dataset)")
     with Progress("inspect", "sample") as bar:
         click.echo(summarize(target, max_samples=max_samples, stats=stats, progress=bar))
+    faults = truncation_faults(target)  # said in the summary too; a cut shard is no success, whatever was read
+    if faults:
+        more = f" (and {len(faults) - 1} more faults; occflow-data validate checks every byte)" if len(faults) > 1 \
+            else ""
+        raise ShardError(f"{faults[0]}{more}")
     if render_to is None:
         for name, given in (("--view", view), ("--panels", panels), ("--predictions", predictions),
                             ("--scale", scale), ("--scenario-id", scenario_id), ("--index", index)):

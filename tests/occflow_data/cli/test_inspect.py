@@ -45,9 +45,59 @@ def test_stats_decode_and_are_right(dataset):
     assert res.exit_code == 0, res.output
     occ_t10 = np.mean([(s["input_2d"][10] != 0).mean() for s in samples])
     line = next(x for x in res.output.splitlines() if x.strip().startswith("vehicle_occupancy_t10"))
-    assert abs(float(line.split()[1]) - occ_t10) < 1e-5 and line.split()[2:] == ["0", "1"]
+    assert abs(float(line.split()[1]) - occ_t10) < 1e-5 and line.split()[2:] == ["0", "1", "1"]  # units: 1
+    units = {x.split()[0]: x.split()[-1] for x in res.output.splitlines() if x.startswith("    ") and
+             x.split()[0] in ("speed_t10", "z_t0", "lane_direction_cos", "gt_vehicles_flow", "vehicle_occupancy")}
+    assert units == {"speed_t10": "m/s", "z_t0": "m", "lane_direction_cos": "1", "gt_vehicles_flow": "cells",
+                     "vehicle_occupancy": "1"}
+    assert "in the channel's units (1: dimensionless, output cells: 0.3125 m)" in res.output
     two = invoke("inspect", ds, "--stats", "--max-samples", "2")
     assert "statistics over 2 samples" in two.output
+
+
+def test_the_usage_line_names_one_path():
+    res = CliRunner().invoke(cli, ["inspect", "--help"], prog_name="occflow-data")
+    assert res.output.splitlines()[0] == "Usage: occflow-data inspect [OPTIONS] PATH"
+
+
+def _tar_cut(src, dst, at):
+    dst.write_bytes(src.read_bytes()[:at])
+    return dst
+
+
+@pytest.mark.parametrize("where", ["between two samples", "between two members of a sample", "inside a member"])
+def test_a_shard_cut_short_is_reported_and_fails(dataset, tmp_path, where):
+    import tarfile
+
+    ds, _ = dataset
+    shard = ds / "shards" / "t-0.tar"
+    members = tarfile.open(shard).getmembers()
+    second_sample = next(i for i, m in enumerate(members) if m.name.split(".")[0] != members[0].name.split(".")[0])
+    at = {"between two samples": members[second_sample].offset,
+          "between two members of a sample": members[second_sample + 2].offset,
+          "inside a member": members[second_sample + 2].offset_data + 100}[where]
+    cut = _tar_cut(shard, tmp_path / "cut.tar", at)
+    for args in (["inspect", cut], ["inspect", cut, "--stats"]):
+        res = invoke(*args)
+        assert res.exit_code == 1, res.output
+        (line,) = [x for x in res.output.splitlines() if x.startswith("Error: ")]
+        assert str(cut) in line and ("truncated" in line or "unexpected end of data" in line), line
+        assert "Traceback" not in res.output
+
+
+def test_a_dataset_with_a_shard_cut_short_fails_its_summary(dataset, tmp_path):
+    import shutil
+
+    ds, _ = dataset
+    copy = tmp_path / "ds"
+    shutil.copytree(ds, copy)
+    shard = copy / "shards" / "t-1.tar"
+    size = shard.stat().st_size
+    shard.write_bytes(shard.read_bytes()[: size // 2])
+    res = invoke("inspect", copy)
+    assert res.exit_code == 1, res.output
+    assert f"FAULT {shard}: {size // 2} bytes on disk, {size} when written (truncated)" in res.output
+    assert res.output.splitlines()[-1] == f"Error: {shard}: {size // 2} bytes on disk, {size} when written (truncated)"
 
 
 def test_dataset_shards_dir_shard_and_the_older_form(dataset, tmp_path):

@@ -58,3 +58,17 @@ def set_tag(tag: str) -> None:
 
 def tagged(x: int) -> tuple[str | None, int]:
     return _tag, x
+
+
+def hold_a_temp_file(item: tuple[str, int]) -> int:
+    """Write DIR/.work-<i>.tmp, spin until stopped, and remove it on the way out (as every writer's cleanup does)."""
+    directory, i = item
+    tmp = Path(directory) / f".work-{i}.tmp"
+    tmp.write_text(str(os.getpid()))
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            sum(range(1000))  # busy in Python, as a rasterizing worker is
+        return i
+    finally:
+        tmp.unlink()

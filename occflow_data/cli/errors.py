@@ -26,7 +26,7 @@ from typing import Any
 import click
 
 from ..errors import OccflowError
-from ..parallel.lifetime import Terminated, stop_signals_raise
+from ..parallel.lifetime import Terminated, stop_signal, stop_signals_raise
 
 EXIT_BAD_INPUT, EXIT_USAGE, EXIT_SYSTEM, EXIT_INTERNAL, EXIT_INTERRUPTED = 1, 2, 3, 70, 130
 DEBUG_ENV = "OCCFLOW_DEBUG"
@@ -87,6 +87,8 @@ def tool_error(exc: BaseException, user_errors: tuple[type[BaseException], ...] 
     if isinstance(exc, BrokenProcessPool):
         return ToolError("a worker process ended abruptly (killed by a signal, or by the system when memory ran "
                          "out); what was complete is kept: rerun to finish", EXIT_SYSTEM)
+    if isinstance(exc, KeyboardInterrupt) and not isinstance(exc, Terminated) and stop_signal() is not None:
+        exc = Terminated(stop_signal())  # a library made the stop a plain KeyboardInterrupt (Ray's wait does)
     if isinstance(exc, Terminated) and exc.signum != signal.SIGINT:
         return ToolError(f"stopped by {signal.Signals(exc.signum).name}", exc.exit_code)
     if isinstance(exc, (KeyboardInterrupt, click.Abort)):

@@ -56,11 +56,34 @@ def stopping() -> bool:
     return _stopping.is_set()
 
 
+_stop_signal: int | None = None
+
+
+def stop_signal() -> int | None:
+    """The first stop signal that reached this process, or None (a library may turn Terminated into a plain
+    KeyboardInterrupt on its way up: Ray's wait does; the tools still exit with this signal's code)."""
+    return _stop_signal
+
+
 def _raise_terminated(signum: int, frame: Any) -> None:
+    global _stop_signal
     _stopping.set()
+    if _stop_signal is None:
+        _stop_signal = int(signum)
     if _shielded:
         return
     raise Terminated(signum)
+
+
+@contextlib.contextmanager
+def shielded() -> Iterator[None]:
+    """Within: further stop signals are noted but raise nothing, so a cleanup that stops children runs to its end."""
+    global _shielded
+    _shielded += 1
+    try:
+        yield
+    finally:
+        _shielded -= 1
 
 
 @contextlib.contextmanager
@@ -80,12 +103,23 @@ def stop_signals_raise() -> Iterator[None]:
             signal.signal(s, handler)
 
 
+@contextlib.contextmanager
+def keeping_stop_signals() -> Iterator[None]:
+    """Within: a library that installs its own handlers for the stop signals (Ray's driver aborts on SIGTERM) gets
+    them replaced by ours again on the way out, where ours were set (stop_signals_raise)."""
+    ours = {s for s in STOP_SIGNALS if signal.getsignal(s) is _raise_terminated}
+    try:
+        yield
+    finally:
+        if threading.current_thread() is threading.main_thread():
+            for s in ours:
+                signal.signal(s, _raise_terminated)
+
+
 def stop_processes(processes: Iterable[Any], grace: float = GRACE_S) -> None:
     """Stop `processes` (multiprocessing.Process objects): SIGTERM, then SIGKILL those alive after `grace` seconds;
     returns when all have ended. Further stop signals to this process are held off meanwhile."""
-    global _shielded
-    _shielded += 1
-    try:
+    with shielded():
         procs = [p for p in processes if p.is_alive()]
         for p in procs:
             with contextlib.suppress(OSError, ValueError):
@@ -98,8 +132,6 @@ def stop_processes(processes: Iterable[Any], grace: float = GRACE_S) -> None:
                 with contextlib.suppress(OSError, ValueError):
                     p.kill()
                 p.join(grace)
-    finally:
-        _shielded -= 1
 
 
 # -- in a worker -----------------------------------------------------------------------------------------------------

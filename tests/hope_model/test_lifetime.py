@@ -1,7 +1,9 @@
 """DataLoader workers of hope-train and hope-predict (hope_model.loaders.worker_init) end with their process: a
 process iterating a real loader over real shards is stopped by SIGTERM (exit 143, the loader shut down as the stop
-unwinds) or killed outright, and none of its workers survives it. (Idle workers of a killed process also end by
-torch's own means, their queue's pipe closing; worker_init's PR_SET_PDEATHSIG and pid watch end busy ones too.)"""
+unwinds), and none of its workers survives it. Killed outright (SIGKILL), idle workers end by torch's own means
+too (their queue's pipe closes), so a test of that could not tell worker_init's PR_SET_PDEATHSIG and pid watch
+(which end busy workers as well) from torch alone: the watch itself is tested on the pool's workers
+(tests/occflow_data/parallel/test_lifetime.py), where nothing else would end them."""
 
 from __future__ import annotations
 
@@ -44,7 +46,7 @@ def shards(tmp_path_factory) -> Path:
     return train_data.write_dataset(root / "ds", train_data.rasterized_samples(4, seed=5), "zarr", per_shard=2)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=lambda s: signal.Signals(s).name)
+@pytest.mark.parametrize("sig", [signal.SIGTERM], ids=lambda s: signal.Signals(s).name)  # SIGKILL: see the docstring
 def test_dataloader_workers_end_with_their_process(shards: Path, sig):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
     proc = start([sys.executable, "-c", textwrap.dedent(SCRIPT), str(shards)], env=env)

@@ -19,13 +19,14 @@ def command(name: str) -> list[str]:
 
 
 def start(argv: list[str], **kw) -> subprocess.Popen:
-    """`argv` in a new session, so its process group holds it and every process it starts (pgid = its pid)."""
+    """`argv` in a new session (sid = its pid), which holds it and every process it starts, even those that make
+    process groups of their own (Ray's workers)."""
     return subprocess.Popen(argv, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             **kw)
 
 
-def group_members(pgid: int) -> dict[int, str]:
-    """pid -> command line of the live (not zombie) processes of process group `pgid`."""
+def group_members(sid: int) -> dict[int, str]:
+    """pid -> command line of the live (not zombie) processes of session `sid`."""
     out = {}
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
@@ -33,7 +34,7 @@ def group_members(pgid: int) -> dict[int, str]:
         try:
             stat = Path(f"/proc/{entry}/stat").read_text()
             fields = stat[stat.rindex(")") + 2:].split()  # after "pid (comm) "
-            if int(fields[2]) != pgid or fields[0] in ("Z", "X"):
+            if int(fields[3]) != sid or fields[0] in ("Z", "X"):
                 continue
             cmd = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
         except (OSError, ValueError, IndexError):
@@ -52,18 +53,19 @@ def wait_for(condition: Callable[[], bool], timeout: float, step: float = 0.05) 
     return condition()
 
 
-def survivors(pgid: int, timeout: float) -> dict[int, str]:
-    """The processes of group `pgid` still alive after waiting up to `timeout` s for all of them to end."""
-    wait_for(lambda: not group_members(pgid), timeout)
-    return group_members(pgid)
+def survivors(sid: int, timeout: float) -> dict[int, str]:
+    """The processes of session `sid` still alive after waiting up to `timeout` s for all of them to end."""
+    wait_for(lambda: not group_members(sid), timeout)
+    return group_members(sid)
 
 
-def kill_group(pgid: int) -> None:
-    """Clean up after a failed check: SIGKILL whatever is left of the group."""
-    try:
-        os.killpg(pgid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
+def kill_group(sid: int) -> None:
+    """Clean up after a failed check: SIGKILL whatever is left of the session."""
+    for pid in group_members(sid):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
 
 
 def tree(root: Path) -> dict[str, tuple[int, int]]:

@@ -7,7 +7,8 @@ import logging
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-from ...parallel.lifetime import stopping
+from ...parallel.lifetime import GRACE_S, keeping_stop_signals, shielded, stopping
+from ...parallel.reaper import start_reaper
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +45,7 @@ class RayExecutor:
         self.num_cpus = num_cpus
         self._ray = _import_ray()
         self._started_here = False
+        self._reaper = None
 
     def _ensure_init(self) -> None:
         ray = self._ray
@@ -55,8 +57,20 @@ class RayExecutor:
         else:
             kwargs["address"] = self.address
         log.info("connecting to Ray at %s", self.address or "a new local instance")
-        ray.init(**kwargs)
+        with keeping_stop_signals():  # Ray's driver would abort on SIGTERM, skipping the cleanup that cancels tasks
+            ray.init(**kwargs)
         self._started_here = True
+        if self.address is None:  # a local instance is ours: it ends with this process, even one killed outright
+            self._reaper = start_reaper(self._local_processes())
+
+    def _local_processes(self) -> list[int]:
+        """The pids of the processes of the local Ray instance this executor started (its head's node)."""
+        try:
+            node = self._ray._private.worker._global_node
+            return [proc.pid for _, proc in node.live_processes()]
+        except Exception:  # a Ray that keeps them elsewhere: no reaper, Ray's own shutdown only
+            log.debug("no process list of the local Ray instance", exc_info=True)
+            return []
 
     def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
         """Yield fn(item) for every item in completion order; results should be small (they travel by object store)."""
@@ -77,12 +91,26 @@ class RayExecutor:
             interrupted = not isinstance(e, (Exception, GeneratorExit))  # Ctrl-C, a stop signal
             raise
         finally:
-            # stopped by a signal: running tasks too (force kills their worker processes; the lock they hold, see
-            # jobs.lock, keeps a new run out until they are gone); else only the tasks not started yet
-            force = interrupted or stopping()
-            for ref in pending:
+            if interrupted or stopping():
+                self._stop(pending)
+            for ref in pending:  # else only the tasks not started yet; running ones finish and keep their parts
                 with contextlib.suppress(Exception):
-                    ray.cancel(ref, force=force)
+                    ray.cancel(ref)
+
+    def _stop(self, refs: list) -> None:
+        """Stop running tasks too: a KeyboardInterrupt in each (its cleanup removes what it half wrote), then,
+        GRACE_S later, their worker processes killed. Until a task's process is gone it holds the directory's lock
+        (jobs.lock), which keeps a new run out."""
+        ray = self._ray
+        with shielded():
+            for ref in refs:
+                with contextlib.suppress(Exception):
+                    ray.cancel(ref, force=False)
+            with contextlib.suppress(Exception):
+                ray.wait(refs, num_returns=len(refs), timeout=GRACE_S)
+            for ref in refs:
+                with contextlib.suppress(Exception):
+                    ray.cancel(ref, force=True)
 
     def progress_queue(self) -> None:
         """None: with Ray, progress is counted per completed task (a queue actor would cost a worker)."""
@@ -91,8 +119,13 @@ class RayExecutor:
     def close(self) -> None:
         """Disconnect from (or stop) the Ray instance this executor initialized."""
         if self._started_here and self._ray.is_initialized():
-            self._ray.shutdown()
+            with shielded():
+                self._ray.shutdown()
         self._started_here = False
+        if self._reaper is not None:  # shut down in order: the reaper (for a kill of this process) is not needed
+            self._reaper.terminate()
+            self._reaper.wait()
+            self._reaper = None
 
     def __enter__(self) -> RayExecutor:
         return self

@@ -100,3 +100,35 @@ def test_ray_executor_gives_the_local_dataset(ray_head: str, ray_env, synth_inpu
     from occflow_data.storage import validate_dataset
 
     assert validate_dataset(tmp_path / "ray").ok
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=lambda s: signal.Signals(s).name)
+def test_a_stopped_ray_job_leaves_no_process_of_its_local_instance(ray_env, tmp_path: Path, sig):
+    """The local Ray instance a job starts is the job's: stopped (SIGTERM: its tasks cancelled, then Ray shut
+    down) or killed outright (the reaper), none of its processes survives and nothing is written afterwards."""
+    from occflow_data.synth import generate_scenarios, write_scenario_tfrecord
+    from occflow_testing.processes import command, kill_group, start, survivors, tree, wait_for
+
+    _, env = ray_env
+    inputs = []
+    for k in range(3):
+        inputs.append(tmp_path / f"in-{k}.tfrecord")
+        write_scenario_tfrecord(inputs[-1], generate_scenarios(6, seed=70 + k))
+    out = tmp_path / "ds"
+    proc = start(command("occflow-data") + ["-q", "rasterize", *map(str, inputs), "--out", str(out), "--executor",
+                                            "ray", "--workers", "2", "--samples-per-shard", "1"], env=env)
+    try:
+        assert wait_for(lambda: any((out / "shards").glob("*.zarr")) or proc.poll() is not None, 300), "no shard"
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == (-sig if sig == signal.SIGKILL else 143), err
+        left = survivors(proc.pid, timeout=20)
+        assert not left, left
+        before = tree(out)
+        time.sleep(0.5)
+        assert tree(out) == before
+    finally:
+        kill_group(proc.pid)
+    if sig == signal.SIGTERM:
+        assert [p for p in before if Path(p).name.startswith(".")] == []  # no temporaries, no lock

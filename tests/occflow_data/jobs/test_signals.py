@@ -1,4 +1,4 @@
-"""`occflow-data rasterize --workers 2` stopped by SIGTERM, SIGINT, SIGHUP, or killed outright: no process of it
+"""`occflow-data rasterize --workers 2` stopped by SIGTERM or killed outright: no process of it
 survives (its workers, the forkserver, the resource tracker, the progress manager), nothing is written into the
 dataset directory after it is gone, a graceful stop leaves no temporary file and no lock, and a rerun completes."""
 
@@ -36,8 +36,9 @@ def _started_writing(out: Path) -> bool:
     return shards.is_dir() and any(e.name.endswith(".zarr") for e in shards.iterdir())
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGKILL],
-                         ids=lambda s: signal.Signals(s).name)
+# SIGINT and SIGHUP take the same path as SIGTERM (lifetime.stop_signals_raise); tests/occflow_data/parallel/
+# test_lifetime.py runs all four on the pool itself, cheaply, and test_cli_errors their exit codes.
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=lambda s: signal.Signals(s).name)
 def test_a_stopped_rasterize_leaves_no_process_and_no_late_write(inputs, tmp_path: Path, sig):
     out = tmp_path / "ds"
     argv = command("occflow-data") + ["rasterize", *map(str, inputs), "--out", str(out), "--workers", "2",

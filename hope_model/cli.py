@@ -224,7 +224,7 @@ def train_main(config_file, model_options, pretrained, quiet, verbose, **flags) 
               help="Checkpoint file (repeat for an ensemble).")
 @click.option("--shards", required=True, help="Rasterized test dataset directory.")
 @click.option("--out", required=True, help="Directory for occupancy_flow_submission.binproto-SSSSS-of-NNNNN files "
-              "(files of an earlier run there are replaced).")
+              "(an earlier run's files of exactly such names are replaced; any other file is left alone).")
 @click.option("--tta", is_flag=True, help="Test-time augmentation: rotate by pi, average the flow with weight 0.25.")
 @click.option("--scenario-ids", "scenario_ids_file", type=click.Path(exists=True, dir_okay=False),
               help="testing_scenario_ids.txt (one id a line): exactly these scenarios are predicted, each once; "

@@ -11,8 +11,8 @@ from occflow_data.dataclass_dicts import Range, check_known_keys, check_values
 SPARSE_BACKENDS = ("auto", "dense", "spconv")
 LATENT_SAMPLES = ("present", "future")
 
-# The range of every number of a HopeConfig (docs/MODEL.md, "Checked before any work"): far beyond the presets, so
-# only a typo or a crafted file is refused; a value of the wrong type or not finite is refused as well.
+# The range of every number of a HopeConfig (docs/BAD_INPUT.md, "Values checked before any work"): far beyond
+# the presets, so only a typo or a crafted file is refused; a value of the wrong type or not finite is refused too.
 CHANNELS = Range(1, 4096)
 WEIGHT = Range(0.0, 1e6)
 VALUE_RANGES = {

@@ -15,9 +15,9 @@ BEST_METRICS = ("vehicles_observed_auc", "vehicles_observed_iou", "vehicles_occl
                 PRIMARY_METRIC, "vehicles_flow_warped_occupancy_iou")
 DEVICE_PATTERN = re.compile(r"auto|cpu|cuda(:\d{1,3})?")
 
-# The range of every number of a config (docs/MODEL.md, "Checked before any work"), far beyond the recipes' values;
-# a value outside, of another type (a string for a number, true for a count) or not finite is refused with one line
-# naming the key and the value before anything runs.
+# The range of every number of a config (docs/BAD_INPUT.md, "Values checked before any work"), far beyond the
+# recipes' values; a value outside, of another type (a string for a number, true for a count) or not finite is
+# refused with one line naming the key and the value before anything runs.
 MAX_COUNT = 10**9  # steps, epochs, samples
 POSITIVE = Range(0.0, lo_open=True)
 AT_LEAST_0, AT_LEAST_1 = Range(0), Range(1)

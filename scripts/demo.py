@@ -74,6 +74,18 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _clear_run(run_dir: Path) -> None:
+    """Remove the files of the demo's own earlier training run (exactly the names hope-train writes), so a second
+    `make demo` trains anew: hope-train refuses to write a new run over another one."""
+    from hope_model.preflight import RUN_FILE_PATTERNS, RUN_FILES
+
+    for name in RUN_FILES:
+        (run_dir / name).unlink(missing_ok=True)
+    for pattern in RUN_FILE_PATTERNS:
+        for p in run_dir.glob(pattern):
+            p.unlink()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the demo into --out."""
     args = build_parser().parse_args(argv)
@@ -122,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
          [occ, "inspect", str(paper), "--render", str(pics / "sample_paper.png")], log)
 
     run_dir = out / "run_tiny_swin"
+    _clear_run(run_dir)
     _run(f"train a tiny HOPE-Swin for {steps} steps on the challenge-preset shards",
          "hope-train streaming the shards: metrics.jsonl, last.pt and best.pt in the run directory",
          [str(BIN / "hope-train"), "--shards", str(chal), "--val-shards", str(chal), "--variant", "swin",

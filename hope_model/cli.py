@@ -22,6 +22,15 @@ class HopeCommand(Command):
 
     user_errors = (ValueError,)
 
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except RuntimeError as e:  # torch's word for weights (a --pretrained file, a checkpoint) of another model
+            if not str(e).startswith("Error(s) in loading state_dict"):
+                raise
+            raise ValueError(f"the weights given do not fit the model ({' '.join(str(e).split())[:400]}); check "
+                             "--pretrained and the model options") from e
+
 
 class HopeGroup(Group):
     user_errors = (ValueError,)

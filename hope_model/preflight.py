@@ -70,22 +70,28 @@ def check_weights_file(path: str | Path, what: str) -> Path:
 
 
 def dry_build(model_args: dict) -> int:
-    """The parameter count of the model `model_args` make, built on the meta device (no memory, no weight file).
+    """The parameter count of the model `model_args` make, built on the meta device (no memory for the model; a
+    pretrained file is read and fitted to it as the real build does, so weights of another shape fail here).
 
     Raises:
-        ValueError: the options make no model (naming the builder's complaint), or one of more than
-            MAX_PARAMETERS parameters.
+        ValueError: the options make no model (naming the builder's complaint), one of more than MAX_PARAMETERS
+            parameters, one whose forward pass fails on shapes, or pretrained weights that do not fit it.
     """
     import torch
 
-    from .registry import create_model, without_pretrained
+    args = dict(model_args)
+    from .registry import create_model
 
-    args = without_pretrained(model_args)
     try:
         with torch.device("meta"):
             model = create_model(**args)
     except ValueError:
         raise
+    except RuntimeError as e:
+        if str(e).startswith("Error(s) in loading state_dict"):
+            raise ValueError(f"the pretrained weights do not fit the model {_options(args)} "
+                             f"({' '.join(str(e).split())[:300]})") from None
+        raise ValueError(f"the model options {_options(args)} do not build a model ({_reason(e)})") from None
     except Exception as e:  # timm and torch say "does not build" with RuntimeError, AssertionError, TypeError ...
         raise ValueError(f"the model options {_options(args)} do not build a model ({_reason(e)})") from None
     n = sum(p.numel() for p in model.parameters())

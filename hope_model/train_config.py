@@ -51,11 +51,8 @@ class DataConfig:
 
     def __post_init__(self) -> None:
         check_values(self, "config data.", DATA_RANGES)
-        for what, value in (("shards", self.shards), ("val_shards", self.val_shards)):
-            if value is not None and any(not s for s in ([value] if isinstance(value, str) else value)):
-                if what == "shards" and value in ("", []):
-                    continue  # not given yet: the command line says it is missing
-                raise ValueError(f"config data.{what}: {value!r} holds an empty path")
+        if isinstance(self.shards, list) and any(not s for s in self.shards):
+            raise ValueError(f"config data.shards: {self.shards!r} holds an empty path")
 
 
 @dataclass

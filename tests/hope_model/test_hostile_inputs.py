@@ -113,6 +113,23 @@ def test_malicious_pickles_are_refused_with_exit_1_and_never_run(setup):
     assert not marker.exists()
 
 
+def test_pretrained_weights_of_another_shape_are_refused_before_any_work(setup):
+    from safetensors.torch import save_file
+
+    root, shards, _, _ = setup
+    wrong = root / "wrong.safetensors"
+    save_file({"patch_embed.proj.weight": torch.zeros(5, 3, 4, 4)}, str(wrong))
+    damaged = root / "damaged.safetensors"
+    damaged.write_bytes(b"\x08\x00\x00\x00\x00\x00\x00\x00{not json")
+    for path, fragment in ((wrong, "the pretrained weights do not fit the model"),
+                           (damaged, f"--pretrained {damaged}: not a readable safetensors file")):
+        run = root / f"run_{path.stem}"
+        res = CliRunner().invoke(train_main, ["--shards", str(shards), "--out", str(run), "--device", "cpu",
+                                              "--max-steps", "1", "--pretrained", str(path), "-q"])
+        _one_error(res, 1, fragment)
+        assert not run.exists()
+
+
 BAD_VALUES = [
     ({"optim": {"lr": float("inf")}}, "config optim.lr: Infinity is not a finite number"),
     ({"optim": {"lr": -1e-3}}, "config optim.lr: -0.001 is outside 0 < x"),

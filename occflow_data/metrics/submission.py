@@ -470,7 +470,7 @@ def _expand(paths: Path | str | Iterable[Path | str]) -> list[Path]:
     out: list[Path] = []
     for p in map(Path, items):
         if p.is_dir():
-            found = sorted(q for q in p.iterdir() if _FILE_RE.search(q.name))
+            found = sorted(q for q in p.iterdir() if _FILE_RE.fullmatch(q.name) and q.is_file())
             if not found:
                 raise SubmissionError(f"no {FILE_PREFIX}-SSSSS-of-NNNNN files in this directory", path=p)
             out.extend(found)

@@ -103,9 +103,10 @@ def test_ray_executor_gives_the_local_dataset(ray_head: str, ray_env, synth_inpu
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=lambda s: signal.Signals(s).name)
-def test_a_stopped_ray_job_leaves_no_process_of_its_local_instance(ray_env, tmp_path: Path, sig):
-    """The local Ray instance a job starts is the job's: stopped (SIGTERM: its tasks cancelled, then Ray shut
-    down) or killed outright (the reaper), none of its processes survives and nothing is written afterwards."""
+def test_a_stopped_ray_job_leaves_no_process_and_no_late_write(ray_head: str, ray_env, tmp_path: Path, sig):
+    """SIGTERM, on the cluster (--address, the module's head): the job's tasks are cancelled (their cleanup runs),
+    exit 143, no temporary and no lock left. SIGKILL, of a job that started its own local Ray instance: the
+    instance is the job's, and its reaper ends every process of it. Either way nothing is written afterwards."""
     from occflow_data.synth import generate_scenarios, write_scenario_tfrecord
     from occflow_testing.processes import command, kill_group, start, survivors, tree, wait_for
 
@@ -115,8 +116,9 @@ def test_a_stopped_ray_job_leaves_no_process_of_its_local_instance(ray_env, tmp_
         inputs.append(tmp_path / f"in-{k}.tfrecord")
         write_scenario_tfrecord(inputs[-1], generate_scenarios(6, seed=70 + k))
     out = tmp_path / "ds"
+    where = ["--address", ray_head] if sig == signal.SIGTERM else []
     proc = start(command("occflow-data") + ["-q", "rasterize", *map(str, inputs), "--out", str(out), "--executor",
-                                            "ray", "--workers", "2", "--samples-per-shard", "1"], env=env)
+                                            "ray", *where, "--workers", "2", "--samples-per-shard", "1"], env=env)
     try:
         assert wait_for(lambda: any((out / "shards").glob("*.zarr")) or proc.poll() is not None, 300), "no shard"
         assert proc.poll() is None, proc.communicate()
@@ -126,9 +128,10 @@ def test_a_stopped_ray_job_leaves_no_process_of_its_local_instance(ray_env, tmp_
         left = survivors(proc.pid, timeout=20)
         assert not left, left
         before = tree(out)
-        time.sleep(0.5)
+        time.sleep(1.0)
         assert tree(out) == before
     finally:
         kill_group(proc.pid)
     if sig == signal.SIGTERM:
+        assert err.strip().splitlines()[-1] == "Error: stopped by SIGTERM"
         assert [p for p in before if Path(p).name.startswith(".")] == []  # no temporaries, no lock

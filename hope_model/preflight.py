@@ -71,7 +71,8 @@ def check_weights_file(path: str | Path, what: str) -> Path:
 
 def dry_build(model_args: dict) -> int:
     """The parameter count of the model `model_args` make, built on the meta device (no memory for the model; a
-    pretrained file is read and fitted to it as the real build does, so weights of another shape fail here).
+    pretrained file is read and checked against it as the real build does, so weights of other keys or shapes fail
+    here).
 
     Raises:
         ValueError: the options make no model (naming the builder's complaint), one of more than MAX_PARAMETERS
@@ -79,19 +80,25 @@ def dry_build(model_args: dict) -> int:
     """
     import torch
 
-    args = dict(model_args)
-    from .registry import create_model
+    from .registry import PRETRAINED_FIELDS, create_model, without_pretrained
 
+    args = dict(model_args)
+    if any(args.get(k) for k in PRETRAINED_FIELDS):  # the file against the meta model: keys and shapes
+        try:
+            with torch.device("meta"):
+                create_model(**args)
+        except (ValueError, OSError):
+            raise
+        except Exception as e:  # loading the values needs real tensors: past the checks of keys and shapes
+            if "meta" not in str(e).lower():
+                raise ValueError(f"the pretrained weights do not fit the model {_options(args)} "
+                                 f"({_reason(e)})") from None
+    args = without_pretrained(args)
     try:
         with torch.device("meta"):
             model = create_model(**args)
     except ValueError:
         raise
-    except RuntimeError as e:
-        if str(e).startswith("Error(s) in loading state_dict"):
-            raise ValueError(f"the pretrained weights do not fit the model {_options(args)} "
-                             f"({' '.join(str(e).split())[:300]})") from None
-        raise ValueError(f"the model options {_options(args)} do not build a model ({_reason(e)})") from None
     except Exception as e:  # timm and torch say "does not build" with RuntimeError, AssertionError, TypeError ...
         raise ValueError(f"the model options {_options(args)} do not build a model ({_reason(e)})") from None
     n = sum(p.numel() for p in model.parameters())

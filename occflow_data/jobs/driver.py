@@ -43,6 +43,7 @@ from .. import errors
 from ..atomic import write_bytes_atomic
 from ..schema.ids import id_for_log
 from ..storage.names import CHECKSUMS_NAME as CHECKSUMS
+from ..urls import is_url, redact
 from ..storage.names import LOCK_NAME as LOCK
 from ..storage.names import MANIFEST_NAME as MANIFEST
 from ..storage.names import METADATA_NAME as METADATA
@@ -123,9 +124,9 @@ def _check_output_dir(out_dir: Path, config: RasterizeJobConfig, task_names: set
         settings = record.get("settings") if record else None
         if isinstance(settings, dict) and (diff := _settings_diff(settings, new_s)):
             raise JobConfigError(
-                f"{out_dir / PARTS_DIR / (name + '.json')}: the task of {record.get('input', name)} was rasterized "
-                f"with other settings ({diff}) than this run's; one dataset holds one kind of sample: use another "
-                "--out directory or remove this one"
+                f"{out_dir / PARTS_DIR / (name + '.json')}: the task of {redact(str(record.get('input', name)))} "
+                f"was rasterized with other settings ({diff}) than this run's; one dataset holds one kind of sample: "
+                "use another --out directory or remove this one"
             )
     parts = out_dir / PARTS_DIR
     if parts.is_dir():
@@ -144,9 +145,9 @@ def _settings_diff(there: dict, now: dict) -> str:
     return "; ".join(f"{k}: {there.get(k)!r} there, {now.get(k)!r} now" for k in keys if there.get(k) != now.get(k))
 
 
-def _write_resolved_config(out_dir: Path, config: RasterizeJobConfig, inputs: list[Path]) -> None:
+def _write_resolved_config(out_dir: Path, config: RasterizeJobConfig, inputs: list[Path | str]) -> None:
     """DIR/resolved_config.json: the config (paths made absolute) and the input files with their task names."""
-    patterns = tuple(os.path.abspath(os.path.expanduser(p)) for p in config.inputs)
+    patterns = tuple(p if is_url(p) else os.path.abspath(os.path.expanduser(p)) for p in config.inputs)
     config = dataclasses.replace(config, inputs=patterns, out=str(out_dir))
     doc = {
         "config": config.to_dict(),
@@ -246,6 +247,9 @@ def rasterize_dataset(config: RasterizeJobConfig) -> JobResult:
             part files stay, and a rerun redoes only the unfinished tasks.
     """
     t0 = time.monotonic()
+    if is_url(config.out):
+        raise JobConfigError(f"--out {redact(config.out)}: writing a dataset to an object store is not supported yet; "
+                             "give a local directory (inputs may be URLs)")
     inputs = expand_inputs(config.inputs)
     names = [task_name(p) for p in inputs]
     out_dir = Path(config.out).resolve()
@@ -276,7 +280,7 @@ def _clean_merge_temps(out_dir: Path) -> None:
             _remove(out_dir / entry)
 
 
-def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path], names: list[str], t0: float) -> JobResult:
+def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path | str], names: list[str], t0: float) -> JobResult:
     ground_truth = inputs_have_future(inputs)  # before anything is written: a mix of kinds stops the job here
     fingerprints = {n: input_fingerprint(p) for p, n in zip(inputs, names)}
     settings = config.output_settings()
@@ -312,7 +316,7 @@ def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path], names: l
                      num_shards, time.monotonic() - t0)
 
 
-def _run_tasks(config: RasterizeJobConfig, out_dir: Path, todo: list[tuple[Path, str]], exclude: dict[str, tuple],
+def _run_tasks(config: RasterizeJobConfig, out_dir: Path, todo: list[tuple[Path | str, str]], exclude: dict[str, tuple],
                dataset_meta: dict, num_inputs: int) -> int:
     """Run the tasks of `todo` on the configured executor; the number of scenes read (the first strict failure
     raises)."""

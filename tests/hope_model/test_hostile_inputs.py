@@ -126,7 +126,7 @@ def test_pretrained_weights_of_another_shape_are_refused_before_any_work(setup):
     save_file({"patch_embed.proj.weight": torch.zeros(5, 3, 4, 4)}, str(wrong))
     damaged = root / "damaged.safetensors"
     damaged.write_bytes(b"\x08\x00\x00\x00\x00\x00\x00\x00{not json")
-    for path, fragment in ((wrong, "the pretrained weights do not fit the model"),
+    for path, fragment in ((wrong, f"{wrong}: not a checkpoint of this swin encoder"),
                            (damaged, f"--pretrained {damaged}: not a readable safetensors file")):
         run = root / f"run_{path.stem}"
         res = CliRunner().invoke(train_main, ["--shards", str(shards), "--out", str(run), "--device", "cpu",

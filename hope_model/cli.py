@@ -23,6 +23,15 @@ class HopeCommand(Command):
 
     user_errors = (ValueError,)
 
+    def invoke(self, ctx: click.Context):
+        try:
+            return super().invoke(ctx)
+        except RuntimeError as e:  # torch's word for weights (a --pretrained file, a checkpoint) of another model
+            if not str(e).startswith("Error(s) in loading state_dict"):
+                raise
+            raise ValueError(f"the weights given do not fit the model ({' '.join(str(e).split())[:400]}); check "
+                             "--pretrained and the model options") from e
+
 
 class HopeGroup(Group):
     user_errors = (ValueError,)
@@ -123,6 +132,15 @@ def _parse_override(text: str) -> tuple[str, object]:
         return key.strip(), value
 
 
+def _section(d: dict, name: str, what: str = "config ") -> dict:
+    """d[name], a dict (created if missing): flags are merged into it; ValueError if the config file made it
+    something else."""
+    sub = d.setdefault(name, {})
+    if not isinstance(sub, dict):
+        raise ValueError(f"{what}{name}: {type(sub).__name__} is not an object of fields")
+    return sub
+
+
 def resolve_train_config(
     config_file: str | None, flags: dict, model_options: tuple[str, ...] = (), pretrained: str | None = None
 ) -> TrainConfig:
@@ -142,12 +160,12 @@ def resolve_train_config(
         if value is None:
             continue
         *section, name = _FLAG_FIELDS[flag].split(".")
-        (d.setdefault(section[0], {}) if section else d)[name] = value
+        (_section(d, section[0]) if section else d)[name] = value
     for text in model_options:
         key, value = _parse_override(text)
-        d.setdefault("model", {}).setdefault("overrides", {})[key] = value
+        _section(_section(d, "model"), "overrides", "config model.")[key] = value
     if pretrained:
-        d.setdefault("model", {}).setdefault("overrides", {})["swin_pretrained_file"] = pretrained
+        _section(_section(d, "model"), "overrides", "config model.")["swin_pretrained_file"] = pretrained
     cfg = config_from_dict(d)
     missing = [n for n, v in (("--shards", cfg.data.shards), ("--out", cfg.out)) if not v]
     if missing:
@@ -214,10 +232,13 @@ def train_main(config_file, model_options, pretrained, quiet, verbose, **flags) 
 
     from occflow_data.errors import NoGroundTruthError
 
+    from .preflight import preflight_train
+
     _setup_logging(quiet, verbose)
     cfg = resolve_train_config(config_file, flags, model_options, pretrained)
     if not show_progress(quiet):
         cfg.progress = False
+    preflight_train(cfg)  # every value, weight file and the run directory, before any work
     try:
         result = train(cfg)
     except NoGroundTruthError as e:
@@ -232,7 +253,7 @@ def train_main(config_file, model_options, pretrained, quiet, verbose, **flags) 
               help="Checkpoint file (repeat for an ensemble).")
 @click.option("--shards", required=True, help="Rasterized test dataset directory.")
 @click.option("--out", required=True, help="Directory for occupancy_flow_submission.binproto-SSSSS-of-NNNNN files "
-              "(files of an earlier run there are replaced).")
+              "(an earlier run's files of exactly such names are replaced; any other file is left alone).")
 @click.option("--tta", is_flag=True, help="Test-time augmentation: rotate by pi, average the flow with weight 0.25.")
 @click.option("--scenario-ids", "scenario_ids_file", type=click.Path(exists=True, dir_okay=False),
               help="testing_scenario_ids.txt (one id a line): exactly these scenarios are predicted, each once; "

@@ -27,13 +27,16 @@ class HopeConfig:
 
     preset: str = "paper"
     grid: str = "paper"
+    # Waypoints the decoder unrolls and the heads predict: the dataset's (metadata.json grid.num_waypoints, 8 for
+    # WOMD, 6 for Argoverse 2). None: the grid preset's timeline (what a checkpoint from before this field holds).
+    num_waypoints: int | None = None
 
     # Table 2 switches.
     focal: bool = True  # focal occupancy loss, else binary cross-entropy
     traced: bool = True  # the traced (flow-grounded) loss
     enriched_inputs: bool = True  # all 98 input channels, else only occupancy + road_all (others zeroed)
     latent: bool = True  # multi-scale latent Gaussians in the aggregator
-    st_decoder: bool = True  # the spatial-temporal decoder, else one plain head for all 8 waypoints from P1
+    st_decoder: bool = True  # the spatial-temporal decoder, else one plain head for all waypoints from P1
     use_swin: bool = True  # + SwinV2 encoder (HOPE-Swin)
     use_3d: bool = False  # + sparse 3D encoder (HOPE-3D)
     tta: bool = False  # test-time augmentation (rotate by pi, flow only); applied by hope_model's predictor
@@ -97,6 +100,7 @@ class HopeConfig:
     focal_gamma: float = 2.0
 
     def __post_init__(self) -> None:
+        self._resolve_num_waypoints()
         if self.latent_sample not in LATENT_SAMPLES:
             raise ValueError(f"unknown latent_sample {self.latent_sample!r}; choose one of {LATENT_SAMPLES}")
         if self.sparse_backend not in SPARSE_BACKENDS:
@@ -110,6 +114,22 @@ class HopeConfig:
                 f"decoder_channels/2 ({self.decoder_channels // 2}) must be divisible by decoder_groups "
                 f"({self.decoder_groups})"
             )
+
+    def _resolve_num_waypoints(self) -> None:
+        """num_waypoints from the grid preset's timeline when unset; ValueError when it contradicts the preset."""
+        from occflow_data.schema.grids import GRID_PRESETS
+
+        preset = GRID_PRESETS.get(self.grid)
+        if self.num_waypoints is None:
+            if preset is None:
+                raise ValueError(f"unknown grid preset {self.grid!r}: give num_waypoints")
+            object.__setattr__(self, "num_waypoints", preset.num_waypoints)
+        n = self.num_waypoints
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"num_waypoints must be an integer >= 1, got {n!r}")
+        if preset is not None and n != preset.num_waypoints:
+            raise ValueError(f"num_waypoints={n}, but grid preset {self.grid!r} ({preset.timeline.dataset}) has "
+                             f"{preset.num_waypoints} waypoints")
 
     @property
     def variant(self) -> str:
@@ -155,4 +175,6 @@ class HopeConfig:
     def replace(self, **changes) -> HopeConfig:
         """A copy with `changes`; unknown field names raise ValueError naming the valid ones."""
         check_known_keys(type(self), changes, "HopeConfig")
+        if "grid" in changes and "num_waypoints" not in changes:  # another preset: its timeline's waypoints
+            changes = {**changes, "num_waypoints": None}
         return dataclasses.replace(self, **changes)

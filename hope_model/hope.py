@@ -14,7 +14,7 @@ from occflow_data.schema.channels import (
     ROAD_ALL,
     VEHICLE_OCCUPANCY,
 )
-from occflow_data.schema.grids import NUM_WAYPOINTS, get_grid
+from occflow_data.schema.grids import get_grid
 
 from .aggregator import (
     BiFPN,
@@ -42,8 +42,9 @@ def basic_input_mask() -> torch.Tensor:
 class HopeModel(nn.Module):
     """HOPE (report §2): forward(batch) -> dict of
 
-    - observed_occupancy_logits, occluded_occupancy_logits: float [B, 8, 256, 256]
-    - flow: float [B, 8, 256, 256, 2], backward (dx, dy) in output pixels
+    - observed_occupancy_logits, occluded_occupancy_logits: float [B, K, 256, 256], K = cfg.num_waypoints (the
+      dataset's: 8 for WOMD, 6 for Argoverse 2)
+    - flow: float [B, K, 256, 256, 2], backward (dx, dy) in output pixels
     - kl: float scalar, KL(future || present) of the latent variables (0 without latent or ground truth)
 
     batch: input_2d float [B, 98, H, W]; with use_3d, input_3d_coords int [N, 4] (batch, t, row, col) and
@@ -88,7 +89,7 @@ class HopeModel(nn.Module):
                 len(reductions),
                 cfg.latent_channels,
                 cfg.latent_global_channels,
-                future_target_channels(NUM_WAYPOINTS),
+                future_target_channels(cfg.num_waypoints),
                 cfg.latent_sample,
                 level_crops(grid, reductions),  # the KL over the 80 m output region only
             )
@@ -98,14 +99,15 @@ class HopeModel(nn.Module):
                 cfg.fpn_channels,
                 cfg.decoder_channels,
                 len(reductions) - 1,
-                NUM_WAYPOINTS,
+                cfg.num_waypoints,
                 cfg.decoder_groups,
                 cfg.decoder_dilations,
             )
             self.refiner = ConvLSTMRefiner(cfg.decoder_channels, cfg.fpn_channels, cfg.lstm_channels)
             self.heads = SharedHeads(cfg.lstm_channels, cfg.head_channels, cfg.flow_output_scale)
         else:
-            self.heads = PlainHead(cfg.fpn_channels, cfg.head_channels, flow_scale=cfg.flow_output_scale)
+            self.heads = PlainHead(cfg.fpn_channels, cfg.head_channels, cfg.num_waypoints,
+                                   flow_scale=cfg.flow_output_scale)
 
     def to_channels_last(self) -> HopeModel:
         """Convolution kernels in channels_last (2D) / channels_last_3d (3D) memory format, for GPU convolutions.
@@ -145,9 +147,9 @@ class HopeModel(nn.Module):
             kl = ps[0].new_zeros(())
         ps = self.crop(ps)  # P1 is [B, C, 128 s, 128 s]: 256x256 on the paper grid, 128x128 on the challenge grid
         if self.cfg.st_decoder:
-            coarse = self.fpn3d(ps[1:])  # [B, D, 8, h2, w2]
+            coarse = self.fpn3d(ps[1:])  # [B, D, K, h2, w2]
             coarse = F.interpolate(coarse, size=(coarse.shape[2], *ps[0].shape[-2:]), mode="nearest")
-            out = self.heads(self.refiner(coarse, ps[0]))  # ConvLSTM: [B, D, 8, h1, w1] -> [B, hidden, 8, h1, w1]
+            out = self.heads(self.refiner(coarse, ps[0]))  # ConvLSTM: [B, D, K, h1, w1] -> [B, hidden, K, h1, w1]
         else:
             out = self.heads(ps[0])
         out["kl"] = kl

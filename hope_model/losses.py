@@ -1,6 +1,6 @@
 """HOPE's losses (report §Losses), vehicles only.
 
-All terms are means over pixels (batch x 8 waypoints x 256 x 256), which is what the report's weights
+All terms are means over pixels (batch x K waypoints x 256 x 256), which is what the report's weights
 (occ 500, traced 500) compensate for; the flow term is a mean over the occupied pixels it is weighted by:
 
 - occupancy: lambda_obs * F(observed) + lambda_occ * F(occluded), F = sigmoid focal loss (Lin et al.,
@@ -113,7 +113,7 @@ def hope_loss(outputs: dict, batch: dict, cfg: HopeConfig) -> tuple[torch.Tensor
     """The weighted HOPE loss.
 
     Args:
-        outputs: HopeModel output (observed/occluded_occupancy_logits [B,8,256,256], flow [B,8,256,256,2], kl []).
+        outputs: HopeModel output (observed/occluded_occupancy_logits [B,K,256,256], flow [B,K,256,256,2], kl []).
         batch: with gt_vehicles_{observed_occupancy, occluded_occupancy, flow_origin_occupancy, flow}.
         cfg: loss switches and weights.
 

@@ -99,7 +99,7 @@ def _check(arrays: Mapping[str, torch.Tensor], keys: tuple[str, ...], which: str
         raise ValueError(f"{which} lacks {missing}; it needs {list(keys)}")
     ref = tuple(arrays["observed_occupancy"].shape)
     if len(ref) != 4:
-        raise ValueError(f"{which}['observed_occupancy'] must have shape [B, 8, H, W], got {ref}")
+        raise ValueError(f"{which}['observed_occupancy'] must have shape [B, K, H, W] (K waypoints), got {ref}")
     for k in keys:
         want = ref + (2,) if k == "flow" else ref
         if tuple(arrays[k].shape) != want:
@@ -110,7 +110,7 @@ def _check(arrays: Mapping[str, torch.Tensor], keys: tuple[str, ...], which: str
 def waypoint_metrics_torch(
     true: Mapping[str, torch.Tensor], pred: Mapping[str, torch.Tensor]
 ) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-    """Every SPEC §4 metric per scenario and waypoint: name -> (value float32 [B, 8], valid bool [B, 8])."""
+    """Every SPEC §4 metric per scenario and waypoint: name -> (value float32 [B, K], valid bool [B, K])."""
     _check(true, TRUE_KEYS, "true")
     _check(pred, PRED_KEYS, "pred")
     t_obs, t_occ = true["observed_occupancy"].float(), true["occluded_occupancy"].float()
@@ -155,8 +155,8 @@ def occupancy_flow_metrics_torch(
     """SPEC §4 metrics, the mean over the batch of per-scenario metrics, as float64 scalar tensors.
 
     Args:
-      true: observed_occupancy, occluded_occupancy, flow_origin_occupancy [B, 8, H, W], flow [B, 8, H, W, 2].
-      pred: observed_occupancy, occluded_occupancy [B, 8, H, W] (probabilities), flow [B, 8, H, W, 2] (dx, dy px).
+      true: observed_occupancy, occluded_occupancy, flow_origin_occupancy [B, K, H, W], flow [B, K, H, W, 2].
+      pred: observed_occupancy, occluded_occupancy [B, K, H, W] (probabilities), flow [B, K, H, W, 2] (dx, dy px).
 
     Returns:
       METRIC_NAMES -> scalar tensor on the inputs' device.

@@ -30,7 +30,7 @@ from occflow_data.errors import SchemaMismatchError, ShardError
 from occflow_data.schema import gt_key
 from occflow_data.schema.ids import id_for_log
 from occflow_data.schema.grids import get_grid
-from occflow_data.storage.metadata import dataset_grid
+from occflow_data.storage.metadata import check_waypoints, dataset_grid
 from occflow_data.torch_adapters import ShardDataset, collate_samples, to_device
 
 from . import ensemble as ens
@@ -207,7 +207,7 @@ def select_rows(cfg: PredictConfig) -> tuple[list[int], list[str]]:
 def predict_batches(
     models: list[LoadedModel], batch: dict, weights: list[float] | None, tta: bool, input_size: int
 ) -> dict[str, torch.Tensor]:
-    """Ensemble prediction of one batch (already on the models' device): probabilities and flows [B, 8, H, W(, 2)]."""
+    """Ensemble prediction of one batch (already on the models' device): probabilities and flows [B, K, H, W(, 2)]."""
     preds = []
     for m in models:
         use_tta = tta or bool(getattr(m.hope_cfg, "tta", False))
@@ -219,7 +219,7 @@ def predict_batches(
 def iter_predictions(
     cfg: PredictConfig, models: list[LoadedModel], device: torch.device, rows: list[int] | None = None
 ) -> Iterator[tuple[str, dict, dict | None, Callable[[], dict]]]:
-    """(scenario_id, prediction arrays [8, ...], truth arrays or None, context) for every selected scenario, in
+    """(scenario_id, prediction arrays [K, ...], truth arrays or None, context) for every selected scenario, in
     order; context() gives the input planes pictures draw under the prediction (road, history), read from the
     dataset for that scenario alone, whatever input channels the models read (see `context_reader`).
 
@@ -334,6 +334,7 @@ def predict(cfg: PredictConfig) -> PredictResult:
                 f"checkpoint {m.path} is a model for grid preset {m.model_args['grid']!r}, the dataset is at {grid!r}",
                 path=str(Path(cfg.shards) / "metadata.json"),
             )
+        check_waypoints(cfg.shards, m.hope_cfg.num_waypoints, f"checkpoint {m.path}")
     cfg = PredictConfig(**{**cfg.__dict__, "weights": None if weights is None else tuple(weights)})
     num_shards = cfg.num_shards or max(1, len(open_dataset(cfg.shards).shards))
     rendered = count = 0

@@ -26,7 +26,7 @@ import torch
 from torch import nn
 
 from occflow_data._version import __version__
-from occflow_data.storage.metadata import check_grid
+from occflow_data.storage.metadata import check_grid, check_waypoints, dataset_grid_preset
 from occflow_data.torch_adapters import to_device
 
 from .checkpoint import load_checkpoint, restore_rng, save_checkpoint
@@ -116,11 +116,13 @@ def train(cfg: TrainConfig, halt_after: int | None = None) -> TrainResult:
     if ckpt is not None:
         model_args = without_pretrained(ckpt["model_args"])  # the weights are the checkpoint's
         check_resumable(ckpt, cfg, dist)
-    else:
-        model_args = dict(variant=cfg.model.variant, preset=cfg.model.preset, grid=grid, **cfg.model.overrides)
+    else:  # the grid and the waypoint count are the dataset's
+        model_args = dict(variant=cfg.model.variant, preset=cfg.model.preset, grid=grid,
+                          num_waypoints=dataset_grid_preset(train_dirs[0]).num_waypoints, **cfg.model.overrides)
     for d in train_dirs + ([cfg.data.val_shards] if cfg.data.val_shards else []):
         check_grid(d, model_args["grid"], "the model")
     hope_cfg = model_config(**model_args)
+    check_waypoints(train_dirs + ([cfg.data.val_shards] if cfg.data.val_shards else []), hope_cfg.num_waypoints)
     columns = model_columns(hope_cfg)
     check_shard_dirs(train_dirs, columns)
     if ckpt is None and dist.is_main:

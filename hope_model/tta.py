@@ -33,7 +33,7 @@ def rotate_grid(x: torch.Tensor, row_dim: int = -2) -> torch.Tensor:
 
 
 def rotate_flow(flow: torch.Tensor) -> torch.Tensor:
-    """Rotate a flow field [B, 8, H, W, 2] by π: move the vectors to the rotated cells and negate them."""
+    """Rotate a flow field [B, K, H, W, 2] by π: move the vectors to the rotated cells and negate them."""
     return -rotate_grid(flow, row_dim=2)
 
 
@@ -72,7 +72,7 @@ def rotate_batch(batch: dict, input_size: int) -> dict:
 
 
 def probabilities(outputs: dict) -> dict[str, torch.Tensor]:
-    """Logits -> predictions: observed/occluded occupancy [B, 8, H, W] in [0, 1], flow [B, 8, H, W, 2]."""
+    """Logits -> predictions: observed/occluded occupancy [B, K, H, W] in [0, 1], flow [B, K, H, W, 2]."""
     return {
         "observed_occupancy": torch.sigmoid(outputs["observed_occupancy_logits"].float()),
         "occluded_occupancy": torch.sigmoid(outputs["occluded_occupancy_logits"].float()),

@@ -23,7 +23,7 @@ TRUTH_FIELDS = ("observed_occupancy", "occluded_occupancy", "flow_origin_occupan
 
 
 def truth_tensors(batch: dict, agent_class: str = "vehicles") -> dict[str, torch.Tensor]:
-    """The ground truth of a batch as the metrics take it, where the batch is ([B, 8, 256, 256(, 2)] tensors)."""
+    """The ground truth of a batch as the metrics take it, where the batch is ([B, K, 256, 256(, 2)] tensors)."""
     return {f: batch[gt_key(agent_class, f)] for f in TRUTH_FIELDS}
 
 

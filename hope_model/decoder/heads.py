@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from occflow_data.schema.grids import NUM_WAYPOINTS, OUTPUT_SIZE
+from occflow_data.schema.grids import OUTPUT_SIZE
 
 
 # Occupancy logits start at the probability of a rare positive (RetinaNet's prior init for focal loss): about 2% of
@@ -66,9 +66,10 @@ class SharedHeads(nn.Module):
 
 
 class PlainHead(nn.Module):
-    """Table 2's baseline decoder: one head predicting all K waypoints at once from P1 [B, C, h, w]."""
+    """Table 2's baseline decoder: one head predicting all K = `num_steps` waypoints (the dataset's) at once from P1
+    [B, C, h, w]."""
 
-    def __init__(self, in_channels: int, hidden: int, num_steps: int = NUM_WAYPOINTS, flow_scale: float = 1.0):
+    def __init__(self, in_channels: int, hidden: int, num_steps: int, flow_scale: float = 1.0):
         super().__init__()
         self.num_steps = num_steps
         self.flow_scale = flow_scale

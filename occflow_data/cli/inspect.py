@@ -99,10 +99,10 @@ def _pick_sample(dataset: Path | None, shard: Path | None, index: int | None, sc
     return index, sample
 
 
-def _prediction(paths: tuple[Path, ...], scenario_id: str) -> dict:
+def _prediction(paths: tuple[Path, ...], scenario_id: str, num_waypoints: int | None) -> dict:
     from ..metrics.submission import read_submission
 
-    preds = read_submission(list(paths))
+    preds = read_submission(list(paths), num_waypoints=num_waypoints)
     if scenario_id not in preds:
         some = ", ".join(itertools.islice(iter(preds), 3))
         raise click.BadParameter(f"scenario {scenario_id} is not in the submission ({len(preds)} scenarios, e.g. "
@@ -124,10 +124,13 @@ def render(sample: dict, out: Path, view: str, panels: list[str] | None, scale: 
     if view == "filmstrip":
         return viz.save_png(viz.filmstrip(scene, prediction, scale=scale or 1.0), out)
     scale = scale or 2.0
+    count = scene.num_waypoints or (len(prediction["observed_occupancy"]) if prediction is not None else 0)
+    if waypoint > count:
+        raise click.BadParameter(f"{waypoint}: this scenario has {count} waypoints", param_hint="--waypoint")
     if view == "overlay":
         frames = viz.overlay_frames(scene, prediction, scale)
     else:
-        frames = [viz.compare_frame(scene, k, prediction, scale) for k in range(8)] if gif else [
+        frames = [viz.compare_frame(scene, k, prediction, scale) for k in range(count)] if gif else [
             viz.compare_frame(scene, waypoint - 1, prediction, scale)]
     return viz.save_gif(frames, out) if gif else viz.save_png(frames[waypoint - 1 if view == "overlay" else 0], out)
 
@@ -137,12 +140,12 @@ def render(sample: dict, out: Path, view: str, panels: list[str] | None, scale: 
 @click.option("--stats", is_flag=True, help="Also per-channel occupancy and value ranges (decodes the samples).")
 @click.option("--max-samples", type=click.IntRange(min=1), default=None, help="--stats over at most this many samples.")
 @click.option("--render", "render_to", type=click.Path(dir_okay=False, path_type=Path),
-              help="Draw one scenario to this file: .png, or .gif (the 8 waypoints animated; overlay, compare).")
+              help="Draw one scenario to this file: .png, or .gif (its waypoints animated; overlay, compare).")
 @click.option("--view", type=click.Choice(VIEWS), default=None,
               help="sheet: the sample's panels (inputs, 3D input, ground truth); channels: every channel of the "
                    "--panels input groups; overlay: road + history + truth "
                    "(+ prediction) in one frame; compare: truth | prediction | overlay, occupancy and flow; "
-                   "filmstrip: the overlay at all 8 waypoints.  [default: sheet, or compare with --predictions "
+                   "filmstrip: the overlay at every waypoint.  [default: sheet, or compare with --predictions "
                    "or a .gif]")
 @click.option("--panels", help="Comma-separated sheet panels, e.g. vehicles,speed,gt_occupancy; for --view channels, "
                                 "input groups, e.g. speed,road_types (docs/PICTURES.md).")
@@ -153,8 +156,8 @@ def render(sample: dict, out: Path, view: str, panels: list[str] | None, scale: 
     "--index", type=click.IntRange(min=0), default=None, help="Sample to draw (manifest order).  [default: 0]"
 )
 @click.option("--scenario-id", help="Draw this scenario instead of --index.")
-@click.option("--waypoint", type=click.IntRange(1, 8), default=1, show_default=True,
-              help="Seconds ahead, for a .png of the overlay or compare view.")
+@click.option("--waypoint", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Seconds ahead, for a .png of the overlay or compare view (1..8 for WOMD, 1..6 for Argoverse 2).")
 @click.option("--predictions", multiple=True, type=click.Path(exists=True, path_type=Path),
               help="A model's submission file or directory (any model's): draw its prediction for the scenario.")
 @quiet_option
@@ -232,6 +235,7 @@ def _inspect(path: Path, dataset: Path | None, shard: Path | None, stats: bool, 
     grid = DatasetInfo.from_metadata(read_dataset_metadata(dataset)).grid if dataset is not None else None
     index, sample = _pick_sample(dataset if shard is None else None, shard, index, scenario_id, _columns(view, names))
     sid = str(sample.get("scenario_id", "?"))
-    prediction = _prediction(predictions, sid) if predictions else None
+    prediction = _prediction(predictions, sid, grid.num_waypoints if grid is not None else None) \
+        if predictions else None
     out = render(sample, render_to, view, names, scale, waypoint, prediction, grid)
     click.echo(f"rendered sample {index} (scenario {sid}, {view} view) to {out}")

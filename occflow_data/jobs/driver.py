@@ -16,6 +16,11 @@ which. The driver reads the first record of every input file to tell, and refuse
 record of the other kind inside a file is rejected. Scenes longer than 91 steps (training_20s) are rejected unless
 `window_stride` cuts them into 91-step windows (occflow_data.scenario.steps).
 
+Argoverse 2 inputs are scenario directories, one scene each: they are grouped into tasks of up to 256 directories
+(readers/av2_inputs.py), each task named after its first directory and reading its directories as records 0, 1,
+... A dataset holds one dataset's scenes: WOMD files and AV2 directories cannot share one, and the grid preset must
+be for the inputs' dataset (`paper` / `challenge` for WOMD, `av2-paper` / `av2` for Argoverse 2).
+
 A rerun skips tasks whose part files and shards are present and whose input still has the recorded fingerprint;
 any other task is redone from scratch after removing what it left behind (temp files of a killed run, shards of an
 unfinished task; never a file it did not write). Shard encoding is deterministic, so a resumed run gives the same
@@ -117,13 +122,16 @@ def _check_output_dir(out_dir: Path, config: RasterizeJobConfig, task_names: set
             )
 
 
-def _write_resolved_config(out_dir: Path, config: RasterizeJobConfig, inputs: list[Path]) -> None:
-    """DIR/resolved_config.json: the config (paths made absolute) and the input files with their task names."""
+def _write_resolved_config(out_dir: Path, config: RasterizeJobConfig, inputs: list[Path],
+                           members: dict[Path, tuple[Path, ...]]) -> None:
+    """DIR/resolved_config.json: the config (paths made absolute) and the input files with their task names (an
+    Argoverse 2 task with its scenario directories)."""
     patterns = tuple(os.path.abspath(os.path.expanduser(p)) for p in config.inputs)
     config = dataclasses.replace(config, inputs=patterns, out=str(out_dir))
     doc = {
         "config": config.to_dict(),
-        "inputs": [{"path": str(p), "task": task_name(p)} for p in inputs],
+        "inputs": [{"path": str(p), "task": task_name(p),
+                    **({"scenario_dirs": [str(m) for m in members[p]]} if p in members else {})} for p in inputs],
     }
     data = (json.dumps(doc, indent=2, sort_keys=True) + "\n").encode()
     path = out_dir / RESOLVED_CONFIG
@@ -219,7 +227,7 @@ def rasterize_dataset(config: RasterizeJobConfig) -> JobResult:
             part files stay, and a rerun redoes only the unfinished tasks.
     """
     t0 = time.monotonic()
-    inputs = expand_inputs(config.inputs)
+    inputs, members = group_inputs(expand_inputs(config.inputs))
     names = [task_name(p) for p in inputs]
     out_dir = Path(config.out).resolve()
     if (
@@ -237,7 +245,7 @@ def rasterize_dataset(config: RasterizeJobConfig) -> JobResult:
             raise JobConfigError(f"another rasterize run is writing {out_dir}") from None
         _check_output_dir(out_dir, config, set(names))
         _clean_merge_temps(out_dir)
-        return _run(config, out_dir, inputs, names, t0)
+        return _run(config, out_dir, inputs, names, t0, members)
 
 
 def _clean_merge_temps(out_dir: Path) -> None:
@@ -248,12 +256,14 @@ def _clean_merge_temps(out_dir: Path) -> None:
             _remove(out_dir / entry)
 
 
-def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path], names: list[str], t0: float) -> JobResult:
-    ground_truth = inputs_have_future(inputs)  # before anything is written: a mix of kinds stops the job here
-    fingerprints = {n: input_fingerprint(p) for p, n in zip(inputs, names)}
+def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path], names: list[str], t0: float,
+         members: dict[Path, tuple[Path, ...]]) -> JobResult:
+    check_inputs_dataset(inputs, members, config.grid)  # before anything is written, as the next one
+    ground_truth = inputs_have_future(inputs)  # a mix of kinds stops the job here
+    fingerprints = {n: task_fingerprint(p, members.get(p)) for p, n in zip(inputs, names)}
     todo = [(p, n) for p, n in zip(inputs, names) if not task_is_complete(out_dir, n, fingerprints[n])]
     if todo or not (out_dir / RESOLVED_CONFIG).is_file():  # a rerun with nothing to do rewrites nothing
-        _write_resolved_config(out_dir, config, inputs)
+        _write_resolved_config(out_dir, config, inputs, members)
     log.info("%d input files, %d already done, %d to rasterize into %s",
              len(inputs), len(inputs) - len(todo), len(todo), out_dir)
     dataset_meta = _dataset_meta(config, ground_truth)
@@ -263,7 +273,7 @@ def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path], names: l
         if todo:  # the merged files describe a finished dataset; while tasks run there is none
             for final in (MANIFEST, METADATA, REJECTS):
                 (out_dir / final).unlink(missing_ok=True)
-            scenes += _run_tasks(config, out_dir, todo, exclude, dataset_meta, len(inputs))
+            scenes += _run_tasks(config, out_dir, todo, exclude, dataset_meta, len(inputs), members)
         missing = [n for n in names if not task_is_complete(out_dir, n)]
         if missing:
             raise RuntimeError(f"tasks {missing} finished without their part files or shards in {out_dir}")
@@ -283,8 +293,47 @@ def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path], names: l
                      num_shards, time.monotonic() - t0)
 
 
+def group_inputs(paths: list[Path]) -> tuple[list[Path], dict[Path, tuple[Path, ...]]]:
+    """The job's inputs: the WOMD files, and each group of Argoverse 2 scenario directories as its first directory
+    (sorted together), with {first directory: the group's directories}."""
+    from ..readers.av2_inputs import group_scenario_dirs
+
+    dirs = [p for p in paths if p.is_dir()]
+    members = group_scenario_dirs(dirs)
+    return sorted([p for p in paths if not p.is_dir()] + list(members)), members
+
+
+def task_fingerprint(path: Path, members: tuple[Path, ...] | None) -> dict | None:
+    """The fingerprint of a task's input: of its file, or of its group of Argoverse 2 scenario directories."""
+    from ..readers.av2_inputs import scenarios_fingerprint
+
+    return scenarios_fingerprint(members) if members else input_fingerprint(path)
+
+
+def check_inputs_dataset(inputs: list[Path], members: dict[Path, tuple[Path, ...]], grid: str) -> None:
+    """JobConfigError unless the inputs are of one dataset (WOMD files or Argoverse 2 scenario directories) and
+    `grid` is a preset for that dataset's timeline."""
+    from ..schema.grids import get_grid, grids_for_timeline
+    from ..schema.timeline import AV2, WOMD
+
+    av2 = [p for p in inputs if p in members]
+    womd = [p for p in inputs if p not in members]
+    if av2 and womd:
+        raise JobConfigError(f"the inputs mix WOMD files ({womd[0]}, ...) and Argoverse 2 scenario directories "
+                             f"({av2[0]}, ...): a dataset holds one dataset's scenes; rasterize them into separate "
+                             "--out directories")
+    timeline = AV2 if av2 else WOMD
+    preset = get_grid(grid)
+    if preset.timeline != timeline:
+        what = "Argoverse 2 scenario directories" if av2 else "WOMD files"
+        raise JobConfigError(
+            f"the inputs are {what} ({timeline.num_waypoints} waypoints, current step {timeline.current_step}), but "
+            f"--grid {grid} is for {preset.timeline.dataset}: use --grid "
+            f"{' or '.join(grids_for_timeline(timeline))}")
+
+
 def _run_tasks(config: RasterizeJobConfig, out_dir: Path, todo: list[tuple[Path, str]], exclude: dict[str, tuple],
-               dataset_meta: dict, num_inputs: int) -> int:
+               dataset_meta: dict, num_inputs: int, members: dict[Path, tuple[Path, ...]]) -> int:
     """Run the tasks of `todo` on the configured executor; the number of scenes read (the first strict failure
     raises)."""
     failure = None
@@ -298,6 +347,7 @@ def _run_tasks(config: RasterizeJobConfig, out_dir: Path, todo: list[tuple[Path,
                 dataset_meta=dataset_meta, reporter=None if queue is None else QueueReporter(queue, n),
                 window_stride=config.window_stride,
                 exclude=exclude.get(n, ()),
+                members=tuple(str(m) for m in members.get(p, ())),
             )
             for p, n in todo
         ]

@@ -15,16 +15,21 @@ _FINGERPRINT_BYTES = 1 << 20  # hashed at each end of an input file
 
 
 def expand_inputs(patterns: tuple[str, ...]) -> list[Path]:
-    """Absolute paths of the files named or matched by `patterns`, deduplicated and sorted.
+    """Absolute paths of the files named or matched by `patterns`, deduplicated and sorted; Argoverse 2 scenario
+    directories (named, matched, or the scenario subdirectories of a named directory) count as files.
 
     Raises:
         JobConfigError: a named file does not exist or is not a file, or a glob matches no file.
     """
+    from ..readers.av2 import is_scenario_dir
+    from ..readers.av2_inputs import scenario_dirs_in
+
     files: set[Path] = set()
     for pattern in patterns:
         pattern = os.path.expanduser(pattern)
         if glob.has_magic(pattern):
-            matches = [Path(m) for m in glob.glob(pattern, recursive=True) if Path(m).is_file()]
+            matches = [Path(m) for m in glob.glob(pattern, recursive=True)
+                       if Path(m).is_file() or is_scenario_dir(m)]
             if not matches:
                 raise JobConfigError(f"input pattern {pattern!r} matches no file")
             files.update(m.resolve() for m in matches)
@@ -32,8 +37,12 @@ def expand_inputs(patterns: tuple[str, ...]) -> list[Path]:
             p = Path(pattern)
             if not p.exists():
                 raise JobConfigError(f"input file {pattern} does not exist")
+            if p.is_dir() and scenario_dirs_in(p):
+                files.update(d.resolve() for d in scenario_dirs_in(p))
+                continue
             if p.is_dir():
-                raise JobConfigError(f"input {pattern} is not a file (for a directory pass a glob, e.g. '{pattern}/*')")
+                raise JobConfigError(f"input {pattern} is not a file (for a directory pass a glob, e.g. '{pattern}/*'; "
+                                     "an Argoverse 2 scenario directory holds a scenario_*.parquet)")
             if not p.is_file():
                 raise JobConfigError(f"input {pattern} is not a regular file (a FIFO, socket or device); give a file")
             files.add(p.resolve())
@@ -73,11 +82,12 @@ def inputs_have_future(inputs: list[Path]) -> bool:
     Raises:
         JobConfigError: some files have a future and others are test-split files without one.
     """
+    from occflow_data.readers.av2 import directory_has_future
     from occflow_data.readers.womd import file_has_future
 
     kinds: dict[bool, list[Path]] = {True: [], False: []}
     for p in inputs:
-        kind = file_has_future(p)
+        kind = directory_has_future(p) if Path(p).is_dir() else file_has_future(p)
         if kind is not None:  # an unreadable first record: its task rejects it
             kinds[kind].append(p)
     if kinds[True] and kinds[False]:

@@ -31,6 +31,8 @@ class RasterizeTask:
         reporter: called with the running number of scenes read, or None.
         exclude: (record, path, record there) of the records whose scenario id an earlier input file holds
             (rejected as duplicates of that one, see the module docstring).
+        members: for an Argoverse 2 task, its scenario directories (records 0, 1, ...; readers/av2_inputs.py);
+            input_path is then the first of them.
     """
 
     name: str
@@ -45,6 +47,24 @@ class RasterizeTask:
     reporter: QueueReporter | None = field(default=None, compare=False)
     window_stride: int = 0
     exclude: tuple[tuple[int, str, int], ...] = ()
+    members: tuple[str, ...] = ()
+
+    def fingerprint(self) -> dict | None:
+        """The fingerprint of the task's input file, or of its Argoverse 2 scenario directories."""
+        if self.members:
+            from occflow_data.readers.av2_inputs import scenarios_fingerprint
+
+            return scenarios_fingerprint(self.members)
+        return input_fingerprint(self.input_path)
+
+    def changed(self, before: dict | None) -> bool:
+        """Whether the input changed since `before` (its fingerprint when the task began)."""
+        if before is None:
+            return False
+        now = self.fingerprint()
+        if self.members:
+            return now != before
+        return now is None or now["size"] != before["size"] or now["mtime_ns"] != before["mtime_ns"]
 
 
 @dataclass(frozen=True)
@@ -81,12 +101,12 @@ def _reject_row(err: errors.OccflowError, task: str, input_path: str, scenario_i
 
 
 def _scenes(scenarios: Iterator, stride: int) -> Iterator[tuple[Any, int | None]]:
-    """(scene, window start or None) of every scenario: a scene longer than 91 steps as its windows when stride."""
-    from occflow_data.schema.grids import NUM_STEPS
-    from occflow_data.scenario.steps import windows
+    """(scene, window start or None) of every scenario: a WOMD scene longer than 91 steps as its windows when
+    stride."""
+    from occflow_data.scenario.steps import is_long, windows
 
     for scenario in scenarios:
-        if stride and scenario.num_steps > NUM_STEPS:
+        if stride and is_long(scenario):
             for start, window in windows(scenario, stride):
                 yield window, start
         else:
@@ -104,15 +124,16 @@ def _check_kind(scenario, with_gt: bool) -> None:
     other = "inputs only (test split)" if not with_gt else "ground truth"
     raise errors.ScenarioValidationError(
         f"scenario {scenario.scenario_id!r} {kind}, but this dataset holds {other}: a dataset holds one kind; "
-        "rasterize test-split files into their own --out", src.path if src else None, src.record if src else None,
-        src.offset if src else None)
+        "rasterize test-split files into their own --out", *(src.location() if src else ()))
 
 
 def run_task(task: RasterizeTask) -> TaskResult:
     """Rasterize one input file into its shards, then write its part files (atomically, the manifest part last)."""
     from occflow_data.raster.compact import rasterize_compact
     from occflow_data.scratch import reuse_freed_memory
+    from occflow_data.readers.av2 import iter_av2_scenarios
     from occflow_data.readers.womd import iter_scenarios
+    from occflow_data.schema.timeline import WOMD
     from occflow_data.scenario.validate import validate_scenario
     from occflow_data.schema import get_grid
     from occflow_data.storage import write_manifest
@@ -126,12 +147,13 @@ def run_task(task: RasterizeTask) -> TaskResult:
     parts_dir.mkdir(parents=True, exist_ok=True)
     clean_task_outputs(out_dir, task.name)
     grid = get_grid(task.grid)
-    fingerprint = input_fingerprint(task.input_path)  # before reading: a change from now on redoes the task
+    fingerprint = task.fingerprint()  # before reading: a change from now on redoes the task
     excluded = {record: (path, first) for record, path, first in task.exclude}
 
     rejects: list[dict] = []
     candidates: list[tuple[int, str]] = []  # (record, id) of the first record of each id that validated
     first_record: dict[str, int] = {}
+    first_path: dict[str, str] = {}  # of an Argoverse 2 task, where each kept id is
     num_samples = 0
 
     def report() -> None:
@@ -149,21 +171,25 @@ def run_task(task: RasterizeTask) -> TaskResult:
         """
         sid, src = scenario.scenario_id, scenario.source
         if sid in first_record:
-            where = f"record {first_record[sid]} of this file"
+            where = first_path[sid] if task.members else f"record {first_record[sid]} of this file"
         else:
             first_record[sid] = src.record
+            first_path[sid] = src.path
             candidates.append((src.record, sid))
             if src.record not in excluded:
                 return None
             path, first = excluded[src.record]
             where = f"{path}, record {first} (an earlier input file)"
         return errors.DuplicateScenarioError(
-            f"scenario {id_for_log(sid)} is given again: the first, kept, is {where}",
-            task.input_path, src.record, src.offset)
+            f"scenario {id_for_log(sid)} is given again: the first, kept, is {where}", *src.location())
 
     def samples() -> Iterator[tuple[dict, dict]]:
         nonlocal num_samples
-        scenarios = iter_scenarios(task.input_path, on_error=None if task.strict else on_reader_error, validate=False)
+        on_error = None if task.strict else on_reader_error
+        if task.members:
+            scenarios = iter_av2_scenarios(task.members, on_error=on_error, validate=False)
+        else:
+            scenarios = iter_scenarios(task.input_path, on_error=on_error, validate=False)
         for scenario, window_start in _scenes(scenarios, task.window_stride):
             src = scenario.source
             try:
@@ -176,9 +202,7 @@ def run_task(task: RasterizeTask) -> TaskResult:
                     raise dup
             except errors.OccflowError as err:
                 if err.path is None:  # name the file and record even if the raiser did not
-                    err = type(err)(
-                        err.reason, task.input_path, src.record if src else None, src.offset if src else None
-                    )
+                    err = type(err)(err.reason, *(src.location() if src else (task.input_path,)))
                 if task.strict:
                     raise err
                 rejects.append(_reject_row(err, task.name, task.input_path, scenario.scenario_id))
@@ -190,10 +214,12 @@ def run_task(task: RasterizeTask) -> TaskResult:
                     f"{id_for_log(scenario.scenario_id)} failed: {e!r}"
                 ) from e
             extra = {
-                "source_file": task.input_path,
+                "source_file": src.path,  # the input file; an Argoverse 2 scene's parquet
                 "source_record": int(src.record),
                 "source_offset": int(src.offset),
             }
+            if grid.timeline != WOMD:  # the manifest says the waypoints where they are not WOMD's 8
+                extra["num_waypoints"] = grid.num_waypoints
             if window_start is not None:
                 extra["window_start"] = window_start
             yield sample, extra
@@ -216,9 +242,7 @@ def run_task(task: RasterizeTask) -> TaskResult:
         return TaskResult(task.name, task.input_path, num_samples + len(rejects) + 1, num_samples,
                           tuple(rejects), tuple(shards), failure, time.monotonic() - t0)
 
-    now = input_fingerprint(task.input_path)
-    if fingerprint is not None and (now is None or now["size"] != fingerprint["size"]
-                                    or now["mtime_ns"] != fingerprint["mtime_ns"]):
+    if task.changed(fingerprint):
         clean_task_outputs(out_dir, task.name)
         raise errors.RecordFormatError("the input file changed while it was read; run again to read it anew",
                                        task.input_path)

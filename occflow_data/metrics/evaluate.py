@@ -106,10 +106,10 @@ def evaluate_submissions(
     """Score every ground-truth scenario that has a prediction.
 
     Args:
-      gt_iter: samples with `scenario_id` and the gt_vehicles_{observed,occluded,flow_origin}_occupancy [8, H, W] and
-        gt_vehicles_flow [8, H, W, 2] keys (SPEC §5), e.g. `open_dataset(DIR, columns=GT_COLUMNS)` (which workers
+      gt_iter: samples with `scenario_id` and the gt_vehicles_{observed,occluded,flow_origin}_occupancy [K, H, W] and
+        gt_vehicles_flow [K, H, W, 2] keys (SPEC §5), e.g. `open_dataset(DIR, columns=GT_COLUMNS)` (which workers
         read by themselves).
-      predictions: scenario_id -> observed_occupancy, occluded_occupancy [8, H, W], flow [8, H, W, 2]
+      predictions: scenario_id -> observed_occupancy, occluded_occupancy [K, H, W], flow [K, H, W, 2]
         (e.g. `read_submission(...)`, whose scenarios travel to workers still compressed).
       scenario_ids: if given, only these ground-truth scenarios count (others are neither scored nor missing).
       workers: processes that score (1: this one); the numbers do not depend on it.
@@ -196,14 +196,15 @@ def evaluate_dataset(
         NoGroundTruthError: the dataset has no ground truth (rasterized from test-split records).
     """
     from ..storage import open_dataset
-    from ..storage.metadata import require_ground_truth
+    from ..storage.metadata import dataset_grid_preset, require_ground_truth
     from .submission import read_submission
 
     require_ground_truth(shards_dir, "occflow-data evaluate")
+    num_waypoints = dataset_grid_preset(shards_dir).num_waypoints  # every prediction must have the truth's
 
     ids = None if scenario_ids is None else list(scenario_ids)
     paths = [submission_paths] if isinstance(submission_paths, (str, Path)) else list(submission_paths)
-    predictions = read_submission(paths, scenario_ids=ids, check_payloads=False)
+    predictions = read_submission(paths, scenario_ids=ids, check_payloads=False, num_waypoints=num_waypoints)
     dataset = open_dataset(shards_dir, columns=list(GT_COLUMNS))
     scored = ids if subset is None else [sid for sid in subset if ids is None or sid in set(ids)]
     result = evaluate_submissions(dataset, predictions, scenario_ids=scored, workers=workers, progress=progress)

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..schema.grids import NUM_WAYPOINTS
 from ..schema.sample import gt_key
 
 TRUE_KEYS = ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")
@@ -16,7 +15,9 @@ PRED_KEYS = ("observed_occupancy", "occluded_occupancy", "flow")
 
 @dataclass(frozen=True)
 class WaypointInputs:
-    """True and predicted grids of B scenarios, float32; occupancies [B, 8, H, W], flows [B, 8, H, W, 2] (dx, dy).
+    """True and predicted grids of B scenarios, float32; occupancies [B, K, H, W], flows [B, K, H, W, 2] (dx, dy).
+
+    K is the dataset's waypoint count (8 for WOMD, 6 for Argoverse 2), taken from the arrays.
 
     `only_valid`: compute the built-in metrics only at the waypoints the skip rule keeps (0 elsewhere). A metric
     registered with `register_metric` is a function of these arrays.
@@ -33,16 +34,16 @@ class WaypointInputs:
 
 
 def _as_grids(arrays: Mapping[str, np.ndarray], keys: tuple[str, ...], which: str) -> dict[str, np.ndarray]:
-    """Check keys and shapes ([B, 8, H, W], flow [..., 2]); return C-contiguous float32 arrays (finiteness is checked
+    """Check keys and shapes ([B, K, H, W], flow [..., 2]); return C-contiguous float32 arrays (finiteness is checked
     plane by plane while scoring)."""
     missing = [k for k in keys if k not in arrays]
     if missing:
         raise ValueError(f"{which} lacks {missing}; it needs {list(keys)}")
     out = {k: np.ascontiguousarray(arrays[k], dtype=np.float32) for k in keys}
     ref = out["observed_occupancy"].shape
-    if len(ref) != 4 or ref[1] != NUM_WAYPOINTS or 0 in ref[2:]:
-        raise ValueError(f"{which}['observed_occupancy'] must have shape [B, {NUM_WAYPOINTS}, H, W] (H, W > 0), "
-                         f"got {ref}")
+    if len(ref) != 4 or 0 in ref[1:]:
+        raise ValueError(f"{which}['observed_occupancy'] must have shape [B, K, H, W], K >= 1 waypoints "
+                         f"(H, W > 0), got {ref}")
     for k, a in out.items():
         want = ref + (2,) if k == "flow" else ref
         if a.shape != want:
@@ -65,7 +66,7 @@ def ground_truth_arrays(arrays: Mapping[str, np.ndarray]) -> dict[str, np.ndarra
 def waypoint_inputs(true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray],
                     only_valid: bool = False) -> WaypointInputs:
     """Checked metric inputs from the `true` (TRUE_KEYS or gt_vehicles_*) and `pred` (PRED_KEYS) dicts of
-    [B, 8, H, W(, 2)] arrays."""
+    [B, K, H, W(, 2)] arrays (K waypoints, the same in both)."""
     t = _as_grids(ground_truth_arrays(true), TRUE_KEYS, "true")
     p = _as_grids(pred, PRED_KEYS, "pred")
     if t["observed_occupancy"].shape != p["observed_occupancy"].shape:

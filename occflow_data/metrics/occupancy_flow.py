@@ -71,14 +71,14 @@ def compute_waypoint_metrics(
     """Every metric (or `names`) per scenario and waypoint, with the skip rule as the valid mask.
 
     Args:
-      true: observed_occupancy, occluded_occupancy, flow_origin_occupancy [B, 8, H, W], flow [B, 8, H, W, 2]
+      true: observed_occupancy, occluded_occupancy, flow_origin_occupancy [B, K, H, W], flow [B, K, H, W, 2]
         (or the same as the dataset's gt_vehicles_* keys).
-      pred: observed_occupancy, occluded_occupancy [B, 8, H, W] in [0, 1], flow [B, 8, H, W, 2] in pixels.
+      pred: observed_occupancy, occluded_occupancy [B, K, H, W] in [0, 1], flow [B, K, H, W, 2] in pixels.
       names: registered metric names; default all of them.
       only_valid: leave out (value 0) the waypoints the skip rule drops, instead of computing them too.
 
     Returns:
-      name -> MetricResult(value float32 [B, 8], valid bool [B, 8]).
+      name -> MetricResult(value float32 [B, K], valid bool [B, K]).
 
     Raises:
       ValueError: on a missing key, a wrong shape, non-finite values or an unknown metric name.
@@ -115,10 +115,12 @@ def mean_metrics(per_scenario: Iterable[Mapping[str, float]]) -> dict[str, float
 def compute_occupancy_flow_metrics(true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray]) -> dict[str, float]:
     """SPEC §4 metrics: the mean over the batch of per-scenario metrics.
 
+    K, the waypoint count, is the dataset's (8 for WOMD, 6 for Argoverse 2): taken from `true`, `pred` must match.
+
     Args:
-      true: observed_occupancy, occluded_occupancy, flow_origin_occupancy float [B, 8, H, W] and flow
-        [B, 8, H, W, 2] (dx, dy) of the ground truth; or a batch with the dataset's gt_vehicles_* keys of them.
-      pred: observed_occupancy, occluded_occupancy float [B, 8, H, W] and flow [B, 8, H, W, 2] (dx, dy, pixels).
+      true: observed_occupancy, occluded_occupancy, flow_origin_occupancy float [B, K, H, W] and flow
+        [B, K, H, W, 2] (dx, dy) of the ground truth; or a batch with the dataset's gt_vehicles_* keys of them.
+      pred: observed_occupancy, occluded_occupancy float [B, K, H, W] and flow [B, K, H, W, 2] (dx, dy, pixels).
 
     Returns:
       METRIC_NAMES -> float.

@@ -23,8 +23,8 @@ class MetricResult:
     """One metric at every waypoint of every scenario.
 
     Attributes:
-      value: float32 [B, 8], the metric per scenario and waypoint (0 where not valid).
-      valid: bool [B, 8], False where SPEC §4's skip rule leaves the waypoint out.
+      value: float32 [B, K], the metric per scenario and waypoint (0 where not valid).
+      valid: bool [B, K], False where SPEC §4's skip rule leaves the waypoint out.
     """
 
     value: np.ndarray

@@ -28,8 +28,8 @@ if TYPE_CHECKING:
 
 
 def score_scenario(truth: Mapping, prediction: Mapping) -> dict[str, float]:
-    """SPEC §4 metrics of one scenario: `truth` holds the gt_vehicles_* arrays [8, H, W(, 2)] of SPEC §5,
-    `prediction` observed_occupancy, occluded_occupancy [8, H, W] and flow [8, H, W, 2]."""
+    """SPEC §4 metrics of one scenario: `truth` holds the gt_vehicles_* arrays [K, H, W(, 2)] of SPEC §5,
+    `prediction` observed_occupancy, occluded_occupancy [K, H, W] and flow [K, H, W, 2]."""
     true = {f: np.asarray(truth[gt_key("vehicles", f)])[None] for f in TRUE_KEYS}
     pred = {k: np.asarray(prediction[k])[None] for k in PRED_KEYS}
     return compute_per_scenario_metrics(true, pred)[0]
@@ -99,7 +99,8 @@ def _init_worker(dataset_root: str | None, columns: list[str] | None) -> None:
 
 def _decode_reusing(prediction: EncodedPrediction) -> dict[str, np.ndarray]:
     """Decode into this thread's buffers (fresh pages for every scenario cost more than the decoding)."""
-    return prediction.decode(out=thread_cached("evaluate.prediction", empty_prediction))
+    k = prediction.num_waypoints
+    return prediction.decode(out=thread_cached(("evaluate.prediction", k), lambda: empty_prediction(k)))
 
 
 def _truth_at(dataset: Dataset, i: int, scenario_id: str) -> Mapping:

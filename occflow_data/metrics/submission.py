@@ -3,7 +3,9 @@
 
 Each waypoint stores zlib.compress of C-order bytes: occupancy uint8 round(p * 255) [256, 256] (p clipped to [0, 1]
 first), flow int8 clip(round(f), -128, 127) [256, 256, 2] (dx, dy); rounding is numpy's half-to-even, as in the
-challenge tutorial. Reading validates every scenario (ids, 8 waypoints, sizes, duplicates across files) up front and
+challenge tutorial. A scenario holds one Waypoint per ground-truth waypoint of its dataset (8 for WOMD, 6 for
+Argoverse 2: `waypoints` is a repeated field). Reading validates every scenario (ids, the waypoint count, sizes,
+duplicates across files) up front and
 decodes lazily: a full test set dequantized would not fit in memory. Each scenario is kept as its compressed bytes
 (`EncodedPrediction`, a few kB), which other processes can decode.
 """
@@ -28,7 +30,7 @@ from ..atomic import atomic_open, replace_durably, temp_path
 from ..errors import OccflowError
 from ..readers.protos import occupancy_flow_submission_pb2 as pb
 from ..readers.wire import skip_fields_below
-from ..schema.grids import NUM_WAYPOINTS, OUTPUT_SIZE
+from ..schema.grids import OUTPUT_SIZE
 from ..schema.ids import check_scenario_id, id_for_log
 
 log = logging.getLogger(__name__)
@@ -106,10 +108,10 @@ class ScenarioPredictionArrays:
     """One scenario's prediction.
 
     Attributes:
-      scenario_id: the WOMD scenario id.
-      observed_occupancy: float [8, 256, 256] probabilities.
-      occluded_occupancy: float [8, 256, 256] probabilities.
-      flow: float [8, 256, 256, 2] backward flow (dx, dy) in output pixels.
+      scenario_id: the scenario id.
+      observed_occupancy: float [K, 256, 256] probabilities, K = the dataset's waypoint count (8 for WOMD).
+      occluded_occupancy: float [K, 256, 256] probabilities.
+      flow: float [K, 256, 256, 2] backward flow (dx, dy) in output pixels.
     """
 
     scenario_id: str
@@ -120,12 +122,14 @@ class ScenarioPredictionArrays:
     def __post_init__(self) -> None:
         if not isinstance(self.scenario_id, str) or not self.scenario_id:
             raise ValueError(f"scenario_id must be a non-empty string, got {self.scenario_id!r}")
+        k = np.shape(self.observed_occupancy)[0] if np.ndim(self.observed_occupancy) else 0
         for name, shape in (("observed_occupancy", OCCUPANCY_SHAPE), ("occluded_occupancy", OCCUPANCY_SHAPE),
                             ("flow", FLOW_SHAPE)):
             a = np.asarray(getattr(self, name))
-            if a.shape != (NUM_WAYPOINTS,) + shape:
-                raise ValueError(f"scenario {self.scenario_id}: {name} must have shape "
-                                 f"{(NUM_WAYPOINTS,) + shape}, got {a.shape}")
+            if k < 1 or a.shape != (k,) + shape:
+                want = (k,) + shape if k >= 1 else ("K >= 1",) + shape
+                raise ValueError(f"scenario {self.scenario_id}: {name} must have shape {want} (the waypoints of "
+                                 f"observed_occupancy), got {a.shape}")
             if not np.isfinite(a).all():
                 raise ValueError(f"scenario {self.scenario_id}: {name} holds non-finite values")
 
@@ -166,7 +170,7 @@ def _add_scenario(msg: pb.ChallengeSubmission, pred: ScenarioPredictionArrays) -
     sp.scenario_id = pred.scenario_id
     obs, occ, flow = quantize_occupancy(pred.observed_occupancy), quantize_occupancy(pred.occluded_occupancy), \
         quantize_flow(pred.flow)
-    for k in range(NUM_WAYPOINTS):
+    for k in range(len(obs)):
         wp = sp.waypoints.add()
         wp.observed_vehicles_occupancy = zlib.compress(np.ascontiguousarray(obs[k]).tobytes())
         wp.occluded_vehicles_occupancy = zlib.compress(np.ascontiguousarray(occ[k]).tobytes())
@@ -373,25 +377,32 @@ class EncodedPrediction:
             for field, (dtype, shape) in enumerate(_WAYPOINT_FIELDS.values()):
                 self._inflate(k, field, dtype, shape)
 
+    @property
+    def num_waypoints(self) -> int:
+        return len(self.payloads)
+
     def decode(self, out: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
-        """{"observed_occupancy", "occluded_occupancy": float32 [8, 256, 256] q / 255,
-        "flow": float32 [8, 256, 256, 2]}, into the arrays of `out` when given (e.g. reused buffers)."""
+        """{"observed_occupancy", "occluded_occupancy": float32 [K, 256, 256] q / 255,
+        "flow": float32 [K, 256, 256, 2]}, into the arrays of `out` when given (e.g. reused buffers of K waypoints)."""
         if out is None:
-            out = empty_prediction()
+            out = empty_prediction(self.num_waypoints)
         obs, occ, flow = out["observed_occupancy"], out["occluded_occupancy"], out["flow"]
+        if len(obs) != self.num_waypoints:
+            raise ValueError(f"decode into buffers of {len(obs)} waypoints, the prediction has {self.num_waypoints}")
         scale = np.float32(255)
-        for k in range(NUM_WAYPOINTS):
+        for k in range(self.num_waypoints):
             np.divide(self._inflate(k, 0, np.uint8, OCCUPANCY_SHAPE), scale, out=obs[k])  # float32(q) / 255
             np.divide(self._inflate(k, 1, np.uint8, OCCUPANCY_SHAPE), scale, out=occ[k])
             np.copyto(flow[k], self._inflate(k, 2, np.int8, FLOW_SHAPE))
         return {"observed_occupancy": obs, "occluded_occupancy": occ, "flow": flow}
 
 
-def empty_prediction() -> dict[str, np.ndarray]:
-    """Uninitialized float32 arrays of one scenario's prediction, as `EncodedPrediction.decode` fills them."""
-    return {"observed_occupancy": np.empty((NUM_WAYPOINTS,) + OCCUPANCY_SHAPE, np.float32),
-            "occluded_occupancy": np.empty((NUM_WAYPOINTS,) + OCCUPANCY_SHAPE, np.float32),
-            "flow": np.empty((NUM_WAYPOINTS,) + FLOW_SHAPE, np.float32)}
+def empty_prediction(num_waypoints: int) -> dict[str, np.ndarray]:
+    """Uninitialized float32 arrays of one scenario's prediction of `num_waypoints` waypoints, as
+    `EncodedPrediction.decode` fills them."""
+    return {"observed_occupancy": np.empty((num_waypoints,) + OCCUPANCY_SHAPE, np.float32),
+            "occluded_occupancy": np.empty((num_waypoints,) + OCCUPANCY_SHAPE, np.float32),
+            "flow": np.empty((num_waypoints,) + FLOW_SHAPE, np.float32)}
 
 
 _FIELD_NAMES = tuple(_WAYPOINT_FIELDS)
@@ -427,8 +438,8 @@ def _read_file(path: Path) -> pb.ChallengeSubmission:
 
 
 class SubmissionPredictions(Mapping):
-    """scenario_id -> {"observed_occupancy", "occluded_occupancy": float32 [8, 256, 256] in [0, 1],
-    "flow": float32 [8, 256, 256, 2]}, decoded on access; validated when read.
+    """scenario_id -> {"observed_occupancy", "occluded_occupancy": float32 [K, 256, 256] in [0, 1],
+    "flow": float32 [K, 256, 256, 2]}, decoded on access; validated when read (K: every scenario's waypoints).
 
     Attributes:
       info: the SubmissionInfo of the first file.
@@ -479,13 +490,17 @@ def _expand(paths: Path | str | Iterable[Path | str]) -> list[Path]:
 
 
 def read_submission(
-    path: Path | str | Iterable[Path | str], scenario_ids: Iterable[str] | None = None, check_payloads: bool = True
+    path: Path | str | Iterable[Path | str], scenario_ids: Iterable[str] | None = None, check_payloads: bool = True,
+    num_waypoints: int | None = None,
 ) -> SubmissionPredictions:
     """Read and validate one or more submission files (or directories of them).
 
     Args:
       path: a file, a directory holding `occupancy_flow_submission.binproto-*` files, or several of either.
       scenario_ids: if given, a scenario outside this list is an error.
+      num_waypoints: the waypoints every scenario must hold: the ground truth's (metadata.json
+        grid.num_waypoints; 8 for WOMD, 6 for Argoverse 2). None: the first scenario's count, which all others
+        must share.
       check_payloads: inflate every waypoint now to check its size, so that later access cannot fail; False leaves
         that to the first access (`decode` / `check` raise the same SubmissionError), for a caller that decodes
         every scenario anyway.
@@ -495,8 +510,8 @@ def read_submission(
 
     Raises:
       SubmissionError: naming the file and scenario: not a proto, missing method fields, a scenario without an id,
-        not 8 waypoints, a missing or wrongly sized field, an id repeated within or across files, an id outside
-        `scenario_ids`.
+        another waypoint count than `num_waypoints`, a missing or wrongly sized field, an id repeated within or
+        across files, an id outside `scenario_ids`.
     """
     allowed = None if scenario_ids is None else set(scenario_ids)
     entries: dict[str, EncodedPrediction] = {}
@@ -520,8 +535,10 @@ def read_submission(
                                       f"scenario_predictions[{first.index}])", path=f, record=i)
             if allowed is not None and sid not in allowed:
                 raise SubmissionError(f"scenario {name} is not in the scenario-id list", path=f, record=i)
-            if len(sp.waypoints) != NUM_WAYPOINTS:
-                raise SubmissionError(f"scenario {name} has {len(sp.waypoints)} waypoints, expected {NUM_WAYPOINTS}",
+            if num_waypoints is None and sp.waypoints:
+                num_waypoints = len(sp.waypoints)
+            if len(sp.waypoints) != num_waypoints or not sp.waypoints:
+                raise SubmissionError(f"scenario {name} has {len(sp.waypoints)} waypoints, expected {num_waypoints}",
                                       path=f, record=i)
             for k, wp in enumerate(sp.waypoints):
                 for fname in _WAYPOINT_FIELDS:

@@ -57,13 +57,13 @@ def waypoint_scratch(h: int, w: int) -> _Scratch:
 
 @dataclass(frozen=True)
 class WaypointSums:
-    """What the metrics of B scenarios x 8 waypoints are made of (each scenario's from its own planes only).
+    """What the metrics of B scenarios x K waypoints are made of (each scenario's from its own planes only).
 
     Attributes:
-      has_observed, has_occluded, has_flow: bool [B, 8], the skip rule's masks.
-      observed_hist, occluded_hist, warped_hist: float64 [B, 8, HISTOGRAM_BINS] AUC histograms.
-      observed_sums, occluded_sums, warped_sums: float64 [B, 8, 3] (sum P*T, sum T, sum P) for the soft IoU.
-      epe_sums: float64 [B, 8, 2] (sum of the end-point errors, number of cells with true flow).
+      has_observed, has_occluded, has_flow: bool [B, K], the skip rule's masks.
+      observed_hist, occluded_hist, warped_hist: float64 [B, K, HISTOGRAM_BINS] AUC histograms.
+      observed_sums, occluded_sums, warped_sums: float64 [B, K, 3] (sum P*T, sum T, sum P) for the soft IoU.
+      epe_sums: float64 [B, K, 2] (sum of the end-point errors, number of cells with true flow).
       cells: H * W.
     """
 
@@ -137,7 +137,7 @@ def waypoint_sums(true: Mapping[str, np.ndarray], pred: Mapping[str, np.ndarray]
     """Histograms and sums of every metric at every waypoint.
 
     Args:
-      true, pred: C-contiguous float32 arrays as `waypoint_inputs` returns them ([B, 8, H, W], flows [..., 2]).
+      true, pred: C-contiguous float32 arrays as `waypoint_inputs` returns them ([B, K, H, W], flows [..., 2]).
       only_valid: skip the waypoints the skip rule leaves out.
 
     Raises:

@@ -43,6 +43,7 @@ from .inputs_2d import (
     road_geometry,
 )
 from .inputs_3d import input_3d_from_layers
+from .sample import check_grid_timeline
 from ..scratch import scratch
 
 NUM_ROAD_MASKS = ch.LANE_DIR_COS - ch.ROAD_ALL  # channels 69..95
@@ -239,6 +240,7 @@ def rasterize_compact(
     Raises:
         ScenarioValidationError: as rasterize_sample.
     """
+    check_grid_timeline(scenario, grid)
     with_inputs = config.with_input_2d or config.with_input_3d
     agents = _draw_agents(scenario, grid, reuse) if with_inputs else None
     road = _draw_road(scenario, grid, config, reuse) if with_inputs else None

@@ -38,7 +38,7 @@ def sdc_frame(scenario: Scenario) -> SdcFrame:
     if not (0 <= i < tr.num_objects) or not tr.valid[i, t]:
         raise ScenarioValidationError(
             f"scenario {scenario.scenario_id}: no valid SDC at the current step (sdc_index={i})",
-            *((scenario.source.path, scenario.source.record) if scenario.source else (None, None)),
+            *(scenario.source.location()[:2] if scenario.source else ()),
         )
     return SdcFrame(float(tr.x[i, t]), float(tr.y[i, t]), float(tr.z[i, t]), float(tr.heading[i, t]))
 

@@ -1,11 +1,12 @@
 """Occupancy and flow ground truth, cell for cell as Waymo's occupancy_flow_{renderer,grids}.py compute it (SPEC §3).
 
-Each agent box is sampled on a 48 x 16 grid of interior points at the 9 steps the waypoints need
-(10, 20, ..., 90); the points are rounded to output cells in float32, in the reference's order of operations.
-Observed agents are those valid at any history step (0..10), occluded ones valid at none. Waypoint k = 0..7 covers
-step 10 + 10(k+1); its backward flow (dx, dy) in output pixels runs from each point at that step to the same point
+Each agent box is sampled on a 48 x 16 grid of interior points at the steps the waypoints need (the scene's
+timeline, schema/timeline.py: WOMD's 10, 20, ..., 90; Argoverse 2's 49, 59, ..., 109); the points are rounded to
+output cells in float32, in the reference's order of operations. Observed agents are those valid at any of the
+steps the inputs read (WOMD: the history 0..10), occluded ones valid at none. Waypoint k = 0..K-1 covers step
+current + 10(k+1); its backward flow (dx, dy) in output pixels runs from each point at that step to the same point
 10 steps earlier, averaged per cell over every point of every agent of the class; its flow-origin occupancy is
-all agents of the class at step 10 + 10k.
+all agents of the class at step current + 10k.
 """
 
 from __future__ import annotations
@@ -17,16 +18,13 @@ from ..scenario import ObjectType, Scenario
 from ..schema.grids import (
     AGENT_POINTS_PER_SIDE_LENGTH,
     AGENT_POINTS_PER_SIDE_WIDTH,
-    CURRENT_STEP,
-    NUM_HISTORY_STEPS,
-    NUM_WAYPOINTS,
     OUTPUT_PIXELS_PER_METER,
     OUTPUT_SIZE,
     SDC_COL,
     SDC_ROW,
-    STEPS_PER_WAYPOINT,
 )
 from ..schema.sample import GT_CLASSES, gt_key
+from ..schema.timeline import WOMD
 from .frames import sdc_frame, world_to_sdc, world_to_sdc_f32
 from .reference_trig import eigen_sincos_f32
 
@@ -36,8 +34,9 @@ GT_OBJECT_TYPES: dict[str, ObjectType] = {
     "cyclists": ObjectType.CYCLIST,
 }
 
-# The steps rendered: the current step and the end of every waypoint, 10, 20, ..., 90.
-RENDER_STEPS = CURRENT_STEP + STEPS_PER_WAYPOINT * np.arange(NUM_WAYPOINTS + 1)
+# The steps rendered for a WOMD scene: the current step and the end of every waypoint, 10, 20, ..., 90 (a scene's
+# own are scenario.timeline.render_steps).
+RENDER_STEPS = WOMD.render_steps
 
 _F = np.float32
 _CELLS = OUTPUT_SIZE * OUTPUT_SIZE
@@ -112,15 +111,19 @@ def may_touch_grid(scenario: Scenario, agents: np.ndarray, steps: np.ndarray) ->
     return (cx + reach >= lo) & (cx - reach <= hi) & (cy + reach >= lo) & (cy - reach <= hi)
 
 
-def _check_timeline(scenario: Scenario) -> None:
-    if scenario.current_time_index != CURRENT_STEP or scenario.num_steps <= RENDER_STEPS[-1]:
+def _check_timeline(scenario: Scenario) -> np.ndarray:
+    """The scene's render steps; ScenarioValidationError if it is too short for them."""
+    t = scenario.timeline
+    steps = t.render_steps
+    if scenario.current_time_index != t.current_step or scenario.num_steps <= steps[-1]:
         src = scenario.source
         raise ScenarioValidationError(
-            f"scenario {scenario.scenario_id}: ground truth needs current step {CURRENT_STEP} and "
-            f"{RENDER_STEPS[-1] + 1} steps, got current step {scenario.current_time_index} and "
+            f"scenario {scenario.scenario_id}: ground truth needs current step {t.current_step} and "
+            f"{steps[-1] + 1} steps, got current step {scenario.current_time_index} and "
             f"{scenario.num_steps} steps",
-            *((src.path, src.record) if src else (None, None)),
+            *(src.location()[:2] if src else ()),
         )
+    return steps
 
 
 def compute_ground_truth(scenario: Scenario, classes: tuple[str, ...] = ("vehicles",)) -> dict[str, np.ndarray]:
@@ -134,31 +137,33 @@ def ground_truth_with_fractions(
     """Waypoint ground truth of one scene (SPEC §3, §5), and each flow as the integer fractions it was divided from.
 
     Args:
-        scenario: a scene with 91 steps, current step 10 and a valid SDC at it.
+        scenario: a scene with its timeline's full layout (WOMD: 91 steps, current step 10; Argoverse 2: 110 steps,
+            current step 49) and a valid SDC at the current step.
         classes: agent classes besides "vehicles" (always included): "pedestrians", "cyclists".
     Returns:
         For each class c: gt_{c}_observed_occupancy, gt_{c}_occluded_occupancy, gt_{c}_flow_origin_occupancy
-        float32 [8, 256, 256] in {0, 1}, and gt_{c}_flow float32 [8, 256, 256, 2] = (dx, dy) in output pixels;
-        axes (waypoint, row, col), row 0 at the top (60 m ahead of the SDC).
-        Fractions, per flow key: (cells int64 [n] flat indices into [8, 256, 256] with flow, ascending; den int64 [n]
+        float32 [K, 256, 256] in {0, 1}, and gt_{c}_flow float32 [K, 256, 256, 2] = (dx, dy) in output pixels;
+        K = scenario.timeline.num_waypoints (8 for WOMD); axes (waypoint, row, col), row 0 at the top (60 m ahead
+        of the SDC).
+        Fractions, per flow key: (cells int64 [n] flat indices into [K, 256, 256] with flow, ascending; den int64 [n]
         points counted there; num float64 [2, n] their summed integer dx, dy): flow there is float32(num / den).
     Raises:
         ValueError: an unknown class. ScenarioValidationError: no valid SDC, or a scene too short.
     """
     classes = resolve_gt_classes(classes)
-    _check_timeline(scenario)
+    render_steps = _check_timeline(scenario)
     tr = scenario.tracks
-    nc, nk = len(classes), NUM_WAYPOINTS
+    nc, nk = len(classes), scenario.timeline.num_waypoints
     class_of_agent = np.full(tr.num_objects, -1, np.int64)
     for ci, c in enumerate(classes):
         class_of_agent[tr.object_types == int(GT_OBJECT_TYPES[c])] = ci
 
     # The valid (agent, rendered step) pairs of the wanted classes whose box may reach the grid, plus the pair one
-    # waypoint earlier of each (its points are where their flow comes from); j indexes RENDER_STEPS.
-    valid = tr.valid[:, RENDER_STEPS] & (class_of_agent >= 0)[:, None]
+    # waypoint earlier of each (its points are where their flow comes from); j indexes render_steps.
+    valid = tr.valid[:, render_steps] & (class_of_agent >= 0)[:, None]
     agent, j = np.nonzero(valid)
     near = np.zeros(valid.shape, np.bool_)
-    near[agent, j] = may_touch_grid(scenario, agent, RENDER_STEPS[j])
+    near[agent, j] = may_touch_grid(scenario, agent, render_steps[j])
     need = near.copy()
     need[:, :-1] |= near[:, 1:]
     agent, j = np.nonzero(need & valid)
@@ -167,14 +172,14 @@ def ground_truth_with_fractions(
     agent, j = agent[order], j[order]
     pair_of = np.full(valid.shape, -1, np.int64)
     pair_of[agent, j] = np.arange(agent.size)
-    col, row = box_point_cells(scenario, agent, RENDER_STEPS[j])
+    col, row = box_point_cells(scenario, agent, render_steps[j])
     inside = ((col | row) >> 8) == 0
     cell = (row << 8) | col  # the cell's index in its 256 x 256 plane, where inside
 
     # Occupancy: one plane per (class, observed or occluded, rendered step); points off the grid go to a trash slot.
     # Waypoint k's observed and occluded occupancy are step k+1's planes, its flow origin step k's two together.
     cls = class_of_agent[agent]
-    occluded = ~tr.valid[agent, :NUM_HISTORY_STEPS].any(axis=1)
+    occluded = ~tr.valid[agent, scenario.timeline.input_steps].any(axis=1)
     plane = (cls * 2 + occluded) * (nk + 1) + j
     trash = nc * 2 * (nk + 1) * _CELLS
     seen = np.zeros(trash + 1, np.bool_)

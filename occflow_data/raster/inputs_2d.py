@@ -68,11 +68,7 @@ def agent_frame(scenario: Scenario) -> SdcFrame:
 def _invalid(scenario: Scenario, reason: str) -> ScenarioValidationError:
     src = scenario.source
     return ScenarioValidationError(
-        f"scenario {scenario.scenario_id}: {reason}",
-        src.path if src else None,
-        src.record if src else None,
-        src.offset if src else None,
-    )
+        f"scenario {scenario.scenario_id}: {reason}", *(src.location() if src else ()))
 
 
 def _history(scenario: Scenario) -> slice:

@@ -10,9 +10,12 @@ from __future__ import annotations
 from .._version import __version__
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
 from ..schema.grids import GridPreset
+from ..schema.av2 import source_metadata as av2_source_metadata
 from ..schema.sample import SCHEMA_VERSION, sample_keys
+from ..schema.timeline import AV2
 from ..scenario import Scenario
-from ..scenario.steps import has_future
+from ..errors import ScenarioValidationError
+from ..scenario.steps import has_future, timeline_problem
 from .config import RasterConfig
 from .ground_truth import compute_ground_truth, resolve_gt_classes
 from .inputs_2d import render_input_layers
@@ -29,8 +32,10 @@ def rasterize_sample(scenario: Scenario, grid: GridPreset, config: RasterConfig 
         in `config` are left out. Inputs read only the history and current steps.
 
     Raises:
-        ScenarioValidationError: no valid SDC at the current step, too few history steps, non-finite values.
+        ScenarioValidationError: no valid SDC at the current step, too few history steps, non-finite values, a
+            scene of another dataset than the grid preset's (its timeline).
     """
+    check_grid_timeline(scenario, grid)
     sample: dict = {"scenario_id": scenario.scenario_id, "sdc_pose": scenario.sdc_pose()}
     if config.with_input_2d or config.with_input_3d:
         layers = render_input_layers(scenario, grid, config)
@@ -43,6 +48,14 @@ def rasterize_sample(scenario: Scenario, grid: GridPreset, config: RasterConfig 
     return sample
 
 
+def check_grid_timeline(scenario: Scenario, grid: GridPreset) -> None:
+    """ScenarioValidationError (naming the source) unless the scene has the step layout of `grid`'s dataset."""
+    problem = timeline_problem(scenario, grid.timeline)
+    if problem is not None:
+        src = scenario.source
+        raise ScenarioValidationError(problem, *(src.location() if src else ()))
+
+
 def raster_metadata(grid: GridPreset, config: RasterConfig, ground_truth: bool = True) -> dict:
     """What a dataset of rasterize_sample outputs needs to be read back: schema, grid numbers, channels, config.
 
@@ -50,7 +63,7 @@ def raster_metadata(grid: GridPreset, config: RasterConfig, ground_truth: bool =
     no gt_* key.
     """
     keys = sample_keys(grid, resolve_gt_classes(config.gt_classes) if ground_truth else ())
-    return {
+    meta = {
         "schema_version": SCHEMA_VERSION,
         "code_version": __version__,
         "grid": grid.to_metadata(),
@@ -71,3 +84,6 @@ def raster_metadata(grid: GridPreset, config: RasterConfig, ground_truth: bool =
             "units": "z relative to the SDC's current z (m); velocity in the SDC frame (m/s); sizes (m); unclipped",
         },
     }
+    if grid.timeline == AV2:  # what each Argoverse 2 type became, the default sizes, the channels left zero
+        meta["source_dataset"] = av2_source_metadata()
+    return meta

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from ..schema.timeline import WOMD, Timeline
 from ..schema.womd import MapKind, ObjectType
 
 
@@ -91,6 +92,8 @@ class MapElements:
         types: int16 [E] RoadgraphType values (0 = no type channel).
         offsets: int64 [E + 1] start of each element's points, offsets[0] == 0, offsets[-1] == P.
         points: float64 [P, 3] x, y, z (world frame).
+        in_intersection: bool [E] whether a lane lies in an intersection, where the source says it (Argoverse 2
+            lane segments); None where it does not (WOMD). No input channel draws it.
     Polylines are lanes, road lines and road edges; crosswalks, speed bumps and driveways are polygons;
     a stop sign is a single point.
     """
@@ -100,6 +103,7 @@ class MapElements:
     types: np.ndarray
     offsets: np.ndarray
     points: np.ndarray
+    in_intersection: np.ndarray | None = None
 
     @property
     def num_elements(self) -> int:
@@ -122,6 +126,8 @@ class MapElements:
         _check("map.types", self.types, np.int16, (e,))
         _check("map.offsets", self.offsets, np.int64, (e + 1,))
         _check("map.points", self.points, np.float64, (None, 3))
+        if self.in_intersection is not None:
+            _check("map.in_intersection", self.in_intersection, np.bool_, (e,))
         if self.offsets[0] != 0 or self.offsets[-1] != self.points.shape[0] or np.any(np.diff(self.offsets) < 0):
             raise ValueError("map.offsets must start at 0, end at the number of points and not decrease")
 
@@ -189,17 +195,24 @@ class SourceRef:
     path: str
     record: int
     offset: int
-    format: str  # "scenario" or "tf_example"
+    format: str  # "scenario", "tf_example" or "av2"
+
+    def location(self) -> tuple[str, int | None, int | None]:
+        """(path, record, offset) as errors name them: an Argoverse 2 scene is a file of its own (its `record` is
+        only its position among the scenario directories of a job's task), so errors name the file alone."""
+        if self.format == "av2":
+            return self.path, None, None
+        return self.path, self.record, self.offset
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """One WOMD scene in the canonical form.
+    """One scene in the canonical form (WOMD's or Argoverse 2's: `timeline` says which layout it has).
 
     Fields:
         scenario_id: str.
         timestamps: float64 [T] seconds.
-        current_time_index: int (10 in WOMD).
+        current_time_index: int (10 in WOMD, 49 in Argoverse 2).
         sdc_index: int, row of the self-driving car in `tracks` (-1 when missing).
         tracks: Tracks [A, T].
         tracks_to_predict: int64 [K] track rows; difficulty: int8 [K].
@@ -207,6 +220,8 @@ class Scenario:
         map: MapElements.
         traffic_lights: TrafficLights [T, L].
         source: where the record was read from, if it was read from a file.
+        timeline: the step layout of the dataset the scene comes from (schema.timeline: WOMD or AV2); its full
+            layout has a future, its history-only layout is the test split's.
     """
 
     scenario_id: str
@@ -220,6 +235,7 @@ class Scenario:
     map: MapElements
     traffic_lights: TrafficLights
     source: SourceRef | None = field(default=None, compare=False)
+    timeline: Timeline = WOMD
 
     @property
     def num_steps(self) -> int:

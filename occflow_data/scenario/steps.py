@@ -1,4 +1,7 @@
-"""Step layouts of WOMD scenes: full (91 steps), test split (history only, 11 steps) and long (training_20s).
+"""Step layouts of scenes: full, test split (history only) and long (WOMD's training_20s), per the scene's timeline.
+
+A scene's `timeline` (schema/timeline.py) names its dataset's layout; the WOMD layout is described here, Argoverse 2's
+is the same with 110 steps, current index 49 and a 50-step test split (and no long scenes).
 
 - Full: 91 steps, current index 10 (10 history steps, the current one, 80 future steps): inputs and ground truth.
 - History only: 11 steps, current index 10, the layout of the test split's Scenario protos (and of a tf.Example
@@ -16,34 +19,38 @@ import dataclasses
 
 import numpy as np
 
-from ..schema.grids import CURRENT_STEP, NUM_HISTORY_STEPS, NUM_STEPS
+from ..schema.timeline import WOMD, Timeline
 from .scenario import Scenario, TrafficLights, Tracks
 
-HISTORY_ONLY_STEPS = NUM_HISTORY_STEPS  # 11: steps 0..10, the test split's Scenario layout
+HISTORY_ONLY_STEPS = WOMD.history_only_steps  # 11: steps 0..10, the WOMD test split's Scenario layout
+NUM_STEPS = WOMD.num_steps  # 91: WOMD's full layout, and the length of a window of a long WOMD scene
 WINDOW_OPTION = "--window-stride"  # the rasterize option (RasterizeJobConfig.window_stride) that cuts long scenes
 
 
 def has_future(s: Scenario) -> bool:
-    """Whether `s` holds the 80 future steps ground truth needs (the full layout)."""
-    return s.num_steps == NUM_STEPS and s.current_time_index == CURRENT_STEP
+    """Whether `s` holds the future steps ground truth needs (its timeline's full layout)."""
+    t = s.timeline
+    return s.num_steps == t.num_steps and s.current_time_index == t.current_step
 
 
 def is_history_only(s: Scenario) -> bool:
-    """Whether `s` has the test split's layout: the 10 history steps and the current one, nothing after."""
-    return s.num_steps == HISTORY_ONLY_STEPS and s.current_time_index == CURRENT_STEP
+    """Whether `s` has its timeline's test-split layout: the history steps and the current one, nothing after."""
+    t = s.timeline
+    return s.num_steps == t.history_only_steps and s.current_time_index == t.current_step
 
 
-def layout_problem(num_steps: int, current_time_index: int) -> str | None:
+def layout_problem(num_steps: int, current_time_index: int, timeline: Timeline = WOMD) -> str | None:
     """Why a scene of `num_steps` steps with this current index cannot be rasterized as it is (None if it can)."""
-    if current_time_index == CURRENT_STEP and num_steps in (NUM_STEPS, HISTORY_ONLY_STEPS):
-        return None
-    got = f"got {num_steps} steps with current index {current_time_index}"
-    expected = (f"expected {NUM_STEPS} steps (training, validation) or {HISTORY_ONLY_STEPS} steps (test split) "
-                f"with current index {CURRENT_STEP}, {got}")
-    if num_steps > NUM_STEPS:
+    expected = timeline.layout_problem(num_steps, current_time_index)
+    if expected is not None and timeline == WOMD and num_steps > NUM_STEPS:
         return (f"{expected}; a longer scene (training_20s has about 200 steps) is rasterized as {NUM_STEPS}-step "
                 f"windows with `occflow-data rasterize {WINDOW_OPTION} N`")
     return expected
+
+
+def is_long(s: Scenario) -> bool:
+    """Whether `s` is a long WOMD scene (training_20s) that `windows` cuts into full scenes."""
+    return s.timeline == WOMD and s.num_steps > NUM_STEPS
 
 
 def _steps(s: Scenario, steps: slice) -> tuple[np.ndarray, Tracks, TrafficLights]:
@@ -61,10 +68,11 @@ def history_only(s: Scenario) -> Scenario:
 
     Traffic-light slots stay as they are (their padding is the widest step of the whole scene).
     """
-    if s.current_time_index != CURRENT_STEP or s.num_steps < HISTORY_ONLY_STEPS:
-        raise ValueError(f"history_only needs current index {CURRENT_STEP} and at least {HISTORY_ONLY_STEPS} steps, "
-                         f"got {s.num_steps} steps with current index {s.current_time_index}")
-    timestamps, tracks, lights = _steps(s, slice(0, HISTORY_ONLY_STEPS))
+    t = s.timeline
+    if s.current_time_index != t.current_step or s.num_steps < t.history_only_steps:
+        raise ValueError(f"history_only needs current index {t.current_step} and at least {t.history_only_steps} "
+                         f"steps, got {s.num_steps} steps with current index {s.current_time_index}")
+    timestamps, tracks, lights = _steps(s, slice(0, t.history_only_steps))
     copy = lambda a: np.array(a, copy=True)  # noqa: E731 - slices would keep the whole scene alive
     tracks = Tracks(**{f.name: copy(getattr(tracks, f.name)) for f in dataclasses.fields(tracks)})
     lights = TrafficLights(**{f.name: copy(getattr(lights, f.name)) for f in dataclasses.fields(lights)})
@@ -98,7 +106,18 @@ def windows(s: Scenario, stride: int) -> list[tuple[int, Scenario]]:
     for start in window_starts(s.num_steps, stride):
         timestamps, tracks, lights = _steps(s, slice(start, start + NUM_STEPS))
         out.append((start, dataclasses.replace(
-            s, scenario_id=window_id(s.scenario_id, start), timestamps=timestamps, current_time_index=CURRENT_STEP,
+            s, scenario_id=window_id(s.scenario_id, start), timestamps=timestamps, current_time_index=WOMD.current_step,
             tracks=tracks, traffic_lights=lights,
         )))
     return out
+
+
+def timeline_problem(s: Scenario, timeline: Timeline) -> str | None:
+    """Why `s` cannot be rasterized at a grid preset for `timeline` (another dataset's layout); None if it can."""
+    if s.timeline == timeline:
+        return None
+    from ..schema.grids import grids_for_timeline
+
+    return (f"scenario {s.scenario_id!r} comes from {s.timeline.dataset} ({s.num_steps} steps, current index "
+            f"{s.current_time_index}), but the grid preset is for {timeline.dataset} scenes; use --grid "
+            f"{' or '.join(grids_for_timeline(s.timeline))}")

@@ -36,7 +36,7 @@ def scenario_problems(s: Scenario) -> list[str]:
     if id_problem is not None:
         problems.append(id_problem)
     tr = s.tracks
-    layout = layout_problem(s.num_steps, s.current_time_index)
+    layout = layout_problem(s.num_steps, s.current_time_index, s.timeline)
     if layout is not None:
         problems.append(layout)
     if tr.num_objects == 0:
@@ -99,7 +99,5 @@ def validate_scenario(s: Scenario) -> None:
         src = s.source
         raise ScenarioValidationError(
             f"scenario {s.scenario_id!r}: " + "; ".join(problems),
-            path=src.path if src else None,
-            record=src.record if src else None,
-            offset=src.offset if src else None,
+            *(src.location() if src else ()),
         )

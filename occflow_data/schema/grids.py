@@ -1,21 +1,29 @@
-"""Grid presets: the fixed 256x256 challenge output grid and the supersampled, padded input grids (SPEC §2)."""
+"""Grid presets: the fixed 256x256 challenge output grid and the supersampled, padded input grids (SPEC §2).
+
+Each preset also carries the step layout of the dataset it is for (schema/timeline.py): `paper` and `challenge`
+are WOMD's, `av2-paper` and `av2` the same geometry for Argoverse 2 (6 waypoints instead of 8).
+"""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
+
+from .timeline import AV2, WOMD, Timeline, timeline_from_numbers
 
 # The challenge output grid: 80 m x 80 m at 3.2 px/m, SDC at (row 192, col 128) facing up.
 OUTPUT_SIZE = 256
 OUTPUT_PIXELS_PER_METER = 3.2
 SDC_ROW = 192
 SDC_COL = 128
-NUM_WAYPOINTS = 8
-NUM_HISTORY_STEPS = 11  # steps 0..10, 10 = current
-CURRENT_STEP = 10
-NUM_STEPS = 91
-STEPS_PER_WAYPOINT = 10
+# WOMD's step layout, for code that only ever reads WOMD scenes; everything else takes `grid.timeline`.
+NUM_WAYPOINTS = WOMD.num_waypoints
+NUM_HISTORY_STEPS = WOMD.num_history_steps  # the input steps (11 for every timeline)
+CURRENT_STEP = WOMD.current_step
+NUM_STEPS = WOMD.num_steps
+STEPS_PER_WAYPOINT = WOMD.steps_per_waypoint
 # Ground truth samples each agent box on a uniform grid of points (the challenge's OccupancyFlowTaskConfig).
 AGENT_POINTS_PER_SIDE_LENGTH = 48
 AGENT_POINTS_PER_SIDE_WIDTH = 16
@@ -27,12 +35,23 @@ class GridPreset:
 
     Input pixel (R, C) has its centre at output-cell coordinate (R/s + (1-s)/(2s) - m, C/s + (1-s)/(2s) - m),
     so each output cell is exactly an s x s block and rows/cols [m*s, (m+256)*s) crop the output region.
-    Axis order of every raster is (row, col) = (down, right); the SDC faces up (-row).
+    Axis order of every raster is (row, col) = (down, right); the SDC faces up (-row). `timeline` is the step
+    layout of the dataset the preset is for (its waypoint count sets the ground truth's first axis).
     """
 
     name: str
     supersample: int
     margin: int
+    timeline: Timeline = field(default=WOMD)
+
+    @property
+    def num_waypoints(self) -> int:
+        """Ground-truth waypoints of a sample at this preset (the first axis of every gt_* array)."""
+        return self.timeline.num_waypoints
+
+    def same_geometry(self, other: GridPreset) -> bool:
+        """Whether two presets draw the same rasters (supersample and margin), whatever their timelines."""
+        return (self.supersample, self.margin) == (other.supersample, other.margin)
 
     @property
     def input_size(self) -> int:
@@ -103,7 +122,7 @@ class GridPreset:
 
     def to_metadata(self) -> dict:
         """All numbers of the preset, for a dataset's metadata document."""
-        d = asdict(self)
+        d = {"name": self.name, "supersample": self.supersample, "margin": self.margin}
         d.update(
             input_size=self.input_size,
             pixels_per_meter=self.pixels_per_meter,
@@ -115,15 +134,22 @@ class GridPreset:
             output_pixels_per_meter=OUTPUT_PIXELS_PER_METER,
             output_sdc_row=SDC_ROW,
             output_sdc_col=SDC_COL,
-            num_waypoints=NUM_WAYPOINTS,
-            num_history_steps=NUM_HISTORY_STEPS,
+            num_waypoints=self.timeline.num_waypoints,
+            num_history_steps=self.timeline.num_history_steps,
         )
         return d
 
 
 PAPER = GridPreset(name="paper", supersample=2, margin=64)
 CHALLENGE = GridPreset(name="challenge", supersample=1, margin=0)
-GRID_PRESETS: dict[str, GridPreset] = {g.name: g for g in (PAPER, CHALLENGE)}
+AV2_PAPER = GridPreset(name="av2-paper", supersample=2, margin=64, timeline=AV2)
+AV2_CHALLENGE = GridPreset(name="av2", supersample=1, margin=0, timeline=AV2)
+GRID_PRESETS: dict[str, GridPreset] = {g.name: g for g in (PAPER, CHALLENGE, AV2_PAPER, AV2_CHALLENGE)}
+
+
+def grids_for_timeline(timeline: Timeline) -> list[str]:
+    """Names of the presets for a dataset's timeline, e.g. ['av2-paper', 'av2'] for Argoverse 2."""
+    return [name for name, g in GRID_PRESETS.items() if g.timeline == timeline]
 
 
 def get_grid(name: str) -> GridPreset:
@@ -132,3 +158,29 @@ def get_grid(name: str) -> GridPreset:
         return GRID_PRESETS[name]
     except KeyError:
         raise ValueError(f"unknown grid preset {name!r}; choose one of {sorted(GRID_PRESETS)}") from None
+
+
+def grid_from_metadata(meta: Mapping) -> GridPreset:
+    """The grid preset a dataset's metadata document records (its `grid` section, and for a preset this code does
+    not know, the timeline its waypoint numbers name).
+
+    Raises:
+        ValueError: the grid section lacks name / supersample / margin, or names waypoints no timeline has.
+    """
+    g = meta.get("grid")
+    if isinstance(g, str):
+        return get_grid(g)
+    if not isinstance(g, Mapping) or not {"name", "supersample", "margin"} <= set(g):
+        raise ValueError(f"metadata grid {g!r} lacks name/supersample/margin")
+    name, supersample, margin = str(g["name"]), int(g["supersample"]), int(g["margin"])
+    count = g.get("num_waypoints")
+    known = GRID_PRESETS.get(name)
+    if known is not None and (known.supersample, known.margin) == (supersample, margin) \
+            and count in (None, known.num_waypoints):
+        return known
+    timeline = WOMD
+    if count is not None and count != WOMD.num_waypoints:
+        waypoints = ((meta.get("ground_truth") or {}).get("waypoints") or {}) if isinstance(meta, Mapping) else {}
+        timeline = timeline_from_numbers(int(count), int(waypoints.get("current_step", -1)), waypoints.get("step"),
+                                         int(waypoints.get("steps_per_second", WOMD.steps_per_second)))
+    return GridPreset(name=name, supersample=supersample, margin=margin, timeline=timeline)

@@ -7,7 +7,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from .channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
-from .grids import GridPreset, get_grid
+from .grids import GridPreset, grid_from_metadata
 from .sample import GT_CLASSES, GT_FIELDS, gt_key
 
 
@@ -16,7 +16,8 @@ class DatasetInfo:
     """A dataset's grid, channel names and ground-truth classes, read from its metadata document.
 
     Attributes:
-        grid: the input grid preset (input_2d is [98, grid.input_size, grid.input_size]).
+        grid: the input grid preset (input_2d is [98, grid.input_size, grid.input_size]; its timeline gives the
+            waypoint count, `num_waypoints`).
         input_2d_channels: name of every input_2d channel, in order.
         input_3d_features: name of every input_3d_feats column, in order.
         gt_classes: agent classes with ground truth.
@@ -32,13 +33,7 @@ class DatasetInfo:
     @classmethod
     def from_metadata(cls, meta: Mapping) -> DatasetInfo:
         """From a metadata.json document (ValueError if its grid or classes are unknown)."""
-        g = meta.get("grid")
-        if isinstance(g, str):
-            grid = get_grid(g)
-        elif isinstance(g, Mapping) and {"name", "supersample", "margin"} <= set(g):
-            grid = GridPreset(name=str(g["name"]), supersample=int(g["supersample"]), margin=int(g["margin"]))
-        else:
-            raise ValueError(f"metadata grid {g!r} lacks name/supersample/margin")
+        grid = grid_from_metadata(meta)
         channels = meta.get("channels") or {}
         classes = tuple(meta.get("gt_classes") or (meta.get("raster_config") or {}).get("gt_classes") or ("vehicles",))
         unknown = [c for c in classes if c not in GT_CLASSES]
@@ -51,6 +46,11 @@ class DatasetInfo:
             gt_classes=classes,
             format=meta.get("format"),
         )
+
+    @property
+    def num_waypoints(self) -> int:
+        """Waypoints of the ground truth (and of a prediction for it): 8 for WOMD, 6 for Argoverse 2."""
+        return self.grid.num_waypoints
 
     def channels(self, *names: str) -> list[int]:
         """Indices of input_2d channels by name or glob, in the order asked, e.g. channels("vehicle_occupancy_t*").

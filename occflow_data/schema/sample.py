@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
-from .grids import NUM_WAYPOINTS, OUTPUT_SIZE, GridPreset
+from .grids import OUTPUT_SIZE, GridPreset
 
 SCHEMA_VERSION = 2
 
@@ -37,7 +37,8 @@ class KeySpec:
 
 
 def sample_keys(grid: GridPreset, gt_classes: tuple[str, ...] = ("vehicles",)) -> dict[str, KeySpec]:
-    """Every key of a sample at `grid` with ground truth for `gt_classes`, with its dtype and shape."""
+    """Every key of a sample at `grid` with ground truth for `gt_classes`, with its dtype and shape (the gt_* arrays
+    have grid.num_waypoints waypoints: the timeline of the preset's dataset)."""
     h = w = grid.input_size
     keys = [
         KeySpec("scenario_id", "str", ()),
@@ -48,7 +49,7 @@ def sample_keys(grid: GridPreset, gt_classes: tuple[str, ...] = ("vehicles",)) -
     ]
     for c in gt_classes:
         for f in GT_FIELDS:
-            shape = (NUM_WAYPOINTS, OUTPUT_SIZE, OUTPUT_SIZE) + ((2,) if f == "flow" else ())
+            shape = (grid.num_waypoints, OUTPUT_SIZE, OUTPUT_SIZE) + ((2,) if f == "flow" else ())
             keys.append(KeySpec(gt_key(c, f), "float32", shape))
     return {k.name: k for k in keys}
 

@@ -11,7 +11,7 @@ from ..atomic import write_text_atomic
 from ..errors import NoGroundTruthError, SchemaMismatchError, ShardError
 from ..raster.config import RasterConfig
 from ..raster.sample import raster_metadata
-from ..schema import GT_CLASSES, SCHEMA_VERSION, GridPreset, describe_dataset, get_grid
+from ..schema import GT_CLASSES, SCHEMA_VERSION, GridPreset, describe_dataset
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
 from .encoding import encoding_metadata
 from .names import METADATA_NAME, SHARDS_DIR
@@ -99,12 +99,9 @@ def check_schema_version(meta: dict, path: Path) -> None:
 
 def grid_from_metadata(meta: dict) -> GridPreset:
     """The dataset's grid preset (its numbers as recorded, checked against the named preset if known)."""
-    g = meta.get("grid")
-    if isinstance(g, str):
-        return get_grid(g)
-    if not isinstance(g, dict) or not {"name", "supersample", "margin"} <= set(g):
-        raise ValueError(f"metadata grid {g!r} lacks name/supersample/margin")
-    return GridPreset(name=g["name"], supersample=int(g["supersample"]), margin=int(g["margin"]))
+    from ..schema.grids import grid_from_metadata as from_meta
+
+    return from_meta(meta)
 
 
 def dataset_grid(directory: str | Path) -> str:
@@ -124,6 +121,22 @@ def dataset_grid(directory: str | Path) -> str:
     return name
 
 
+def dataset_grid_preset(directory: str | Path) -> GridPreset:
+    """The grid preset of a dataset directory, with its timeline (`.num_waypoints`: 8 for WOMD, 6 for Argoverse 2).
+
+    Raises:
+        ShardError: no readable metadata.json.
+        SchemaMismatchError: another schema version, or a grid section this code cannot read.
+    """
+    meta = read_dataset_metadata(Path(directory))
+    where = Path(directory) / METADATA_NAME
+    check_schema_version(meta, where)
+    try:
+        return grid_from_metadata(meta)
+    except ValueError as e:
+        raise SchemaMismatchError(f"metadata.json: {e}", where) from None
+
+
 def check_grid(directory: str | Path, expected: str, what: str) -> None:
     """SchemaMismatchError unless the dataset at `directory` is at grid preset `expected` (e.g. a model's)."""
     grid = dataset_grid(directory)
@@ -132,6 +145,15 @@ def check_grid(directory: str | Path, expected: str, what: str) -> None:
             f"dataset is at grid preset {grid!r} but {what} is at {expected!r}; use shards of the same preset",
             Path(directory) / METADATA_NAME,
         )
+
+
+def check_waypoints(directories, expected: int, what: str = "the model") -> None:
+    """SchemaMismatchError unless every dataset directory's ground truth has `expected` waypoints (e.g. a model's)."""
+    for d in [directories] if isinstance(directories, (str, Path)) else directories:
+        got = dataset_grid_preset(d).num_waypoints
+        if got != expected:
+            raise SchemaMismatchError(f"dataset has {got} waypoints but {what} predicts {expected}; use a dataset "
+                                      "of the same timeline", Path(d) / METADATA_NAME)
 
 
 def has_ground_truth_from_metadata(meta: dict) -> bool:

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from ..schema import channels as ch
-from ..schema.grids import NUM_WAYPOINTS, OUTPUT_PIXELS_PER_METER
+from ..schema.grids import OUTPUT_PIXELS_PER_METER
 from . import layers, legends, marks, style
 from .figure import Panel
 from .frame import Frame, fit
@@ -269,21 +269,22 @@ def flow_legend(width: int, vmax: float) -> list[np.ndarray]:
             legends.swatches(width, [("motion in the last second (-flow)", style.ARROW, "arrow")])]
 
 
-@_register("gt_occupancy", "truth", "ground-truth occupancy at the 8 waypoints, observed and occluded")
+@_register("gt_occupancy", "truth", "ground-truth occupancy at every waypoint, observed and occluded")
 def gt_occupancy(scene: Scene, scale: float) -> list[Panel]:
     if not scene.truth:
         return []
     frame = Frame.output(scale)
     t = scene.truth
-    occluded = t.get("occluded_occupancy", [None] * NUM_WAYPOINTS)
+    count = len(t["observed_occupancy"])
+    occluded = t.get("occluded_occupancy", [None] * count)
     panels = [Panel(f"truth occupancy, t + {k + 1} s",
                     occupancy_image(scene, frame, t["observed_occupancy"][k], occluded[k]))
-              for k in range(NUM_WAYPOINTS)]
+              for k in range(count)]
     panels[0].legends.append(occupancy_legend(frame.size))
     return panels
 
 
-@_register("gt_flow", "truth", "ground-truth backward flow at the 8 waypoints: speed colour and motion arrows")
+@_register("gt_flow", "truth", "ground-truth backward flow at every waypoint: speed colour and motion arrows")
 def gt_flow(scene: Scene, scale: float) -> list[Panel]:
     if not scene.truth or "flow" not in scene.truth:
         return []
@@ -292,7 +293,7 @@ def gt_flow(scene: Scene, scale: float) -> list[Panel]:
     vmax = truth_flow_max(t)
     weight = np.clip(t["observed_occupancy"] + t.get("occluded_occupancy", 0), 0, 1)
     panels = [Panel(f"truth flow, t + {k + 1} s", flow_image(scene, frame, t["flow"][k], weight[k], vmax))
-              for k in range(NUM_WAYPOINTS)]
+              for k in range(len(t["flow"]))]
     panels[0].legends += flow_legend(frame.size, vmax)
     return panels
 
@@ -304,7 +305,7 @@ def gt_flow_origin(scene: Scene, scale: float) -> list[Panel]:
     frame = Frame.output(scale)
     o = scene.truth["flow_origin_occupancy"]
     panels = []
-    for k in range(NUM_WAYPOINTS):
+    for k in range(len(o)):
         img = layers.paint(road_base(scene, frame, "output"), fit(np.asarray(o[k], np.float32), frame.size),
                            style.HISTORY_NOW)
         panels.append(Panel(f"flow origin, t + {k} s", finish(img, frame)))

@@ -24,9 +24,10 @@ TRUTH_KEYS = GT_FIELDS  # observed_occupancy, occluded_occupancy, flow_origin_oc
 
 
 def grid_for_size(size: int) -> GridPreset | None:
-    """The grid preset whose input rasters are size x size, if exactly one is."""
+    """A grid preset whose input rasters are size x size, if all such presets draw alike (the WOMD and Argoverse 2
+    presets of one geometry differ only in their timelines, which no picture of the inputs depends on)."""
     hits = [g for g in GRID_PRESETS.values() if g.input_size == size]
-    return hits[0] if len(hits) == 1 else None
+    return hits[0] if hits and all(g.same_geometry(hits[0]) for g in hits) else None
 
 
 @dataclass
@@ -39,8 +40,8 @@ class Scene:
         planes: input_2d as [98, H, W], or a mapping channel index -> [H, W] of some channels (CONTEXT_CHANNELS
             for the context under predictions); None without input.
         voxels: (input_3d_coords [N, 3], input_3d_feats [N, 6]) or None.
-        truth: observed_occupancy, occluded_occupancy, flow_origin_occupancy [8, 256, 256] and flow
-            [8, 256, 256, 2] of one agent class, or None.
+        truth: observed_occupancy, occluded_occupancy, flow_origin_occupancy [K, 256, 256] and flow
+            [K, 256, 256, 2] of one agent class (K waypoints: 8 for WOMD, 6 for Argoverse 2), or None.
         agent_class: the class of `truth`.
     """
 
@@ -63,6 +64,13 @@ class Scene:
         voxels = (coords, feats) if isinstance(coords, np.ndarray) and isinstance(feats, np.ndarray) else None
         truth = {f: np.asarray(sample[gt_key(agent_class, f)]) for f in TRUTH_KEYS if gt_key(agent_class, f) in sample}
         return cls(str(sample.get("scenario_id", "?")), grid, planes, voxels, truth or None, agent_class)
+
+    @property
+    def num_waypoints(self) -> int | None:
+        """The waypoints of the truth (its first axis), else of the grid's timeline; None with neither."""
+        if self.truth:
+            return int(np.shape(next(iter(self.truth.values())))[0])
+        return None if self.grid is None else self.grid.num_waypoints
 
     @property
     def has_input(self) -> bool:

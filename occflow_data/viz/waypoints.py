@@ -1,11 +1,12 @@
-"""Pictures over the 8 waypoints of any model's prediction: overlay, truth-vs-prediction frames, filmstrip, GIF.
+"""Pictures over the waypoints of any model's prediction: overlay, truth-vs-prediction frames, filmstrip, GIF.
 
 The overlay is one frame per waypoint: road, the agents' history, the predicted occupancy filled (opacity =
 probability; where both classes are predicted, the likelier one's colour) and the true occupancy outlined in the
 same hue. A compare frame puts truth and prediction side by side, a row each for observed occupancy, occluded
 occupancy and flow, with the overlay beside them. A prediction is a dict observed_occupancy,
-occluded_occupancy [8, 256, 256] in [0, 1] and flow [8, 256, 256, 2] (dx, dy) in cells, e.g. a model's output or
-`read_submission(...)[scenario_id]`.
+occluded_occupancy [K, 256, 256] in [0, 1] and flow [K, 256, 256, 2] (dx, dy) in cells, e.g. a model's output or
+`read_submission(...)[scenario_id]`; K is the dataset's waypoint count (8 for WOMD, 6 for Argoverse 2), the
+truth's where there is one.
 """
 
 from __future__ import annotations
@@ -17,7 +18,6 @@ import numpy as np
 from PIL import Image
 
 from ..schema.channels import INPUT_3D_TIME_STEPS
-from ..schema.grids import NUM_WAYPOINTS
 from ..schema.ids import id_filename
 from . import layers, legends, marks, style
 from .figure import Panel, compose, save_gif, save_png
@@ -28,18 +28,32 @@ from .scene import Scene
 PREDICTION_KEYS = ("observed_occupancy", "occluded_occupancy", "flow")
 
 
-def check_prediction(prediction: Mapping) -> dict[str, np.ndarray]:
-    """The prediction's arrays as float32; ValueError on a missing key or a wrong shape."""
+def check_prediction(prediction: Mapping, num_waypoints: int | None = None) -> dict[str, np.ndarray]:
+    """The prediction's arrays as float32; ValueError on a missing key or a wrong shape (K = `num_waypoints`, the
+    truth's, when given; else the prediction's own, the same in every array)."""
     out = {}
     for k in PREDICTION_KEYS:
         if k not in prediction:
             raise ValueError(f"prediction lacks {k!r}; it needs {list(PREDICTION_KEYS)}")
         a = np.asarray(prediction[k], np.float32)
-        want = (NUM_WAYPOINTS, 256, 256) + ((2,) if k == "flow" else ())
-        if a.shape != want:
+        if num_waypoints is None:
+            num_waypoints = a.shape[0] if a.ndim else 0
+        want = (num_waypoints, 256, 256) + ((2,) if k == "flow" else ())
+        if a.shape != want or num_waypoints < 1:
             raise ValueError(f"prediction[{k!r}] must have shape {want}, got {a.shape}")
         out[k] = a
     return out
+
+
+def _num_waypoints(scene: Scene, prediction: Mapping | None) -> int:
+    """K of the pictures: the truth's, else the prediction's, else the grid's timeline."""
+    if scene.truth:
+        return scene.num_waypoints
+    if prediction is not None:
+        return int(np.shape(prediction["observed_occupancy"])[0])
+    if scene.num_waypoints is None:
+        raise ValueError(f"scenario {scene.scenario_id}: nothing to draw (no truth, no prediction)")
+    return scene.num_waypoints
 
 
 def _history_layer(scene: Scene, frame: Frame, img: np.ndarray) -> np.ndarray:
@@ -115,18 +129,19 @@ def compare_frame(scene: Scene, k: int, prediction: Mapping | None = None, scale
 
     Args:
         scene: the scenario (its truth may be None, e.g. for the test split: then only the prediction is drawn).
-        k: waypoint 0..7 (k + 1 s after the current step).
+        k: waypoint 0..K-1 (k + 1 s after the current step; K = 8 for WOMD, 6 for Argoverse 2).
         prediction: the model's arrays (see the module doc), or None to draw the truth alone.
         scale: image pixels per output cell.
         flow_max: the flow colour bar's end in m/s (default: the scenario's fastest true flow, rounded up).
     """
-    pred = None if prediction is None else check_prediction(prediction)
+    count = _num_waypoints(scene, prediction)
+    pred = None if prediction is None else check_prediction(prediction, count)
     frame = Frame.output(scale)
     t = scene.truth
     vmax = flow_max if flow_max is not None else (truth_flow_max(t) if t else truth_flow_max(pred))
     when = f"t + {k + 1} s"
     rows: list[list[Panel]] = []
-    zeros = np.zeros((NUM_WAYPOINTS, 256, 256), np.float32)
+    zeros = np.zeros((count, 256, 256), np.float32)
     for c in ("observed", "occluded"):  # one row each: two translucent hues in one panel would blend
         row = []
         for name, arrays in (("truth", t), ("prediction", pred)):
@@ -154,39 +169,42 @@ def compare_frame(scene: Scene, k: int, prediction: Mapping | None = None, scale
     if pred is not None and t:
         strips.append(_vstack(overlay_legend(frame.size, True)[:1] + [legends.history_bar(frame.size)]))
     legend = _hstack(strips)
-    return compose(rows, header=f"scenario {scene.scenario_id}  |  waypoint {k + 1} of 8: {when}", footer=legend)
+    return compose(rows, header=f"scenario {scene.scenario_id}  |  waypoint {k + 1} of {count}: {when}",
+                   footer=legend)
 
 
 def filmstrip(scene: Scene, prediction: Mapping | None = None, scale: float = 1.0, columns: int = 4) -> Image.Image:
-    """The overlay at all 8 waypoints, `columns` per row, with one legend."""
-    pred = None if prediction is None else check_prediction(prediction)
-    panels = [Panel(f"t + {k + 1} s", overlay_image(scene, k, pred, scale)) for k in range(NUM_WAYPOINTS)]
+    """The overlay at every waypoint, `columns` per row, with one legend."""
+    count = _num_waypoints(scene, prediction)
+    pred = None if prediction is None else check_prediction(prediction, count)
+    panels = [Panel(f"t + {k + 1} s", overlay_image(scene, k, pred, scale)) for k in range(count)]
     rows = [panels[i : i + columns] for i in range(0, len(panels), columns)]
     width = min(640, columns * Frame.output(scale).size)
     what = "prediction (filled) vs truth (outlined)" if pred is not None and scene.truth else (
         "prediction" if pred is not None else "ground truth")
-    return compose(rows, header=f"scenario {scene.scenario_id}  |  {what} over the 8 waypoints",
+    return compose(rows, header=f"scenario {scene.scenario_id}  |  {what} over the {count} waypoints",
                    footer=_vstack(overlay_legend(width, pred is not None and bool(scene.truth))))
 
 
 def overlay_frames(scene: Scene, prediction: Mapping | None = None, scale: float = 2.0) -> list[Image.Image]:
     """One titled overlay picture per waypoint (for an animation)."""
-    pred = None if prediction is None else check_prediction(prediction)
+    count = _num_waypoints(scene, prediction)
+    pred = None if prediction is None else check_prediction(prediction, count)
     frame = Frame.output(scale)
     legend = _vstack(overlay_legend(frame.size, pred is not None and bool(scene.truth)))
     return [compose([[Panel(f"scenario {scene.scenario_id}  |  t + {k + 1} s", overlay_image(scene, k, pred, scale))]],
-                    footer=legend) for k in range(NUM_WAYPOINTS)]
+                    footer=legend) for k in range(count)]
 
 
 def save_prediction_pictures(out_dir: str | Path, scene: Scene, prediction: Mapping | None,
                              scale: float = 2.0) -> list[Path]:
-    """Write, for one scenario, OUT/<id>_wp<k>.png (compare frame of waypoint k = 0..7), OUT/<id>.gif (those 8
+    """Write, for one scenario, OUT/<id>_wp<k>.png (compare frame of waypoint k = 0..K-1), OUT/<id>.gif (those K
     frames animated) and OUT/<id>_overlay.png (the filmstrip); <id> is schema.ids.id_filename(scenario_id).
     Returns the paths in that order."""
     out = Path(out_dir)
     name = id_filename(scene.scenario_id)
     flow_max = truth_flow_max(scene.truth) if scene.truth else None
-    frames = [compare_frame(scene, k, prediction, scale, flow_max) for k in range(NUM_WAYPOINTS)]
+    frames = [compare_frame(scene, k, prediction, scale, flow_max) for k in range(_num_waypoints(scene, prediction))]
     paths = [save_png(f, out / f"{name}_wp{k}.png") for k, f in enumerate(frames)]
     paths.append(save_gif(frames, out / f"{name}.gif"))
     paths.append(save_png(filmstrip(scene, prediction, scale=max(scale / 2, 1.0)), out / f"{name}_overlay.png"))

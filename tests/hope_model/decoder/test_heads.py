@@ -30,8 +30,10 @@ def test_flow_channels_are_dx_dy_last():
 
 
 def test_plain_head_predicts_all_steps_from_p1():
-    out = PlainHead(6, 8)(torch.randn(2, 6, 128, 128))
+    out = PlainHead(6, 8, 8)(torch.randn(2, 6, 128, 128))
     assert out["observed_occupancy_logits"].shape == (2, 8, 256, 256) and out["flow"].shape == (2, 8, 256, 256, 2)
+    six = PlainHead(6, 8, 6)(torch.randn(1, 6, 64, 64))  # Argoverse 2's waypoints
+    assert six["occluded_occupancy_logits"].shape == (1, 6, 256, 256) and six["flow"].shape == (1, 6, 256, 256, 2)
 
 
 @torch.no_grad()
@@ -40,7 +42,7 @@ def test_occupancy_starts_at_the_prior_and_flow_scale_multiplies_flow():
     prior = math.log(0.01 / 0.99)
     heads = SharedHeads(4, 8, flow_scale=8.0)
     assert torch.allclose(heads.occupancy[-1].bias, torch.full((2,), prior))
-    plain = PlainHead(4, 8, flow_scale=8.0)
+    plain = PlainHead(4, 8, 8, flow_scale=8.0)
     bias = plain.net[-1].bias.view(8, 4)
     assert torch.allclose(bias[:, :2], torch.full((8, 2), prior)) and not torch.allclose(bias[:, 2:], bias[:, :2])
     unscaled = SharedHeads(4, 8)

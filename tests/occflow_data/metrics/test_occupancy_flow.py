@@ -145,7 +145,7 @@ def test_bad_inputs_raise_naming_the_key(built_scenes):
         compute_occupancy_flow_metrics(true, {k: v for k, v in pred.items() if k != "flow"})
     with pytest.raises(ValueError, match=r"true\['flow'\] must have shape \(1, 8, 64, 64, 2\)"):
         compute_occupancy_flow_metrics({**true, "flow": true["flow"][..., :1]}, pred)
-    with pytest.raises(ValueError, match=r"must have shape \[B, 8, H, W\]"):
+    with pytest.raises(ValueError, match=r"must have shape \[B, K, H, W\]"):
         compute_occupancy_flow_metrics({k: v[0] for k, v in true.items()}, {k: v[0] for k, v in pred.items()})
     bad = pred["observed_occupancy"].copy()
     bad[0, 3, 1, 1] = np.nan

@@ -39,3 +39,29 @@ def synth_tfrecord(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("synth") / "synth_scenario.tfrecord"
     write_scenario_tfrecord(path, generate_scenarios(4, seed=0))
     return path
+
+
+AV2_DIR = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "av2"
+AV2_SCENARIO = "0a1e6f0a-1817-4a98-b02e-db8c9327d151"
+
+
+@pytest.fixture(scope="session")
+def av2_scenario_dir() -> Path:
+    """The real Argoverse 2 scenario directory (parquet + map json; CC BY-NC-SA 4.0, kept out of the repo); skips
+    if absent."""
+    d = (AV2_DIR / AV2_SCENARIO).resolve()
+    if not d.is_dir() or not any(d.glob("scenario_*.parquet")) or not any(d.glob("log_map_archive_*.json")):
+        pytest.skip(f"Argoverse 2 sample scenario not found in {d}")
+    return d
+
+
+@pytest.fixture(scope="session")
+def av2_synth(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[Path]]:
+    """3 synthetic Argoverse 2 scenes (seed 0) as scenario directories, in full ("train") and cut at step 49 as the
+    test split holds them ("test"), written once per session."""
+    from occflow_data.synth.av2 import as_test_split, generate_av2_scene, write_av2_scene
+
+    root = tmp_path_factory.mktemp("av2")
+    scenes = [generate_av2_scene(0, i) for i in range(3)]
+    return {"train": [write_av2_scene(root / "train", s) for s in scenes],
+            "test": [write_av2_scene(root / "test", as_test_split(s)) for s in scenes]}

@@ -24,7 +24,8 @@ from .validate import validate
 @debug_option
 @click.pass_context
 def cli(ctx: click.Context, verbose: int, quiet: bool) -> None:
-    """Turn Waymo Open Motion Dataset scenes into occupancy-and-flow shards, check them and score predictions.
+    """Turn Waymo Open Motion Dataset (and Argoverse 2) scenes into occupancy-and-flow shards, check them and score
+    predictions.
 
     Any failure is one line on stderr, "Error: ...", and an exit code: 1 bad input or data (naming file, record
     and reason), 2 usage, 3 a file that cannot be read or written, 70 a bug (docs/BAD_INPUT.md).

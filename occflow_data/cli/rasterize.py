@@ -1,4 +1,5 @@
-"""occflow-data rasterize: WOMD record files -> a shard dataset (thin: flags -> RasterizeJobConfig -> library)."""
+"""occflow-data rasterize: WOMD record files or Argoverse 2 scenario directories -> a shard dataset (thin: flags ->
+RasterizeJobConfig -> library)."""
 
 from __future__ import annotations
 
@@ -17,7 +18,8 @@ from .options import is_quiet, quiet_option
 @click.argument("inputs", nargs=-1)
 @click.option("--out", "-o", type=click.Path(file_okay=False), help="Output dataset directory.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), help="Shard format (default zarr).")
-@click.option("--grid", type=click.Choice(tuple(GRID_PRESETS)), help="Input grid preset (default paper).")
+@click.option("--grid", type=click.Choice(tuple(GRID_PRESETS)),
+              help="Input grid preset (default paper; av2-paper / av2 for Argoverse 2, docs/GRIDS.md).")
 @click.option("--workers", type=click.IntRange(min=1), help="Worker processes / local Ray CPUs (default 1: inline).")
 @click.option("--executor", type=click.Choice(EXECUTORS), help="Run tasks in local processes or on Ray.")
 @click.option("--address", help="Ray head HOST:PORT to connect to (ray executor; default: start a local Ray).")
@@ -36,12 +38,21 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
               workers: int | None, executor: str | None, address: str | None, strict: bool | None,
               samples_per_shard: int | None, config_file: str | None, gt_classes: str | None,
               window_stride: int | None) -> None:
-    """Rasterize WOMD files (Scenario or tf.Example TFRecords, detected per file) into a dataset directory.
+    """Rasterize WOMD files (Scenario or tf.Example TFRecords, detected per file) or Argoverse 2 scenario
+    directories into a dataset directory.
 
-    INPUT: files or quoted globs. One task per input file; a rerun skips finished files and redoes unfinished
-    or changed ones, so the command is idempotent and resumable after a crash. Bad records go to DIR/rejects.jsonl
-    with their reasons; a scenario id given twice is kept from the first file (in path order) and record. A job
-    whose inputs give no sample at all writes no dataset and exits 1.
+    INPUT: files, directories or quoted globs, detected so: a file is a WOMD TFRecord, its record format taken
+    from its first intact record; a directory holding a scenario_*.parquet (and its log_map_archive_*.json) is an
+    Argoverse 2 scenario; a directory of such directories (an AV2 split such as val/) stands for all of them; a
+    glob matches both files and scenario directories. Argoverse 2 scenes need --grid av2-paper or av2 (6
+    waypoints, current step 49), WOMD ones paper or challenge; a dataset holds one of the two. An AV2 scene whose
+    parquet stops at step 49 (the test split: 50 timestamps, or 110 without rows after step 49) gives inputs only;
+    any other step count is rejected with the layout expected.
+
+    One task per input file, or per 256 AV2 scenario directories (of one parent, in sorted order); a rerun
+    skips finished tasks and redoes unfinished or changed ones, so the command is idempotent and resumable. Bad
+    records go to DIR/rejects.jsonl with their reasons; a scenario id given twice is kept from the first file (in
+    path order) and record. A job whose inputs give no sample at all writes no dataset and exits 1.
     Test-split files (no future) give a dataset of inputs without ground truth (has_ground_truth false in
     metadata.json), for hope-predict; they cannot share a dataset with training or validation files.
     With --address, every Ray node must see the INPUT files and --out at the same paths (a shared filesystem).
@@ -53,6 +64,7 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
       occflow-data rasterize a.tfrecord b.tfrecord --out ds --format webdataset --grid challenge
       occflow-data rasterize 'womd/testing.tfrecord-*' --out test_ds --grid paper --workers 8
       occflow-data rasterize 'womd/training_20s.tfrecord-*' --out ds20 --window-stride 50
+      occflow-data rasterize av2/val --out av2_val --grid av2-paper --workers 8
       occflow-data rasterize --config job.json --workers 4 --executor ray --address 10.0.0.1:6379
     """
     from ..jobs import EmptyDatasetError, JobConfigError, RasterizeJobConfig, raster_config_from_dict, rasterize_dataset

@@ -93,7 +93,7 @@ class MapElements:
         offsets: int64 [E + 1] start of each element's points, offsets[0] == 0, offsets[-1] == P.
         points: float64 [P, 3] x, y, z (world frame).
         in_intersection: bool [E] whether a lane lies in an intersection, where the source says it (Argoverse 2
-            lane segments); None where it does not (WOMD). No input channel draws it.
+            lane segments); all False where it does not (WOMD; the default). No input channel draws it.
     Polylines are lanes, road lines and road edges; crosswalks, speed bumps and driveways are polygons;
     a stop sign is a single point.
     """
@@ -104,6 +104,10 @@ class MapElements:
     offsets: np.ndarray
     points: np.ndarray
     in_intersection: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.in_intersection is None:
+            object.__setattr__(self, "in_intersection", np.zeros(np.shape(self.ids)[:1], np.bool_))
 
     @property
     def num_elements(self) -> int:
@@ -126,8 +130,7 @@ class MapElements:
         _check("map.types", self.types, np.int16, (e,))
         _check("map.offsets", self.offsets, np.int64, (e + 1,))
         _check("map.points", self.points, np.float64, (None, 3))
-        if self.in_intersection is not None:
-            _check("map.in_intersection", self.in_intersection, np.bool_, (e,))
+        _check("map.in_intersection", self.in_intersection, np.bool_, (e,))
         if self.offsets[0] != 0 or self.offsets[-1] != self.points.shape[0] or np.any(np.diff(self.offsets) < 0):
             raise ValueError("map.offsets must start at 0, end at the number of points and not decrease")
 

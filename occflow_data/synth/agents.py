@@ -19,7 +19,7 @@ DT = 1.0 / WOMD.steps_per_second
 
 def step_times(timeline: Timeline) -> np.ndarray:
     """float64 [T]: seconds of every step of a full scene of `timeline`, relative to its current step."""
-    return (np.arange(timeline.num_steps, dtype=np.float64) - timeline.current_step) / timeline.steps_per_second
+    return (np.arange(timeline.num_steps, dtype=np.float64) - timeline.current_step) * (1.0 / timeline.steps_per_second)
 
 
 TIMES = step_times(WOMD)  # the WOMD scenes' steps; every agent function takes another timeline's `times`

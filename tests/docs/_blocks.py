@@ -16,8 +16,9 @@ The convention every fenced block of README.md and docs/*.md follows (tests/docs
 
 Blocks run in order, one doc file at a time, in a scratch directory holding the names the docs use (see
 tests/docs/test_doc_commands.py). The docs show real settings; before a shell command runs, `scale_down` makes it
-small -- `--grid paper` becomes `--grid challenge`, `--preset paper` `--preset tiny`, `--max-steps N` 2 steps,
-`--workers N` at most 2, `--device cuda...` `--device cpu` -- while the cheap check above parses the text as written.
+small -- `--grid paper` becomes `--grid challenge` (`av2-paper` `av2`), `--preset paper` `--preset tiny`,
+`--max-steps N` 2 steps, `--workers N` at most 2, `--device cuda...` `--device cpu` -- while the cheap check above
+parses the text as written.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ RUN_LANGS = SHELL_LANGS | {"python"}
 FENCE = re.compile(r"^(\s*)(`{3,}|~{3,})(.*)$")
 SCALE_DOWN = (
     (re.compile(r"--grid(=|\s+)paper\b"), r"--grid\1challenge"),
+    (re.compile(r"--grid(=|\s+)av2-paper\b"), r"--grid\1av2"),
     (re.compile(r"--preset(=|\s+)paper\b"), r"--preset\1tiny"),
     (re.compile(r"--max-steps(=|\s+)\d+"), r"--max-steps\g<1>2"),
     (re.compile(r"--workers(=|\s+)(?:[3-9]|\d{2,})\b"), r"--workers\g<1>2"),

@@ -76,7 +76,7 @@ def test_killed_run_resumes_to_the_same_weights(data, tmp_path):
     assert lines[0]["lr"] == 2.5e-4 and lines[2]["lr"] == pytest.approx(2.5e-4 * 0.5)  # cosine over 4 steps
     assert lines[-1]["event"] == "done"
     ck = load_checkpoint(tmp_path / "full" / "last.pt")
-    assert ck["model_args"] == {"variant": "swin", "preset": "tiny", "grid": "challenge"}
+    assert ck["model_args"] == {"variant": "swin", "preset": "tiny", "grid": "challenge", "num_waypoints": 8}
     assert ck["data"] == {"epoch": 1, "batch_in_epoch": 1, "seed": 3, "batch_size": 1, "world_size": 1}
     assert ck["config"]["optim"]["lr"] == 2.5e-4 and ck["config"]["optim"]["weight_decay"] == 0.01
     assert set(ck["optimizer"]) == {"state", "param_groups"} and ck["step"] == 4
@@ -91,7 +91,7 @@ def test_resume_refuses_another_batch_size(data, tmp_path):
         tmp_path / "r" / "last.pt",
         {
             "model": {},
-            "model_args": {"variant": "swin", "preset": "tiny", "grid": "challenge"},
+            "model_args": {"variant": "swin", "preset": "tiny", "grid": "challenge", "num_waypoints": 8},
             "step": 1,
             "data": {"seed": 3, "batch_size": 1, "world_size": 1},
         },
@@ -180,11 +180,11 @@ def test_resume_and_predict_never_read_the_pretrained_file(data, tmp_path):
     save_checkpoint(run / "last.pt", ck)
     assert train(_cfg(data, run, max_steps=2, ckpt_every=1, resume=True)).step == 2
     ck = load_checkpoint(run / "last.pt")
-    assert ck["model_args"] == {"variant": "swin", "preset": "tiny", "grid": "challenge"}
+    assert ck["model_args"] == {"variant": "swin", "preset": "tiny", "grid": "challenge", "num_waypoints": 8}
     ck["model_args"]["swin_pretrained_file"] = str(tmp_path / "gone.safetensors")
     save_checkpoint(run / "last.pt", ck)
     loaded = load_model(run / "last.pt")  # hope-predict's loader
-    assert loaded.model_args == {"variant": "swin", "preset": "tiny", "grid": "challenge"}
+    assert loaded.model_args == {"variant": "swin", "preset": "tiny", "grid": "challenge", "num_waypoints": 8}
     assert all(torch.equal(v, ck["model"][k]) for k, v in loaded.model.state_dict().items())
 
 

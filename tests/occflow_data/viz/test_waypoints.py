@@ -83,3 +83,23 @@ def test_an_id_never_names_a_path_outside_the_directory(tmp_path, sid):
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in paths)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["deep"]
     assert sorted(p.name for p in (tmp_path / "deep").iterdir()) == ["pics"]
+
+
+def test_pictures_follow_the_datasets_waypoint_count(tmp_path):
+    """An Argoverse 2 truth has 6 waypoints: 6 compare frames, a 6-frame GIF, a 6-panel filmstrip; a prediction of
+    another count is refused."""
+    from occflow_data.viz.waypoints import check_prediction
+
+    rng = np.random.default_rng(0)
+    occ = (rng.random((6, 256, 256)) > 0.995).astype(np.float32)
+    truth = {"observed_occupancy": occ, "occluded_occupancy": np.zeros_like(occ), "flow_origin_occupancy": occ,
+             "flow": np.zeros((6, 256, 256, 2), np.float32)}
+    pred = {"observed_occupancy": occ * 0.5, "occluded_occupancy": np.zeros_like(occ), "flow": truth["flow"]}
+    scene = Scene("av2-scene", truth=truth)
+    assert scene.num_waypoints == 6
+    paths = save_prediction_pictures(tmp_path, scene, pred, scale=1.0)
+    assert [p.name for p in paths] == [f"av2-scene_wp{k}.png" for k in range(6)] + ["av2-scene.gif",
+                                                                                   "av2-scene_overlay.png"]
+    assert Image.open(paths[6]).n_frames == 6
+    with pytest.raises(ValueError, match=r"must have shape \(6, 256, 256\)"):
+        check_prediction({k: v[:5] for k, v in pred.items()}, 6)

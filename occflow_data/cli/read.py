@@ -39,11 +39,12 @@ def scenario_summary(s) -> dict:
 
 
 @click.command("read")
-@click.argument("files", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("files", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="One JSON object per record (and per error) instead of text.")
 @click.option("--no-validate", is_flag=True, help="Skip the scenario checks (SDC, 91 or 11 steps, finite values).")
 def read(files: tuple[Path, ...], as_json: bool, no_validate: bool) -> None:
-    """Read WOMD TFRecord files (either format, detected per file) and summarise every record.
+    """Read WOMD TFRecord files (either format, detected per file) or Argoverse 2 scenario directories (a scenario
+    directory, or a split directory of them) and summarise every record.
 
     Exits with status 1 if any record is corrupt, unparseable or fails the scenario checks; each bad record is
     one "Error:" line on stderr naming the file, record, byte offset and reason.
@@ -52,19 +53,31 @@ def read(files: tuple[Path, ...], as_json: bool, no_validate: bool) -> None:
     Examples:
       occflow-data read training.tfrecord-00000-of-01000
       occflow-data read --json data/*.tfrecord* | jq .tracks
+      occflow-data read av2/val
     """
+    from ..readers.av2 import iter_av2_scenarios
+    from ..readers.av2_inputs import scenario_dirs_in
     from ..readers.womd import iter_scenarios
 
     failed = False
     for path in files:
         errors: list[OccflowError] = []
-        for s in iter_scenarios(path, on_error=errors.append, validate=not no_validate):
+        if path.is_dir():
+            dirs = scenario_dirs_in(path)
+            if not dirs:
+                raise click.BadParameter(f"{path} is a directory but no Argoverse 2 scenario directory (one holding "
+                                         "a scenario_*.parquet), nor a directory of them", param_hint="FILES")
+            scenarios = iter_av2_scenarios(dirs, on_error=errors.append, validate=not no_validate)
+        else:
+            scenarios = iter_scenarios(path, on_error=errors.append, validate=not no_validate)
+        for s in scenarios:
             row = scenario_summary(s)
+            where = s.source.path if path.is_dir() and s.source else path  # an AV2 scene: its parquet
             if as_json:
-                click.echo(json.dumps({"path": str(path), **row}))
+                click.echo(json.dumps({"path": str(where), **row}))
             else:
                 click.echo(
-                    f"{path} #{row['record']} @{row['offset']} [{row['format']}] {id_for_log(row['scenario_id'])}: "
+                    f"{where} #{row['record']} @{row['offset']} [{row['format']}] {id_for_log(row['scenario_id'])}: "
                     f"{row['tracks']} tracks ({row['vehicles']} veh, {row['pedestrians']} ped, "
                     f"{row['cyclists']} cyc; {row['valid_now']} valid now, {row['occluded']} occluded), "
                     f"{row['steps']} steps, SDC {row['sdc_index']}, {row['map_elements']} map elements "

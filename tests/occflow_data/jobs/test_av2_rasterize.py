@@ -158,3 +158,13 @@ def test_directories_are_grouped_into_tasks_by_parent(tmp_path: Path):
                             tmp_path / "b" / "s000", tmp_path / "b" / "s002", tmp_path / "b" / "s004"]
     assert groups[tmp_path / "a" / "s002"] == (tmp_path / "a" / "s002", tmp_path / "a" / "s003")
     assert sum(len(g) for g in groups.values()) == 10
+
+
+def test_read_summarises_av2_directories(av2_synth, tmp_path: Path):
+    res = CliRunner().invoke(cli, ["read", "--json", str(av2_synth["train"][0].parent)])
+    assert res.exit_code == 0, res.output
+    rows = [json.loads(x) for x in res.output.splitlines()]
+    assert [r["format"] for r in rows] == ["av2"] * 3 and {r["steps"] for r in rows} == {110}
+    assert sorted(r["path"] for r in rows) == sorted(str(scenario_files(d)[0]) for d in av2_synth["train"])
+    res = CliRunner().invoke(cli, ["read", str(tmp_path)])
+    assert res.exit_code == 2 and "no Argoverse 2 scenario directory" in res.output

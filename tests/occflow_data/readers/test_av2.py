@@ -138,6 +138,8 @@ def _damaged(tmp_path: Path, name: str, edit) -> Path:
      r"unknown object_type \['hovercraft'\]"),
     ("null_track", lambda t: _set(t, "track_id", pa.array([None] + t["track_id"].to_pylist()[1:], pa.string())),
      r"column track_id holds 1 nulls"),
+    ("absurd_steps", lambda t: _set(t, "num_timestamps", pa.array([10**9] * t.num_rows, pa.int64())),
+     r"num_timestamps is 1000000000, outside 1..1000 \(an Argoverse 2 scene has 110, or 50 in the test split\)"),
 ])
 def test_bad_parquets_are_one_line_errors_naming_the_file(tmp_path: Path, name, edit, message):
     d = _damaged(tmp_path, name, edit)

@@ -47,6 +47,7 @@ from pathlib import Path
 from .. import errors
 from ..atomic import write_bytes_atomic
 from ..schema.ids import id_for_log
+from ..urls import is_url, redact
 from ..storage.names import LOCK_NAME as LOCK
 from ..storage.names import MANIFEST_NAME as MANIFEST
 from ..storage.names import METADATA_NAME as METADATA
@@ -122,11 +123,11 @@ def _check_output_dir(out_dir: Path, config: RasterizeJobConfig, task_names: set
             )
 
 
-def _write_resolved_config(out_dir: Path, config: RasterizeJobConfig, inputs: list[Path],
+def _write_resolved_config(out_dir: Path, config: RasterizeJobConfig, inputs: list[Path | str],
                            members: dict[Path, tuple[Path, ...]]) -> None:
     """DIR/resolved_config.json: the config (paths made absolute) and the input files with their task names (an
     Argoverse 2 task with its scenario directories)."""
-    patterns = tuple(os.path.abspath(os.path.expanduser(p)) for p in config.inputs)
+    patterns = tuple(p if is_url(p) else os.path.abspath(os.path.expanduser(p)) for p in config.inputs)
     config = dataclasses.replace(config, inputs=patterns, out=str(out_dir))
     doc = {
         "config": config.to_dict(),
@@ -227,6 +228,9 @@ def rasterize_dataset(config: RasterizeJobConfig) -> JobResult:
             part files stay, and a rerun redoes only the unfinished tasks.
     """
     t0 = time.monotonic()
+    if is_url(config.out):
+        raise JobConfigError(f"--out {redact(config.out)}: writing a dataset to an object store is not supported yet; "
+                             "give a local directory (inputs may be URLs)")
     inputs, members = group_inputs(expand_inputs(config.inputs))
     names = [task_name(p) for p in inputs]
     out_dir = Path(config.out).resolve()
@@ -256,7 +260,7 @@ def _clean_merge_temps(out_dir: Path) -> None:
             _remove(out_dir / entry)
 
 
-def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path], names: list[str], t0: float,
+def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path | str], names: list[str], t0: float,
          members: dict[Path, tuple[Path, ...]]) -> JobResult:
     check_inputs_dataset(inputs, members, config.grid)  # before anything is written, as the next one
     ground_truth = inputs_have_future(inputs)  # a mix of kinds stops the job here
@@ -293,24 +297,24 @@ def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path], names: l
                      num_shards, time.monotonic() - t0)
 
 
-def group_inputs(paths: list[Path]) -> tuple[list[Path], dict[Path, tuple[Path, ...]]]:
-    """The job's inputs: the WOMD files, and each group of Argoverse 2 scenario directories as its first directory
-    (sorted together), with {first directory: the group's directories}."""
+def group_inputs(paths: list[Path | str]) -> tuple[list[Path | str], dict[Path, tuple[Path, ...]]]:
+    """The job's inputs: the WOMD files and objects, and each group of Argoverse 2 scenario directories as its first
+    directory (sorted together), with {first directory: the group's directories}."""
     from ..readers.av2_inputs import group_scenario_dirs
 
-    dirs = [p for p in paths if p.is_dir()]
-    members = group_scenario_dirs(dirs)
-    return sorted([p for p in paths if not p.is_dir()] + list(members)), members
+    is_dir = lambda p: isinstance(p, Path) and p.is_dir()  # noqa: E731 - URLs stay strings
+    members = group_scenario_dirs([p for p in paths if is_dir(p)])
+    return sorted([p for p in paths if not is_dir(p)] + list(members), key=str), members
 
 
-def task_fingerprint(path: Path, members: tuple[Path, ...] | None) -> dict | None:
+def task_fingerprint(path: Path | str, members: tuple[Path, ...] | None) -> dict | None:
     """The fingerprint of a task's input: of its file, or of its group of Argoverse 2 scenario directories."""
     from ..readers.av2_inputs import scenarios_fingerprint
 
     return scenarios_fingerprint(members) if members else input_fingerprint(path)
 
 
-def check_inputs_dataset(inputs: list[Path], members: dict[Path, tuple[Path, ...]], grid: str) -> None:
+def check_inputs_dataset(inputs: list[Path | str], members: dict[Path, tuple[Path, ...]], grid: str) -> None:
     """JobConfigError unless the inputs are of one dataset (WOMD files or Argoverse 2 scenario directories) and
     `grid` is a preset for that dataset's timeline."""
     from ..schema.grids import get_grid, grids_for_timeline
@@ -332,8 +336,9 @@ def check_inputs_dataset(inputs: list[Path], members: dict[Path, tuple[Path, ...
             f"{' or '.join(grids_for_timeline(timeline))}")
 
 
-def _run_tasks(config: RasterizeJobConfig, out_dir: Path, todo: list[tuple[Path, str]], exclude: dict[str, tuple],
-               dataset_meta: dict, num_inputs: int, members: dict[Path, tuple[Path, ...]]) -> int:
+def _run_tasks(config: RasterizeJobConfig, out_dir: Path, todo: list[tuple[Path | str, str]],
+               exclude: dict[str, tuple], dataset_meta: dict, num_inputs: int,
+               members: dict[Path, tuple[Path, ...]]) -> int:
     """Run the tasks of `todo` on the configured executor; the number of scenes read (the first strict failure
     raises)."""
     failure = None

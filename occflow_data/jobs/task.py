@@ -12,7 +12,7 @@ from typing import Any
 from .. import errors
 from ..raster.config import RasterConfig
 from ..schema.ids import id_for_log
-from .inputs import input_fingerprint
+from .inputs import changed_while_read, input_fingerprint
 from ..atomic import write_bytes_atomic
 from .parts import PARTS_DIR, SHARDS_DIR, _task_record_path, clean_task_outputs, jsonl_bytes, shard_name
 from .progress import QueueReporter
@@ -24,7 +24,7 @@ class RasterizeTask:
 
     Fields:
         name: task name (prefix of its shard names and part files).
-        input_path: absolute path of the WOMD record file.
+        input_path: absolute path (or URL) of the WOMD record file.
         out_dir: the dataset directory.
         format, grid, raster, samples_per_shard, strict, window_stride: as in RasterizeJobConfig.
         dataset_meta: the dataset metadata handed to write_shard (its has_ground_truth: the kind of every sample).
@@ -58,13 +58,9 @@ class RasterizeTask:
         return input_fingerprint(self.input_path)
 
     def changed(self, before: dict | None) -> bool:
-        """Whether the input changed since `before` (its fingerprint when the task began)."""
-        if before is None:
-            return False
-        now = self.fingerprint()
-        if self.members:
-            return now != before
-        return now is None or now["size"] != before["size"] or now["mtime_ns"] != before["mtime_ns"]
+        """Whether the input changed since `before` (its fingerprint when the task began; a group of Argoverse 2
+        directories by any of its files' size or mtime)."""
+        return changed_while_read(before, self.fingerprint())
 
 
 @dataclass(frozen=True)

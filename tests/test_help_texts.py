@@ -63,6 +63,7 @@ def test_hope_train_passes_no_bar_to_training_when_stderr_is_not_a_terminal(monk
         raise SystemExit(0)
 
     monkeypatch.setattr("hope_model.train.train", fake_train)
+    monkeypatch.setattr("hope_model.preflight.preflight_train", lambda cfg: None)  # (no dataset here: tested apart)
     CliRunner().invoke(hope_cli.train_main, ["--shards", str(tmp_path), "--out", str(tmp_path / "run")],
                        standalone_mode=False)
     assert seen == {"progress": False}  # CliRunner's stderr is not a terminal

@@ -93,9 +93,10 @@ class RayExecutor:
         finally:
             if interrupted or stopping():
                 self._stop(pending)
-            for ref in pending:  # else only the tasks not started yet; running ones finish and keep their parts
-                with contextlib.suppress(Exception):
-                    ray.cancel(ref)
+            else:
+                for ref in pending:  # only the tasks not started yet; running ones finish and keep their parts
+                    with contextlib.suppress(Exception):
+                        ray.cancel(ref)
 
     def _stop(self, refs: list) -> None:
         """Stop running tasks too: a KeyboardInterrupt in each (its cleanup removes what it half wrote), then,
@@ -106,9 +107,12 @@ class RayExecutor:
             for ref in refs:
                 with contextlib.suppress(Exception):
                     ray.cancel(ref, force=False)
+            running = refs
             with contextlib.suppress(Exception):
-                ray.wait(refs, num_returns=len(refs), timeout=GRACE_S)
-            for ref in refs:
+                _, running = ray.wait(refs, num_returns=len(refs), timeout=GRACE_S)
+            # Only tasks still running: Ray 2.61's driver aborts ("Tried to complete task that was not pending",
+            # exit 1) when a force-cancel meets a task that has just finished.
+            for ref in running:
                 with contextlib.suppress(Exception):
                     ray.cancel(ref, force=True)
 

@@ -102,7 +102,7 @@ def inner(scene_dir: Path, repeats: int) -> dict:
     from occflow_data.raster.config import RasterConfig
     from occflow_data.readers.av2 import read_scenario
     from occflow_data.schema.grids import get_grid
-    from occflow_data.storage.layout import encode_values
+    from occflow_data.format.members import encode_values
 
     grid = get_grid(GRID)
     scenario = read_scenario(scene_dir)

@@ -11,7 +11,7 @@ Measured, per format (zarr, webdataset):
   given as the median of --full-runs runs of the whole job and their range (one run's start-up varies by up to
   ~1 s CPU on the 2-vCPU VM, so a short job's steady figure varies by +-15 ms: hence 100 copies by default);
 - the inner parts in this process, per scene (minimum CPU time over --repeats): read (framing + parse + convert),
-  rasterize to compact layers (occflow_data.raster.compact), encode (storage.layout.encode_values), and
+  rasterize to compact layers (occflow_data.raster.compact), encode (format.members.encode_values), and
   rasterize + encode + write of a one-sample shard through storage.write_shard (fsync included);
 - bytes per sample on disk (the shard files only, and the whole dataset directory).
 
@@ -95,7 +95,7 @@ def inner_parts(repeats: int) -> dict[str, float]:
     from occflow_data.readers.womd import read_scenarios
     from occflow_data.schema import PAPER
     from occflow_data.storage import dataset_metadata, write_shard
-    from occflow_data.storage.layout import encode_values
+    from occflow_data.format.members import encode_values
 
     reuse_freed_memory()
     config = RasterConfig()

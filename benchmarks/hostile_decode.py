@@ -37,8 +37,8 @@ CHILD = textwrap.dedent("""
     resource.setrlimit(resource.RLIMIT_AS, (8 << 30, 8 << 30))
     import numpy as np
     import occflow_data.storage
-    from occflow_data.storage.layout import decode_member
-    from occflow_data.storage.zarr_codec import decode_chunk
+    from occflow_data.format.members import decode_member
+    from occflow_data.format.zarr_codec import decode_chunk
     from occflow_data.storage import occflow_decoder, open_webdataset, validate_dataset
     import webdataset as wds  # (imports torch when it is installed: before the baseline, like the rest)
     door, path, arg = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])

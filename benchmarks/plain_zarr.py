@@ -85,7 +85,7 @@ def measure(ds: Path, shards: list[Path], copies: int, repeats: int) -> dict:
     import zarr
 
     from occflow_data.storage import open_dataset
-    from occflow_data.storage.zarr_codec import decode_chunk
+    from occflow_data.format.zarr_codec import decode_chunk
 
     n = copies
     res: dict = {}

@@ -43,7 +43,7 @@ def check_shard_dirs(dirs: Sequence[str], columns: Sequence[str] | None = None) 
                 f"dataset is at grid preset {g!r} but {dirs[0]} is at {grids[0]!r}; every --shards directory must "
                 "be of the same preset", path=str(Path(d) / "metadata.json"))
     if columns is not None:
-        from occflow_data.storage.encoding import member_keys
+        from occflow_data.format.arrays import member_keys
 
         for d in dirs:
             known = {k for m in open_dataset(Path(d)).member_names for k in member_keys(m)} | {"scenario_id"}

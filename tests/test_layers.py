@@ -17,17 +17,20 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("occflow_data", "hope_model", "scripts")
 
-# Lowest first. The data flows up: WOMD files -> readers -> Scenario -> raster -> storage -> torch -> the model.
+# Lowest first. The data flows up: WOMD files -> readers -> Scenario -> raster -> storage -> torch -> the model; the
+# format of a stored sample sits below them all, so a plain zarr or webdataset reader loads only the format.
 LAYERS: tuple[tuple[str, ...], ...] = (
     # mechanisms with no knowledge of the data
     ("occflow_data._version", "occflow_data.errors", "occflow_data.atomic", "occflow_data.dataclass_dicts",
      "occflow_data.scratch", "occflow_data.lazy_zeros", "occflow_data.parallel"),
     ("occflow_data.urls",),  # local paths and URLs (fsspec) behind one set of file operations, retried
     ("occflow_data.schema",),  # grid presets, channel tables, the sample schema, WOMD type ids
+    ("occflow_data.format",),  # the .ofb format: blobs, codecs, members, the zarr codec, the webdataset handler
     ("occflow_data.scenario",),  # the canonical scene
-    ("occflow_data.readers", "occflow_data.raster"),  # WOMD records -> scenes; scenes -> samples (pure functions)
+    # WOMD records -> scenes; scenes -> samples (pure functions) and their compact encoders (on the format)
+    ("occflow_data.readers", "occflow_data.raster"),
     ("occflow_data.synth",),  # synthetic scenes written as WOMD records
-    ("occflow_data.storage",),  # shards, manifest, metadata, reading back, the sampling plan
+    ("occflow_data.storage",),  # shard containers, the dataset directory (manifest, metadata), reading back
     ("occflow_data.metrics", "occflow_data.torch_adapters", "occflow_data.jobs"),  # users of the stored samples
     ("occflow_data.viz",),  # pictures of samples and predictions
     ("occflow_data.cli",),  # occflow-data: thin commands over everything below
@@ -179,3 +182,29 @@ def test_the_model_never_reads_womd_files(graph):
     bad = [f"{m} imports {t}" for m, ts in graph.items() if m.startswith("hope_model")
            for t in ts if _unit(t) == "occflow_data.readers"]
     assert not bad, bad
+
+
+def test_the_format_imports_only_schema_and_mechanisms(graph):
+    """The .ofb format sits just above the schema: the zarr codec and the webdataset handler need nothing else."""
+    allowed = ("occflow_data.format", "occflow_data.schema", "occflow_data.errors", "occflow_data.lazy_zeros")
+    bad = [f"{m} imports {t}" for m, ts in graph.items() if m.startswith("occflow_data.format")
+           for t in ts if not t.startswith(allowed)]
+    assert not bad, bad
+
+
+def test_zarr_codec_entry_point_loads_neither_the_rasterizer_nor_opencv_nor_pyarrow():
+    """What zarr imports to read an occflow array (the `zarr.codecs` entry point), in a fresh interpreter."""
+    import json
+    import subprocess
+    import sys
+
+    code = ("import json, sys; from importlib.metadata import entry_points; "
+            "(ep,) = [e for e in entry_points(group='zarr.codecs') if e.name == 'occflow']; cls = ep.load(); "
+            "print(json.dumps([ep.value, cls.__module__, sorted(m for m in sys.modules if m in "
+            "('cv2', 'pyarrow', 'torch') or m.startswith(('occflow_data.raster', 'occflow_data.storage', "
+            "'occflow_data.readers')))]))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd="/")
+    assert proc.returncode == 0, proc.stderr
+    value, module, loaded = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert value == "occflow_data.format.zarr_codec:OccflowCodec" and module == "occflow_data.format.zarr_codec"
+    assert loaded == [], loaded

@@ -30,6 +30,7 @@ from ..schema.grids import NUM_HISTORY_STEPS, GridPreset
 from ..scenario import Scenario
 from ..scenario.steps import has_future
 from . import drawing
+from .compact_encoding import encode_compact
 from .config import RasterConfig
 from .ground_truth import ground_truth_with_fractions
 from .inputs_2d import (
@@ -117,6 +118,16 @@ class CompactSample:
         if self.reused and self.generation != getattr(_generation, "value", 0):
             raise RuntimeError(f"compact sample {self.scenario_id!r} was overwritten by a later rasterize_compact "
                                "(reuse=True keeps only the latest sample of a thread)")
+
+    @property
+    def has_ground_truth(self) -> bool:
+        """Whether the sample carries ground truth (False: a test-split scene, inputs only)."""
+        return bool(self.ground_truth)
+
+    def encode(self, size: int | None = None):
+        """The sample as a shard writer takes it (an occflow_data.format.members.EncodedSample), from its compact
+        layers: the dense input_2d is never made (compact_encoding). `size` is the grid's, which it knows."""
+        return encode_compact(self)
 
     def keys(self) -> list[str]:
         """The SPEC §5 keys this sample stands for, in sample order."""

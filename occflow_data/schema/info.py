@@ -74,3 +74,22 @@ class DatasetInfo:
         if agent_class not in self.gt_classes:
             raise KeyError(f"this dataset has ground truth for {list(self.gt_classes)}, not {agent_class!r}")
         return [gt_key(agent_class, f) for f in GT_FIELDS]
+
+
+def has_ground_truth_from_metadata(meta: dict) -> bool:
+    """Whether the dataset's samples carry ground truth (False: test split, inputs only; absent = True)."""
+    value = meta.get("has_ground_truth", True)
+    if not isinstance(value, bool):
+        raise ValueError(f"metadata has_ground_truth must be true or false, got {value!r}")
+    return value
+
+
+def gt_classes_from_metadata(meta: dict) -> tuple[str, ...]:
+    """Agent classes with ground truth in this dataset; () for a dataset without ground truth."""
+    if not has_ground_truth_from_metadata(meta):
+        return ()
+    classes = meta.get("gt_classes") or (meta.get("raster_config") or {}).get("gt_classes") or ["vehicles"]
+    bad = [c for c in classes if c not in GT_CLASSES]
+    if bad:
+        raise ValueError(f"metadata gt_classes {bad} unknown; known {GT_CLASSES}")
+    return tuple(classes)

@@ -2,17 +2,17 @@
 and validation. `zarr_codec` registers the occflow codec with zarr; `wds.occflow_decoder` is the webdataset
 handler."""
 
-from . import zarr_codec  # noqa: F401  (registers the codec with zarr when occflow is imported first)
+from ..format import zarr_codec  # noqa: F401  (registers the codec with zarr when occflow is imported first)
+from ..format.members import decode_members as decode_sample
+from ..format.members import encode_values
+from ..format.wds import occflow_decoder, open_webdataset, sample_from_webdataset
 from .checksums import write_dataset_checksums
 from .dataset import Dataset, open_dataset, resolve_channels
-from .dataset_writer import write_dataset
-from .layout import decode_members as decode_sample
-from .layout import encode_values
+from .dataset_writer import dataset_metadata, write_dataset
 from .manifest import MANIFEST_COLUMNS, read_manifest, write_manifest
-from .metadata import dataset_metadata, read_dataset_metadata, write_dataset_metadata
+from .metadata import read_dataset_metadata, write_dataset_metadata
 from .shard import FORMATS, iter_shard, shard_suffix, write_shard
 from .validate import ValidationReport, validate_dataset
-from .wds import occflow_decoder, open_webdataset, sample_from_webdataset
 
 __all__ = [
     "FORMATS",

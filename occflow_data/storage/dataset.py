@@ -11,15 +11,16 @@ import pyarrow as pa
 
 from ..errors import ShardError
 from ..schema import channels as ch
-from .blob import ShardBlobError
-from .budget import schema_shapes
+from ..format.arrays import members_for
+from ..format.blob import ShardBlobError
+from ..format.budget import schema_shapes
+from ..format.members import decode_members
+from ..format.packed_arrays import is_raster_key
 from .checksums import crc32c
 from .file_reads import as_shard_error, read_window
-from .layout import decode_members, members_for
 from .manifest import read_manifest
 from .metadata import check_schema_version, read_dataset_metadata
 from .names import MANIFEST_NAME, METADATA_NAME
-from .packed import is_raster_key
 from .reuse import OutputPool
 from .shard import FORMATS
 
@@ -148,7 +149,7 @@ class Dataset(Sequence):
 
     def _expected_shapes(self) -> dict[str, tuple]:
         """What each stored array must be (checked before decoding: hostile shards); keys the metadata does not
-        size get the schema's envelope (storage.budget)."""
+        size get the schema's envelope (format.budget)."""
         try:
             return schema_shapes(self.metadata)
         except ValueError as e:
@@ -216,7 +217,7 @@ class Dataset(Sequence):
         more, handed out read-only so that no edit can leak into a later sample (storage.reuse: the values are
         those of fresh zeros plus the sample's). `written` maps keys of `out` to lists that collect where the
         decode stored values, so that a caller who reuses its buffers can zero just those
-        (storage.encoding.clear_written).
+        (format.arrays.clear_written).
         """
         if not isinstance(packed, bool):  # a key list (the old form) would read as True and pack every raster
             raise TypeError(f"packed is True or False, got {packed!r}")

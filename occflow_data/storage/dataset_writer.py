@@ -6,16 +6,43 @@ memory (benchmarks, tests, other tools), with the same layout and metadata.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from ..format.members import sample_has_ground_truth as has_ground_truth
+from ..raster.config import RasterConfig
+from ..raster.sample import raster_metadata
 from ..schema.grids import GridPreset
 from .checksums import write_dataset_checksums
-from .layout import sample_has_ground_truth as has_ground_truth
 from .manifest import write_manifest
+from .metadata import metadata_document, write_dataset_metadata
 from .names import SHARDS_DIR
-from .metadata import dataset_metadata, write_dataset_metadata
 from .shard import shard_suffix, write_shards
+
+
+def dataset_metadata(fmt: str, grid: GridPreset, raster_config: RasterConfig | Mapping | None = None,
+                     counts: dict | None = None, has_ground_truth: bool = True, **extra) -> dict:
+    """The full metadata document of a dataset of `fmt` shards at `grid` rasterized with `raster_config` (rasterize,
+    write_dataset and the benchmarks all call it, so every writer's metadata.json says the same).
+
+    Args:
+        raster_config: the samples' RasterConfig, or its to_metadata() dict (missing keys: the defaults).
+        counts: the counts section (samples, shards, ...).
+        has_ground_truth: False for input-only samples (the test split): no gt_* key is listed.
+        extra: keys merged last.
+    """
+    config = _raster_config(raster_config)
+    return metadata_document(fmt, grid, raster_metadata(grid, config, has_ground_truth), counts, **extra)
+
+
+def _raster_config(config: RasterConfig | Mapping | None) -> RasterConfig:
+    """A RasterConfig from itself, its metadata dict (defaults for missing keys) or None (the defaults)."""
+    if isinstance(config, RasterConfig):
+        return config
+    d = dict(config or {})
+    if "gt_classes" in d:
+        d["gt_classes"] = tuple(d["gt_classes"])
+    return RasterConfig(**d)
 
 
 def write_dataset(

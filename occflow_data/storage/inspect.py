@@ -11,7 +11,8 @@ import numpy as np
 
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_2D_UNITS, INPUT_3D_FEATURES
 from .dataset import open_dataset
-from .metadata import METADATA_NAME, has_ground_truth_from_metadata
+from ..schema.info import has_ground_truth_from_metadata
+from .names import METADATA_NAME
 from .shard import iter_shard, iter_shard_members, shard_format
 
 
@@ -106,7 +107,8 @@ def _channel_stats(a: np.ndarray, names: list[str]) -> list[tuple[str, float, fl
 def _schema_lines(meta: dict) -> list[str]:
     """The sample keys with dtype, shape and units at the metadata's grid (nothing is decoded)."""
     from ..schema.fields import describe_sample_keys
-    from .metadata import grid_from_metadata, gt_classes_from_metadata
+    from ..schema.grids import grid_from_metadata
+    from ..schema.info import gt_classes_from_metadata
 
     keys = describe_sample_keys(grid_from_metadata(meta), gt_classes_from_metadata(meta))
     lines = ["schema (docs/SCHEMA.md):"]

@@ -1,4 +1,6 @@
-"""metadata.json: what a dataset directory holds (schema version, grid numbers, channels, encoding, counts)."""
+"""metadata.json: what a dataset directory holds (schema version, grid numbers, channels, encoding, counts).
+
+The rasterizer's part of it (raster.raster_metadata) is passed in: storage.dataset_metadata joins the two."""
 
 from __future__ import annotations
 
@@ -8,52 +10,41 @@ from pathlib import Path
 
 from .._version import __version__
 from ..atomic import write_text_atomic
-from ..errors import NoGroundTruthError, SchemaMismatchError, ShardError
-from ..raster.config import RasterConfig
-from ..raster.sample import raster_metadata
-from ..schema import GT_CLASSES, SCHEMA_VERSION, GridPreset, describe_dataset
+from ..errors import NoGroundTruthError, SchemaMismatchError
+from ..format.arrays import encoding_metadata
+from ..format.budget import read_dataset_metadata
+from ..schema import SCHEMA_VERSION, GridPreset, describe_dataset
+from ..schema.grids import grid_from_metadata
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
-from .encoding import encoding_metadata
+from ..schema.info import has_ground_truth_from_metadata
 from .names import METADATA_NAME, SHARDS_DIR
 
 
 
-def dataset_metadata(fmt: str, grid: GridPreset, raster_config: RasterConfig | Mapping | None = None,
-                     counts: dict | None = None, has_ground_truth: bool = True, **extra) -> dict:
-    """The full metadata document of a dataset of `fmt` shards at `grid`, assembled here and only here (rasterize,
-    write_dataset and the benchmarks all call it, so every writer's metadata.json says the same).
+def metadata_document(fmt: str, grid: GridPreset, raster_meta: Mapping, counts: dict | None = None,
+                      **extra) -> dict:
+    """The full metadata document of a dataset of `fmt` shards at `grid` whose samples the rasterizer described
+    with `raster_meta` (raster.raster_metadata: versions, grid, raster config, keys, conventions), assembled here
+    and only here (storage.dataset_metadata, so rasterize, write_dataset and the benchmarks say the same).
 
     Args:
-        raster_config: the samples' RasterConfig, or its to_metadata() dict (missing keys: the defaults).
         counts: the counts section (samples, shards, ...).
-        has_ground_truth: False for input-only samples (the test split): no gt_* key is listed.
         extra: keys merged last.
     """
-    config = _raster_config(raster_config)
-    gt_classes = list(config.gt_classes)
+    gt_classes = list(raster_meta["raster_config"]["gt_classes"])
     meta = {
         # schema and code version, grid, raster config, channels, keys and conventions of the samples
-        **raster_metadata(grid, config, has_ground_truth),
+        **raster_meta,
         "format": fmt,
         "channels": {"input_2d": list(INPUT_2D_CHANNELS), "input_3d_features": list(INPUT_3D_FEATURES)},
         "gt_classes": gt_classes,
         "encoding": encoding_metadata(),
         "counts": counts or {},
         # units and meaning of every key, the GT, manifest columns; an input-only dataset lists no gt_* key
-        **describe_dataset(grid, tuple(gt_classes) if has_ground_truth else ()),
+        **describe_dataset(grid, tuple(gt_classes) if raster_meta["has_ground_truth"] else ()),
     }
     meta.update(extra)
     return meta
-
-
-def _raster_config(config: RasterConfig | Mapping | None) -> RasterConfig:
-    """A RasterConfig from itself, its metadata dict (defaults for missing keys) or None (the defaults)."""
-    if isinstance(config, RasterConfig):
-        return config
-    d = dict(config or {})
-    if "gt_classes" in d:
-        d["gt_classes"] = tuple(d["gt_classes"])
-    return RasterConfig(**d)
 
 
 def write_dataset_metadata(out_dir: Path, meta: dict) -> Path:
@@ -74,20 +65,6 @@ def write_dataset_metadata(out_dir: Path, meta: dict) -> Path:
     return write_text_atomic(path, json.dumps(doc, indent=1, sort_keys=True, allow_nan=False))
 
 
-def read_dataset_metadata(directory: Path) -> dict:
-    """The metadata document of a dataset directory; ShardError if missing or not JSON."""
-    path = Path(directory) / METADATA_NAME
-    try:
-        meta = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ShardError("dataset has no metadata.json", path) from None
-    except (OSError, ValueError) as e:
-        raise ShardError(f"unreadable metadata: {e}", path) from e
-    if not isinstance(meta, dict):
-        raise ShardError("metadata.json is not a JSON object", path)
-    return meta
-
-
 def check_schema_version(meta: dict, path: Path) -> None:
     """SchemaMismatchError unless the dataset was written with this code's schema version."""
     got = meta.get("schema_version")
@@ -95,13 +72,6 @@ def check_schema_version(meta: dict, path: Path) -> None:
         raise SchemaMismatchError(
             f"dataset has schema version {got!r}, this code reads version {SCHEMA_VERSION}; re-rasterize it", path
         )
-
-
-def grid_from_metadata(meta: dict) -> GridPreset:
-    """The dataset's grid preset (its numbers as recorded, checked against the named preset if known)."""
-    from ..schema.grids import grid_from_metadata as from_meta
-
-    return from_meta(meta)
 
 
 def dataset_grid(directory: str | Path) -> str:
@@ -156,14 +126,6 @@ def check_waypoints(directories, expected: int, what: str = "the model") -> None
                                       "of the same timeline", Path(d) / METADATA_NAME)
 
 
-def has_ground_truth_from_metadata(meta: dict) -> bool:
-    """Whether the dataset's samples carry ground truth (False: test split, inputs only; absent = True)."""
-    value = meta.get("has_ground_truth", True)
-    if not isinstance(value, bool):
-        raise ValueError(f"metadata has_ground_truth must be true or false, got {value!r}")
-    return value
-
-
 def require_ground_truth(directory: Path, what: str) -> None:
     """Raise NoGroundTruthError (one line, naming the dataset) unless the dataset has ground truth.
 
@@ -177,14 +139,3 @@ def require_ground_truth(directory: Path, what: str) -> None:
         raise NoGroundTruthError(
             f"this dataset has no ground truth (rasterized from test-split records, which have no future); "
             f"{what} needs a dataset rasterized from training or validation records", path)
-
-
-def gt_classes_from_metadata(meta: dict) -> tuple[str, ...]:
-    """Agent classes with ground truth in this dataset; () for a dataset without ground truth."""
-    if not has_ground_truth_from_metadata(meta):
-        return ()
-    classes = meta.get("gt_classes") or (meta.get("raster_config") or {}).get("gt_classes") or ["vehicles"]
-    bad = [c for c in classes if c not in GT_CLASSES]
-    if bad:
-        raise ValueError(f"metadata gt_classes {bad} unknown; known {GT_CLASSES}")
-    return tuple(classes)

@@ -5,7 +5,7 @@
     DIR/resolved_config.json, DIR/rejects.jsonl, DIR/_parts/       what `occflow-data rasterize` keeps beside them
 """
 
-METADATA_NAME = "metadata.json"
+from ..format.budget import METADATA_NAME as METADATA_NAME  # (the format's readers find a dataset's metadata by it too)
 MANIFEST_NAME = "manifest.parquet"
 CHECKSUMS_NAME = "checksums.json"
 SHARDS_DIR = "shards"

@@ -17,7 +17,7 @@ import threading
 
 import numpy as np
 
-from .encoding import clear_written
+from ..format.arrays import clear_written
 
 MIN_POOLED_BYTES = 1 << 20  # smaller outputs come from malloc's heap without fresh pages
 DEPTH = 2

@@ -11,10 +11,10 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from ..atomic import replace_durably, temp_path, with_path
-from .budget import schema_shapes
+from ..format.arrays import encoding_metadata
+from ..format.budget import schema_shapes
+from ..format.members import decode_members, encode_sample, tar_members, zarr_members
 from .checksums import crc32c_concat, shard_files
-from .encoding import encoding_metadata
-from .layout import decode_members, encode_values, sample_counts, sample_has_ground_truth, tar_members, zarr_members
 from .tar_shard import TarShardWriter, iter_tar_members
 from .zarr_shard import ATTRS_KEY as ZARR_ATTRS_KEY
 from .zarr_shard import ZarrShardWriter, iter_zarr_members
@@ -130,7 +130,8 @@ def write_shard(
     try:
         writer = ZarrShardWriter(tmp, attrs) if fmt == "zarr" else TarShardWriter(tmp, attrs)
         for index, (sample, extra) in enumerate(items):
-            values = encode_values(sample, size)
+            encoded = encode_sample(sample, size)
+            values = encoded.values
             sid = values.get("scenario_id", "")
             if fmt == "zarr":
                 members = zarr_members(values)
@@ -138,13 +139,13 @@ def write_shard(
             else:
                 members = tar_members(values)
                 files, offsets = writer.add(members, sid)
-            row = {"scenario_id": sid, **MANIFEST_SOURCE_DEFAULTS, **sample_counts(sample), **extra}
+            row = {"scenario_id": sid, **MANIFEST_SOURCE_DEFAULTS, **encoded.counts, **extra}
             row.update(
                 shard=shard_name,
                 index_in_shard=index,
                 byte_size=sum(len(b) for b in members.values()),
                 checksum=crc32c_concat(members.values()),
-                has_ground_truth=sample_has_ground_truth(sample),
+                has_ground_truth=encoded.has_ground_truth,
                 member_names=list(members),
                 member_files=[f"{shard_name}/{f}" if f else shard_name for f in files],
                 member_offsets=offsets,
@@ -178,7 +179,7 @@ def iter_shard_members(path: Path) -> Iterator[tuple[int, dict[str, memoryview],
 
 def shard_expectations(path: Path) -> dict[str, tuple]:
     """The stored shapes a lone shard's own metadata gives (a zarr group's attributes name its dataset's grid and
-    ground truth); {} for a tar, whose samples then get the schema's envelope (storage.budget)."""
+    ground truth); {} for a tar, whose samples then get the schema's envelope (format.budget)."""
     if shard_format(path) != "zarr":
         return {}
     try:

@@ -12,9 +12,10 @@ import numpy as np
 
 from ..errors import OccflowError
 from ..schema import check_sample
+from ..schema.grids import grid_from_metadata
+from ..schema.info import gt_classes_from_metadata, has_ground_truth_from_metadata
 from .checksums import check_dataset_checksums, crc32c_concat, shard_files
 from .dataset import Dataset, confined
-from .metadata import grid_from_metadata, gt_classes_from_metadata, has_ground_truth_from_metadata
 from .names import SHARDS_DIR
 from .shard import _SUFFIX, iter_shard_members
 

@@ -25,13 +25,13 @@ import numpy as np
 from ..atomic import write_bytes_atomic, write_text_atomic
 from ..errors import ShardError
 from ..schema import channels as ch
-from .blob import read_header
+from ..format.blob import read_header
+from ..format.members import ZARR_POSE_EXT, ZARR_STRING_EXT
+from ..format.zarr_codec import CODEC_NAME
 from .checksums import crc32c
 from .file_reads import read_window
-from .layout import ZARR_POSE_EXT, ZARR_STRING_EXT
 
 ATTRS_KEY = "occflow_shard"
-CODEC_NAME = "occflow"
 MAX_UINT64 = (1 << 64) - 1
 _GT_DIMS = {
     3: ("sample", "waypoint", "out_row", "out_col"),

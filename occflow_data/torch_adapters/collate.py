@@ -8,7 +8,7 @@ import numpy as np
 import torch
 from torch.utils.data import get_worker_info
 
-from ..storage.packed import PACKED_3D_KEY, PackedRaster, PackedVoxels
+from ..format.packed_arrays import PACKED_3D_KEY, PackedRaster, PackedVoxels
 from .packed import _pack_batch, _pack_voxel_batch
 from .tensors import SPARSE_COORDS, SPARSE_FEATS, _concat, _zeros
 

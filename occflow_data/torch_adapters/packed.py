@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from ..lazy_zeros import lazy_zeros
-from ..storage.packed import PACKED_3D_KEY, PackedRaster, PackedVoxels
+from ..format.packed_arrays import PACKED_3D_KEY, PackedRaster, PackedVoxels
 from .tensors import SPARSE_COORDS, SPARSE_FEATS, _concat
 
 

@@ -10,8 +10,8 @@ import torch
 from torch.utils.data import IterableDataset, get_worker_info
 
 from ..lazy_zeros import lazy_zeros
-from ..storage.encoding import clear_written
-from ..storage.packed import is_raster_key
+from ..format.arrays import clear_written
+from ..format.packed_arrays import is_raster_key
 from ..storage.reuse import OutputPool
 from ..storage.sampling import plan_epoch, shard_sizes
 from .collate import collate_samples
@@ -95,7 +95,7 @@ def read_batch(dataset, indices: Sequence[int], packed: bool = False, reuse: boo
     edit a batch's tensors in place then.
     """
     from ..schema.sample import sample_keys
-    from ..storage.metadata import grid_from_metadata, gt_classes_from_metadata
+    from ..schema.info import grid_from_metadata, gt_classes_from_metadata
 
     meta = dataset.metadata
     wanted = None if dataset.columns is None else set(dataset.columns)

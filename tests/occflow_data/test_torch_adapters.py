@@ -203,7 +203,7 @@ def test_packed_batches_become_the_dense_batch_in_to_device(datasets, fmt):
 
 
 def test_packed_batches_of_different_shapes_are_refused():
-    from occflow_data.storage.packed import PackedRaster
+    from occflow_data.format.packed_arrays import PackedRaster
 
     a = PackedRaster((2, 3), np.dtype(np.float32), np.array([1], np.int32), np.ones(1, np.float32))
     b = PackedRaster((3, 3), np.dtype(np.float32), np.array([1], np.int32), np.ones(1, np.float32))
@@ -235,7 +235,7 @@ def test_packed_voxels_become_the_collated_3d_input(datasets, fmt):
 
 
 def test_a_batch_mixing_packed_and_plain_3d_inputs_collates_plain(datasets):
-    from occflow_data.storage.packed import PackedVoxels
+    from occflow_data.format.packed_arrays import PackedVoxels
 
     ds = open_dataset(datasets["zarr"], columns=["scenario_id", "input_3d_coords", "input_3d_feats"])
     a, b = ds.get(2, packed=True), ds[3]  # as within one packed batch when sample 3's 3D input is a voxel table

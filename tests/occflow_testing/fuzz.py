@@ -23,12 +23,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from occflow_data.schema import CHALLENGE
-from occflow_data.storage.blob import BlobError
-from occflow_data.storage.budget import ENVELOPE, MAX_OTHER_BYTES, schema_shapes
-from occflow_data.storage.checks import largest
-from occflow_data.storage.layout import decode_member
-from occflow_data.storage.wds import OccflowDecoder
-from occflow_data.storage.zarr_codec import decode_chunk
+from occflow_data.format.blob import BlobError
+from occflow_data.format.budget import ENVELOPE, MAX_OTHER_BYTES, schema_shapes
+from occflow_data.format.checks import largest
+from occflow_data.format.members import decode_member
+from occflow_data.format.wds import OccflowDecoder
+from occflow_data.format.zarr_codec import decode_chunk
 
 MEM_FACTOR = 8  # a decode may trace at most this many times the bytes of the array the schema allows ...
 MEM_SLACK = 16 << 20  # ... plus this

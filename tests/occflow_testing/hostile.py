@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from occflow_data.schema import CHALLENGE
-from occflow_data.storage.blob import compress, pack_blob
-from occflow_data.storage.layout import encode_values, tar_members
+from occflow_data.format.blob import compress, pack_blob
+from occflow_data.format.members import encode_values, tar_members
 
 from .mutations import rle_frame
 
@@ -150,7 +150,7 @@ def trusted_planes_blob(blob: bytes, header_bytes: int = 900_000) -> bytes:
     """A real input_2d blob whose ids groups list their mask's first plane again and again (filling the header to
     about `header_bytes`): the union, and so the decoded array, is unchanged, so an unchecked decoder gave the
     right sample (validate: "0 faults") after gathering every repeat of the plane (~3 GB at the paper grid)."""
-    from occflow_data.storage.blob import unpack_blob
+    from occflow_data.format.blob import unpack_blob
 
     header, parts = unpack_blob(blob)
     header = {k: v for k, v in header.items() if k != "parts"}

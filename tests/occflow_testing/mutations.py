@@ -235,7 +235,7 @@ class Mutator:
         elif how == "empty":
             parts[i] = b""
         elif how == "ones":  # a frame of the part's own declared size, all bits set (every pixel, every id 255)
-            from occflow_data.storage.blob import frame_content_size
+            from occflow_data.format.blob import frame_content_size
 
             try:
                 parts[i] = rle_frame(frame_content_size(parts[i]), 255)

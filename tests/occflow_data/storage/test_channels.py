@@ -42,7 +42,7 @@ def test_selected_channels_equal_the_full_decode(dataset_dir, challenge_samples)
 
 def test_occupancy_only_decodes_no_attribute_group(dataset_dir, monkeypatch):
     """The groups of unselected channels are never parsed: their decoder is not even called."""
-    from occflow_data.storage import codecs
+    from occflow_data.format import groups as codecs
 
     seen = []
     real = codecs.group_rows

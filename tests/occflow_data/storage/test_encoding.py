@@ -5,10 +5,10 @@ import pytest
 
 from occflow_data.errors import ShardError
 from occflow_data.schema import CHALLENGE, PAPER, check_sample
-from occflow_data.storage.blob import compress, pack_blob, unpack_blob
-from occflow_data.storage.encoding import encode_input_3d, members_for
-from occflow_data.storage.layout import decode_members as decode_sample
-from occflow_data.storage.layout import encode_values, tar_members
+from occflow_data.format.blob import compress, pack_blob, unpack_blob
+from occflow_data.format.arrays import encode_input_3d, members_for
+from occflow_data.format.members import decode_members as decode_sample
+from occflow_data.format.members import encode_values, tar_members
 
 INPUT_3D_MEMBER = "input_3d.ofb"
 
@@ -184,7 +184,7 @@ def test_voxel_planes_of_another_size_are_refused_before_inflating():
 def test_voxel_codes_are_the_same_in_windows_sparse_or_dense(monkeypatch, density, window):
     """The 3D input decodes in windows of pixels (bounded temporaries), each gathered at its voxels or, where most
     pixels hold one, unpacked plane by plane: the same codes either way, for grids that are not multiples of 8."""
-    import occflow_data.storage.encoding as enc
+    import occflow_data.format.arrays as enc
 
     monkeypatch.setattr(enc, "VOXEL_WINDOW_BYTES", window)
     rng = np.random.default_rng(3)

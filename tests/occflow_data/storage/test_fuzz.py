@@ -130,7 +130,7 @@ def test_shards_with_mutated_members_are_refused_at_every_door(small_datasets, t
     import time
 
     from occflow_data.storage import read_manifest
-    from occflow_data.storage.blob import BlobError
+    from occflow_data.format.blob import BlobError
     from occflow_data.storage.shard import iter_shard_members
 
     src = small_datasets[fmt]
@@ -169,7 +169,7 @@ def test_plain_webdataset_wraps_a_blob_error(small_datasets, tmp_path):
     import webdataset as wds
 
     from occflow_data.storage import occflow_decoder, read_manifest
-    from occflow_data.storage.blob import BlobError
+    from occflow_data.format.blob import BlobError
 
     root = tmp_path / "ds"
     shutil.copytree(small_datasets["webdataset"], root)

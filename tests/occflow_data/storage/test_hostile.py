@@ -10,9 +10,9 @@ import pytest
 
 from occflow_data.errors import ShardError
 from occflow_data.storage import open_dataset, read_manifest, validate_dataset, write_manifest
-from occflow_data.storage.blob import BlobError, compress, decompress, frame_content_size, pack_blob, unpack_blob
-from occflow_data.storage.encoding import decode_raster, encode_raster
-from occflow_data.storage.layout import decode_member
+from occflow_data.format.blob import BlobError, compress, decompress, frame_content_size, pack_blob, unpack_blob
+from occflow_data.format.arrays import decode_raster, encode_raster
+from occflow_data.format.members import decode_member
 
 
 def test_a_frame_must_declare_exactly_what_its_reader_expects():
@@ -134,7 +134,7 @@ def _peak_and_cpu(fn):
 
 def _every_door(name: str, blob: bytes, zarr_shape=None, zarr_dtype=np.float32):
     from occflow_data.storage import occflow_decoder
-    from occflow_data.storage.zarr_codec import decode_chunk
+    from occflow_data.format.zarr_codec import decode_chunk
 
     from occflow_testing.fuzz import EXACT
 
@@ -165,7 +165,7 @@ def test_the_planes_of_a_mask_must_be_distinct():
 
 def test_channel_lists_are_checked_in_linear_time():
     """120,000 one-row groups of a 120,000-channel raster: a quadratic scan of the rows took hours."""
-    from occflow_data.storage.zarr_codec import decode_chunk
+    from occflow_data.format.zarr_codec import decode_chunk
 
     from occflow_testing.hostile import row_scan_blob
 
@@ -176,7 +176,7 @@ def test_channel_lists_are_checked_in_linear_time():
 
 
 def test_a_wide_raster_without_groups_builds_no_python_lists():
-    from occflow_data.storage.zarr_codec import decode_chunk
+    from occflow_data.format.zarr_codec import decode_chunk
 
     from occflow_testing.hostile import wide_channel_blob
 
@@ -192,7 +192,7 @@ def test_a_wide_raster_without_groups_builds_no_python_lists():
 def test_a_voxel_chunk_decodes_in_bounded_windows():
     """A 4 KB voxel chunk of a 4 x 4096 x 4096 grid, every agent bit set: its 64 MB of codes, the 24 MB its
     planes inflate to and one window of temporaries (unchecked: int64 lists of every pixel, ~10 x the output)."""
-    from occflow_data.storage.zarr_codec import decode_chunk
+    from occflow_data.format.zarr_codec import decode_chunk
 
     from occflow_testing.hostile import voxel_bomb_blob
 
@@ -228,7 +228,7 @@ def test_header_values_of_the_wrong_type_are_blob_errors(header, reason):
 
 
 def test_a_blob_of_another_kind_or_dtype_than_its_key_is_refused():
-    from occflow_data.storage.encoding import encode_raster, encode_raw
+    from occflow_data.format.arrays import encode_raster, encode_raw
 
     with pytest.raises(BlobError, match="cannot be a 'raw' blob"):
         decode_member("input_2d.ofb", encode_raw(np.zeros((98, 4, 4), np.float32)))

@@ -36,7 +36,7 @@ def test_samples_without_ground_truth_store_and_read_no_gt_keys(tmp_path, builde
 def test_plain_zarr_decodes_only_the_selected_channel_groups(tmp_path, builders, challenge_samples, monkeypatch):
     import zarr
 
-    from occflow_data.storage import codecs
+    from occflow_data.format import groups as codecs
 
     root = builders.write_dataset(tmp_path / "ds", "zarr", challenge_samples[:2], per_shard=2)
     arr = zarr.open_group(str(root / "shards" / "t-0.zarr"), mode="r")["input_2d"]

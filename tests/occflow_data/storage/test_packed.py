@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from occflow_data.storage import open_dataset
-from occflow_data.storage.blob import compress, decompress, unpack_blob
-from occflow_data.storage.encoding import encode_raster, pack_raster
-from occflow_data.storage.layout import decode_members as decode_sample
-from occflow_data.storage.layout import encode_values, tar_members
-from occflow_data.storage.packed import PackedRaster, PackedVoxels, is_raster_key
+from occflow_data.format.blob import compress, decompress, unpack_blob
+from occflow_data.format.arrays import encode_raster, pack_raster
+from occflow_data.format.members import decode_members as decode_sample
+from occflow_data.format.members import encode_values, tar_members
+from occflow_data.format.packed_arrays import PackedRaster, PackedVoxels, is_raster_key
 
 
 def encode_sample(sample) -> dict[str, bytes]:

@@ -29,7 +29,8 @@ def test_plain_zarr_reads_the_exact_arrays_without_importing_occflow(tmp_path, b
         import numpy as np, zarr
         g = zarr.open_group({str(root / "shards" / "t-0.zarr")!r}, mode="r")
         occ = g["input_2d"][1, 0:22]                  # decodes only the occupancy channel group
-        assert "occflow_data.storage" in sys.modules  # loaded by zarr through the entry point, not by us
+        assert "occflow_data.format.zarr_codec" in sys.modules  # loaded by zarr through the entry point, not by us
+        assert "occflow_data.raster" not in sys.modules and "cv2" not in sys.modules  # the format alone
         ok_occ = occ.tobytes() == np.load({str(tmp_path / "expected_occupancy.npy")!r}).tobytes()
         ok_flow = g["gt_vehicles_flow"][1].tobytes() == np.load({str(tmp_path / "expected_flow.npy")!r}).tobytes()
         a = g["input_2d"]
@@ -77,7 +78,7 @@ def test_a_shard_records_the_identity_of_its_samples_not_the_dataset_documentati
 def test_plain_zarr_writes_with_the_codec_too(tmp_path):
     import zarr
 
-    from occflow_data.storage.zarr_codec import OccflowCodec
+    from occflow_data.format.zarr_codec import OccflowCodec
 
     a = np.zeros((3, 5, 16, 16), np.float32)
     a[1, 2, 3:7, 4:9] = 1.0
@@ -184,7 +185,7 @@ def test_a_gz_member_is_refused_without_being_inflated(tmp_path):
     assert tar.stat().st_size < 2 << 20
     got = _run_measured(f"""
         import webdataset as wds; from occflow_data.storage import occflow_decoder, open_webdataset
-        from occflow_data.storage.blob import BlobError
+        from occflow_data.format.blob import BlobError
         _out = {{}}
         try:
             list(wds.WebDataset([{str(tar)!r}], shardshuffle=False).decode(occflow_decoder, pre=[], post=[]))
@@ -222,7 +223,7 @@ def test_open_webdataset_refuses_a_compressed_tar_at_its_first_block(tmp_path):
     tar = big_member_tar(tmp_path / "gzipped.tar", inflated=256 << 20)
     assert tar.stat().st_size < 2 << 20
     got = _run_measured(f"""
-        from occflow_data.storage import open_webdataset; from occflow_data.storage.blob import ShardBlobError
+        from occflow_data.storage import open_webdataset; from occflow_data.format.blob import ShardBlobError
         _out = {{}}
         try:
             list(open_webdataset([{str(tar)!r}]))
@@ -235,8 +236,8 @@ def test_open_webdataset_refuses_a_compressed_tar_at_its_first_block(tmp_path):
 
 def test_open_webdataset_checks_shapes_against_the_dataset_metadata(tmp_path, builders, challenge_samples):
     from occflow_data.storage import open_webdataset
-    from occflow_data.storage.blob import ShardBlobError
-    from occflow_data.storage.encoding import encode_raster
+    from occflow_data.format.blob import ShardBlobError
+    from occflow_data.format.arrays import encode_raster
 
     from occflow_testing.hostile import rewrite_dataset
 

@@ -18,7 +18,7 @@ from zarr.registry import register_codec
 
 from ..lazy_zeros import lazy_zeros
 from .blob import BlobError, unpack_blob
-from .encoding import raster_meta, decode_raster, decode_raw, encode_raster, encode_raw, voxel_codes
+from .arrays import decode_raster, decode_raw, encode_raster, encode_raw, raster_meta, voxel_codes
 
 if TYPE_CHECKING:
     from zarr.core.array_spec import ArraySpec

@@ -22,24 +22,11 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from .blob import BlobError, ShardBlobError
-from .budget import schema_shapes
-from .encoding import INPUT_3D
-from .layout import decode_member, decode_members
+from .budget import INPUT_3D, metadata_shapes
+from .members import decode_member, decode_members
 
 MEMBER_TYPES = ("ofb", "json", "npy")  # what an occflow tar sample holds
 TAR_BLOCK = 512
-
-
-def _expectations(metadata) -> dict[str, tuple]:
-    """The exact stored shapes from a dataset's metadata (a dict, its metadata.json or its directory), or {}."""
-    if metadata is None:
-        return {}
-    if not isinstance(metadata, Mapping):
-        from .metadata import read_dataset_metadata
-
-        path = Path(metadata)
-        metadata = read_dataset_metadata(path.parent if path.name == "metadata.json" else path)
-    return schema_shapes(metadata)
 
 
 def _refuse_inflating_decoder(caller) -> None:
@@ -57,10 +44,10 @@ def _refuse_inflating_decoder(caller) -> None:
 class OccflowDecoder:
     """The webdataset handler: called with ('.<member>', bytes), e.g. ('.input_2d.ofb', ...), it gives the member's
     value. Stored arrays must have the shapes the dataset's `metadata` gives (a dict, metadata.json or the dataset
-    directory), or without it the schema's envelope (storage.budget); BlobError for anything else."""
+    directory), or without it the schema's envelope (format.budget); BlobError for anything else."""
 
     def __init__(self, metadata: Mapping | str | Path | None = None):
-        self.expect = _expectations(metadata)
+        self.expect = metadata_shapes(metadata)
 
     def __call__(self, key: str, data: bytes):
         _refuse_inflating_decoder(sys._getframe(1))

@@ -21,25 +21,31 @@ from ..schema.grids import NUM_HISTORY_STEPS
 from ..schema.voxels import NUM_FEATURES, voxels_from_codes
 from . import checks
 from .blob import BlobError, compress, pack_blob, shuffle_bytes, unpack_blob
-from .budget import MAX_ELEMENTS, MAX_OTHER_BYTES, RASTER_KEYS_DTYPE, expected_shape, is_schema_raster, part_budget
-from .codecs import (
+from .budget import (
+    INPUT_3D,
+    INPUT_3D_KEYS,
+    MAX_ELEMENTS,
+    MAX_OTHER_BYTES,
+    RASTER_KEYS_DTYPE,
+    expected_shape,
+    is_schema_raster,
+    part_budget,
+)
+from .groups import (
     ONE_BITS,
     Parts,
     check_groups,
     decode_group,
     encode_dense_group,
     group_rows,
-    packed_bytes,
     set_bits,
     smallest_int,
     smallest_uint,
 )
-from .packed import PackedRaster, pack_voxel_codes
+from .packed_arrays import PackedRaster, pack_voxel_codes
 
 ENCODING_NAME = "occflow-ofb"
 ENCODING_VERSION = 2
-INPUT_3D_KEYS = ("input_3d_coords", "input_3d_feats")
-INPUT_3D = "input_3d"  # the stored key of the 3D input (both SPEC keys)
 ROAD_CODE_BITS = (3, 4, 5)  # road centre, road edge, other road: the same at every t
 RASTER_KINDS = "iufSUV"  # numpy kinds of the 4-byte arrays a raster blob holds (encode_array)
 RAW_KINDS = "biufcmMSUV"  # numpy kinds of the arrays a raw blob holds: anything but objects
@@ -224,98 +230,6 @@ def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None
     return PackedRaster(shape, dtype, index, vals.view(dtype))
 
 
-# -- the compact encoders ----------------------------------------------------------------------------------------
-
-
-def _ids_part(ids: np.ndarray, delta: bool = False) -> bytes:
-    if delta:  # ids along a drawn line count up: their differences are mostly 0 and 1
-        ids = np.diff(ids, prepend=np.zeros(1, ids.dtype))
-    return compress(shuffle_bytes(ids) if ids.dtype.itemsize > 1 else ids, 9)  # small input: level 9 is cheap
-
-
-def _table_part(table: np.ndarray, delta: bool = False) -> bytes:
-    u = np.ascontiguousarray(table, np.float32).view(np.uint32)
-    if delta:  # successive entries of a smooth table (lane segments in drawing order) differ in few bits
-        u = np.diff(u, axis=1, prepend=np.zeros((u.shape[0], 1), np.uint32))
-    return compress(shuffle_bytes(u), 6)
-
-
-def packed_occupancy(compact) -> np.ndarray:
-    """uint8 [3, 11, packed] the occupancy masks of a CompactSample as bit planes (undrawn ones all zero)."""
-    cached = compact.cache.get("packed_occupancy")
-    if cached is not None:
-        return cached
-    a, p = compact.agents, compact.size * compact.size
-    out = np.zeros((3, NUM_HISTORY_STEPS, packed_bytes(p)), np.uint8)
-    for c, t in zip(*np.nonzero(a.occupancy_drawn)):
-        out[c, t] = np.packbits(a.occupancy[c, t].reshape(-1))
-    compact.cache["packed_occupancy"] = out
-    return out
-
-
-def _mask_and_stream(ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(packed plane of ids != 0, the non-zero ids in raster order) of an id map."""
-    mask = ids.reshape(-1) != 0
-    return np.packbits(mask), ids.reshape(-1)[mask]
-
-
-def encode_input_2d_compact(compact, occupancy: np.ndarray | None = None) -> bytes:
-    """input_2d of a CompactSample: occupancy planes, per-step agent ids with their attribute table, box ids and
-    sizes, road planes, lane segment ids and their cos/sin (docs/ENCODING.md, "input_2d from compact layers").
-
-    Args:
-        occupancy: packed_occupancy(compact), when the caller has it already.
-    """
-    a, r, size = compact.agents, compact.road, compact.size
-    occ3 = packed_occupancy(compact) if occupancy is None else occupancy
-    occ = np.concatenate([occ3[0], occ3[1] | occ3[2]])  # vehicle t0..t10, pedestrian or cyclist t0..t10
-    n_planes = 2 * NUM_HISTORY_STEPS
-    parts = [compress(occ, 1)]
-    groups: list[dict] = [{"rows": list(range(n_planes)), "codec": "bits", "part": 0,
-                           "planes": list(range(n_planes)), "nplanes": n_planes}]
-
-    # Attribute channels: each step's agent ids at its occupied pixels (the union of its two occupancy planes).
-    n_agents = len(a.classes)
-    streams = [ids[ids != 0] for ids in a.ids]
-    union_counts = np.bitwise_count(occ[:NUM_HISTORY_STEPS] | occ[NUM_HISTORY_STEPS:]).sum(axis=1, dtype=np.int64)
-    if union_counts.tolist() != [len(s) for s in streams]:
-        raise AssertionError("agent id maps and occupancy planes disagree")  # a rasterizer bug, never data
-    stream = np.concatenate(streams)
-    table = a.attributes.transpose(2, 1, 0).reshape(4 * NUM_HISTORY_STEPS, n_agents)  # row k * 11 + t
-    parts += [_ids_part(stream), _table_part(table)]
-    offset = 0
-    for t, s in enumerate(streams):
-        groups.append({"rows": [g.start + t for g in (ch.Z, ch.VELOCITY_X, ch.VELOCITY_Y, ch.SPEED)], "codec": "ids",
-                       "mask": 0, "nplanes": n_planes, "planes": [t, NUM_HISTORY_STEPS + t],
-                       "ids": 1, "offset": offset, "count": len(s), "total": len(stream),
-                       "id_bytes": stream.dtype.itemsize, "table": 2, "k": n_agents, "tn": len(table),
-                       "trows": [k * NUM_HISTORY_STEPS + t for k in range(4)]})
-        offset += len(s)
-
-    def id_group(rows: list[int], ids: np.ndarray, table: np.ndarray, delta: bool = False) -> dict:
-        first = len(parts)
-        mask, values = _mask_and_stream(ids)
-        parts.extend([compress(mask, 1), _ids_part(values, delta), _table_part(table, delta)])
-        return {"rows": rows, "codec": "ids", "mask": first, "nplanes": 1, "planes": [0], "ids": first + 1,
-                "offset": 0, "count": len(values), "total": len(values), "id_bytes": values.dtype.itemsize,
-                "table": first + 2, "k": table.shape[1], "tn": len(table), "trows": list(range(len(rows))),
-                **({"table_delta": True, "ids_delta": True} if delta else {})}
-
-    groups.append(id_group([ch.WIDTH, ch.HEIGHT, ch.LENGTH], a.box_ids, a.sizes.T))
-    drawn = np.flatnonzero(r.drawn)
-    road = np.packbits(r.masks[drawn].reshape(len(drawn), -1), axis=1)
-    groups.append({"rows": [ch.ROAD_ALL + int(k) for k in drawn], "codec": "bits", "part": len(parts),
-                   "planes": list(range(len(drawn))), "nplanes": len(drawn)})
-    parts.append(compress(road, 3))
-    if r.lane is not None:
-        groups.append(
-            id_group([ch.LANE_DIR_COS, ch.LANE_DIR_SIN], r.lane.ids, np.stack([r.lane.cos, r.lane.sin]), True)
-        )
-    header = {"kind": "raster", "dtype": "<f4", "shape": [len(ch.INPUT_2D_CHANNELS), size, size], "channel_axis": 0,
-              "groups": groups}
-    return pack_blob(header, parts)
-
-
 def encode_flow_fractions(flow: np.ndarray, cells: np.ndarray, den: np.ndarray, num: np.ndarray) -> bytes | None:
     """A flow [..., 2] whose entries at flat cells `cells` are float32(num / den) and +0.0 elsewhere, as a
     ``ratio`` group; None when that does not reproduce `flow` exactly (then encode_raster applies)."""
@@ -370,25 +284,10 @@ def encode_gt(key: str, value: np.ndarray, fractions=None) -> bytes:
 # -- the sparse 3D input -----------------------------------------------------------------------------------------
 
 
-def _voxel_planes(agents: np.ndarray, road: np.ndarray, t_n: int, h: int, w: int) -> bytes:
+def voxel_planes_blob(agents: np.ndarray, road: np.ndarray, t_n: int, h: int, w: int) -> bytes:
     """agents uint8 [3 * t_n, packed] (vehicle t.., pedestrian t.., cyclist t..), road uint8 [3, packed]."""
     header = {"kind": "voxel_planes", "t": t_n, "h": h, "w": w}
     return pack_blob(header, [compress(agents, 1), compress(road, 1)])  # (packed planes: level 1 is as small as 3)
-
-
-def packed_road_groups(compact) -> np.ndarray:
-    """uint8 [3, packed] the road groups of a CompactSample as bit planes (computed once per sample)."""
-    got = compact.cache.get("packed_road_groups")
-    if got is None:
-        got = compact.cache["packed_road_groups"] = np.packbits(compact.road.groups.reshape(3, -1), axis=1)
-    return got
-
-
-def encode_input_3d_compact(compact, occupancy: np.ndarray | None = None) -> bytes:
-    """The 3D input of a CompactSample: its occupancy masks (packed_occupancy) and road groups as bit planes."""
-    occ = packed_occupancy(compact) if occupancy is None else occupancy
-    road = packed_road_groups(compact)
-    return _voxel_planes(occ.reshape(3 * NUM_HISTORY_STEPS, -1), road, NUM_HISTORY_STEPS, compact.size, compact.size)
 
 
 def codes_to_planes(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -434,7 +333,7 @@ def _try_voxel_planes(coords: np.ndarray, feats: np.ndarray, size: int | None) -
     road[lin] |= code & 0b111000
     codes |= road
     agents, road_planes = codes_to_planes(codes)
-    blob = _voxel_planes(agents, road_planes, t_n, h, w)
+    blob = voxel_planes_blob(agents, road_planes, t_n, h, w)
     header, parts = unpack_blob(blob)
     c2, f2 = decode_voxels(header, parts)
     if not (np.array_equal(c2, coords) and np.array_equal(f2.view(np.uint32), fb)):

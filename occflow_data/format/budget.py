@@ -10,11 +10,15 @@ under that key. An expectation is a tuple with, per axis, an int (that size) or 
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
+from pathlib import Path
 
+from ..errors import ShardError
 from ..schema import channels as ch
-from ..schema.grids import GRID_PRESETS, OUTPUT_SIZE
-from ..schema.sample import GT_CLASSES, GT_FIELDS, gt_key
+from ..schema.grids import GRID_PRESETS, OUTPUT_SIZE, grid_from_metadata
+from ..schema.info import gt_classes_from_metadata
+from ..schema.sample import GT_CLASSES, GT_FIELDS, gt_key, sample_keys
 
 MAX_ELEMENTS = 1 << 28  # no stored array may declare more elements, whatever else is known
 MAX_OTHER_BYTES = 64 << 20  # an array key outside the schema, read without metadata that sizes it
@@ -25,6 +29,9 @@ PART_SLACK = 1 << 16  # ... plus this (headers of tiny arrays)
 MAX_WAYPOINTS = 16
 MAX_INPUT_SIZE = max(g.input_size for g in GRID_PRESETS.values())  # H = W of the largest grid preset
 RASTER_KEYS_DTYPE = "<f4"  # input_2d and every gt_* array
+INPUT_3D_KEYS = ("input_3d_coords", "input_3d_feats")
+INPUT_3D = "input_3d"  # the stored key of the 3D input (both SPEC keys)
+METADATA_NAME = "metadata.json"  # a dataset's metadata document (what sizes its arrays exactly)
 
 
 def part_budget(array_bytes: int) -> int:
@@ -68,10 +75,6 @@ def schema_shapes(meta: Mapping) -> dict[str, tuple]:
     Raises:
         ValueError: a grid or ground-truth entry that is not one (hostile metadata is refused, not ignored).
     """
-    from ..schema.sample import sample_keys
-    from .encoding import INPUT_3D
-    from .metadata import grid_from_metadata, gt_classes_from_metadata
-
     if meta.get("grid") is None:
         return {}
     try:
@@ -82,3 +85,27 @@ def schema_shapes(meta: Mapping) -> dict[str, tuple]:
     size = spec["input_2d"].shape[-1]
     out[INPUT_3D] = (ch.INPUT_3D_TIME_STEPS, size, size)
     return out
+
+
+def read_dataset_metadata(directory: Path | str) -> dict:
+    """The metadata document of a dataset directory; ShardError if missing or not JSON."""
+    path = Path(directory) / METADATA_NAME
+    try:
+        meta = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ShardError("dataset has no metadata.json", path) from None
+    except (OSError, ValueError) as e:
+        raise ShardError(f"unreadable metadata: {e}", path) from e
+    if not isinstance(meta, dict):
+        raise ShardError("metadata.json is not a JSON object", path)
+    return meta
+
+
+def metadata_shapes(metadata: Mapping | str | Path | None) -> dict[str, tuple]:
+    """schema_shapes of a dataset's metadata given as a dict, its metadata.json or its directory ({} for None)."""
+    if metadata is None:
+        return {}
+    if not isinstance(metadata, Mapping):
+        path = Path(metadata)
+        metadata = read_dataset_metadata(path.parent if path.name == METADATA_NAME else path)
+    return schema_shapes(metadata)

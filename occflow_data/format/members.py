@@ -1,6 +1,6 @@
 """A sample as stored: its members, in both shard formats (docs/ENCODING.md, "Members").
 
-Every array key is one `.ofb` blob (encoding.py), the same bytes in a zarr chunk and a tar member; the two small
+Every array key is one `.ofb` blob (arrays.py), the same bytes in a zarr chunk and a tar member; the two small
 keys take each format's own plain form: in a tar `scenario_id.json` (a JSON string) and `sdc_pose.npy` (numpy's
 format, read with allow_pickle=False), in zarr a vlen-utf8 string chunk and a little-endian float64 chunk.
 Nothing is ever pickled.
@@ -13,27 +13,17 @@ import json
 import math
 import struct
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.lib import format as npy_format
 
 from ..errors import ShardError
 from . import checks
+from ..schema.sample import has_ground_truth
 from .blob import BlobError, ShardBlobError
-from .encoding import (
-    INPUT_3D,
-    INPUT_3D_KEYS,
-    decode_blob,
-    encode_array,
-    encode_gt,
-    encode_input_2d_compact,
-    encode_input_3d_compact,
-    member_keys,
-    members_for,
-    packed_occupancy,
-    packed_road_groups,
-)
-from .packed import PACKED_3D_KEY, is_raster_key
+from .arrays import INPUT_3D, INPUT_3D_KEYS, decode_blob, encode_array, member_keys, members_for
+from .packed_arrays import PACKED_3D_KEY, is_raster_key
 
 ZARR_STRING_EXT = "vlen"  # zarr's vlen-utf8 chunk of one string
 ZARR_POSE_EXT = "f8"  # zarr's bytes codec chunk of one little-endian float64 row
@@ -47,53 +37,45 @@ def _order(key: str) -> tuple[int, str]:
     return fixed.get(key, 4 if key.startswith("gt_") else 5), key
 
 
-def sample_has_ground_truth(sample) -> bool:
-    """Whether a sample (SPEC dict or compact) carries ground truth (False: test split, inputs only)."""
-    from ..raster.compact import CompactSample
-    from ..schema.sample import has_ground_truth
+@dataclass(frozen=True)
+class EncodedSample:
+    """A sample as a shard container takes it: key -> stored value in member order (encode_values), whether it
+    carries ground truth, and the manifest's counts (num_agents, num_voxels; -1: unknown)."""
 
-    return bool(sample.ground_truth) if isinstance(sample, CompactSample) else has_ground_truth(sample)
+    values: dict[str, object]
+    has_ground_truth: bool
+    counts: dict[str, int]
 
 
-def sample_counts(sample) -> dict[str, int]:
-    """The manifest's num_agents and num_voxels of a sample (-1: unknown).
+def encode_sample(sample, size: int | None = None) -> EncodedSample:
+    """An EncodedSample of a SPEC §5 dict, or of any sample that encodes itself (`sample.encode(size)`, as the
+    rasterizer's CompactSample does: occflow_data.raster.compact_encoding), or `sample` itself if already encoded.
 
-    num_agents is what the rasterizer reports (a CompactSample's agents.num_current: agents drawn at the current
-    step); a SPEC dict does not carry it, so its writer passes it in the sample's extra columns or it stays -1.
+    A SPEC dict does not carry num_agents (what its rasterizer drew): its writer passes it in the manifest's extra
+    columns, or it stays -1.
     """
-    from ..raster.compact import CompactSample
-
-    if isinstance(sample, CompactSample):
-        if sample.agents is None:
-            return {"num_agents": -1, "num_voxels": -1}
-        voxels = -1
-        if sample.with_input_3d:
-            occ = packed_occupancy(sample)
-            road = np.bitwise_or.reduce(packed_road_groups(sample), axis=0)
-            voxels = int(np.bitwise_count(np.bitwise_or.reduce(occ, axis=0) | road).sum(dtype=np.int64))
-        return {"num_agents": int(sample.agents.num_current), "num_voxels": voxels}
-    coords = sample.get("input_3d_coords")
-    return {"num_agents": -1, "num_voxels": -1 if coords is None else int(len(coords))}
+    if isinstance(sample, EncodedSample):
+        return sample
+    if isinstance(sample, Mapping):
+        coords = sample.get("input_3d_coords")
+        counts = {"num_agents": -1, "num_voxels": -1 if coords is None else int(len(coords))}
+        return EncodedSample(encode_values(sample, size), has_ground_truth(sample), counts)
+    return sample.encode(size)
 
 
-def encode_values(sample, size: int | None = None) -> dict[str, object]:
-    """Key -> stored value of a sample (a SPEC dict or a raster.compact.CompactSample), in member order: the
-    scenario id (str), sdc_pose (float64 [4]), a blob (bytes) per array key (INPUT_3D for the 3D pair) and the
-    JSON value of any other key. `size`: the grid's H = W (fixes the 3D input's grid)."""
-    from ..raster.compact import CompactSample
+def sample_has_ground_truth(sample) -> bool:
+    """Whether a sample (a SPEC dict, an EncodedSample or a sample that encodes itself) carries ground truth
+    (False: test split, inputs only)."""
+    return has_ground_truth(sample) if isinstance(sample, Mapping) else bool(sample.has_ground_truth)
 
+
+def encode_values(sample: Mapping, size: int | None = None) -> dict[str, object]:
+    """Key -> stored value of a SPEC §5 sample, in member order: the scenario id (str), sdc_pose (float64 [4]), a
+    blob (bytes) per array key (INPUT_3D for the 3D pair) and the JSON value of any other key. `size`: the grid's
+    H = W (fixes the 3D input's grid). A sample that encodes itself (encode_sample) gives its own values."""
+    if not isinstance(sample, Mapping):
+        return encode_sample(sample, size).values
     out: dict[str, object] = {}
-    if isinstance(sample, CompactSample):
-        sample.check_current()
-        out["scenario_id"], out["sdc_pose"] = sample.scenario_id, np.asarray(sample.sdc_pose, np.float64)
-        occupancy = packed_occupancy(sample) if sample.with_input_2d or sample.with_input_3d else None
-        if sample.with_input_2d:
-            out["input_2d"] = encode_input_2d_compact(sample, occupancy)
-        if sample.with_input_3d:
-            out[INPUT_3D] = encode_input_3d_compact(sample, occupancy)
-        for key in sorted(sample.ground_truth):
-            out[key] = encode_gt(key, sample.ground_truth[key], sample.flow_fractions.get(key))
-        return out
     keys = [k for k in sample if k not in INPUT_3D_KEYS] + ([INPUT_3D] if set(INPUT_3D_KEYS) & set(sample) else [])
     for key in sorted(keys, key=_order):
         if "." in key or "/" in key or key.startswith("_"):

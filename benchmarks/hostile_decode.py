@@ -38,6 +38,7 @@ CHILD = textwrap.dedent("""
     import numpy as np
     import occflow_data.storage
     from occflow_data.format.members import decode_member
+    from occflow_data.format.read_plan import ReadPlan
     from occflow_data.format.zarr_codec import decode_chunk
     from occflow_data.storage import occflow_decoder, open_webdataset, validate_dataset
     import webdataset as wds  # (imports torch when it is installed: before the baseline, like the rest)
@@ -55,7 +56,7 @@ CHILD = textwrap.dedent("""
         elif door == "handler":
             occflow_decoder("." + arg["member"], data)
         elif door == "packed":
-            decode_member(arg["member"], data, packed=True)
+            decode_member(arg["member"], data, ReadPlan(packed=True))
         elif door == "validate":
             report = validate_dataset(path)
             outcome = f"{len(report.faults)} faults"

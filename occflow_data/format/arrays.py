@@ -42,7 +42,8 @@ from .groups import (
     smallest_int,
     smallest_uint,
 )
-from .packed_arrays import PackedRaster, pack_voxel_codes
+from .packed_arrays import PackedRaster, is_raster_key, pack_voxel_codes
+from .read_plan import ALL, ReadPlan
 
 ENCODING_NAME = "occflow-ofb"
 ENCODING_VERSION = 2
@@ -125,7 +126,7 @@ def _budget(c: int, p: int) -> int:
     return part_budget(4 * c * p)
 
 
-def _selection(c: int, channels: Sequence[int] | None, full: bool) -> tuple[np.ndarray | None, int]:
+def _selection(c: int, channels: Sequence[int] | None, zero_others: bool) -> tuple[np.ndarray | None, int]:
     """(output row of every stored row, -1 where not read; None when all are read in place, output channels)."""
     if channels is None:
         return None, c
@@ -135,10 +136,10 @@ def _selection(c: int, channels: Sequence[int] | None, full: bool) -> tuple[np.n
     if sel.size and (int(sel.min()) < 0 or int(sel.max()) >= c):
         raise BlobError(f"channels {str(list(channels))[:80]} outside the raster's {c}")
     order = np.full(c, -1, np.int32 if c < 1 << 31 else np.int64)
-    order[sel] = sel if full else np.arange(len(sel))
+    order[sel] = sel if zero_others else np.arange(len(sel))
     if np.count_nonzero(order >= 0) != len(sel):
         raise BlobError(f"channels {str(list(channels))[:80]} repeat")
-    return order, c if full else len(sel)
+    return order, c if zero_others else len(sel)
 
 
 def _wanted(rows: list[int], order: np.ndarray | None) -> np.ndarray | None:
@@ -146,27 +147,35 @@ def _wanted(rows: list[int], order: np.ndarray | None) -> np.ndarray | None:
     return None if order is None else np.flatnonzero(order[np.asarray(rows, np.int64)] >= 0)
 
 
-def decode_raster(header: dict, parts: list, out: np.ndarray | None = None, channels: Sequence[int] | None = None,
-                  expect_shape: Sequence | None = None, full: bool = False,
-                  written: list | None = None) -> np.ndarray:
-    """The array of a raster blob; only `channels` (of the channel axis, in that order) when given, or with
-    `full` all channels with only `channels` decoded (the others +0.0).
-
-    Args:
-        out: an all-zero C-contiguous writable array of the output's dtype and shape to decode into.
-        expect_shape: BlobError unless the stored shape fits this (checks.check_shape: what the reader knows the
-            array must be).
-        written: collects (row of the uint32 [C, P] view, pixel indices) of every store (storage.reuse).
-    """
+def _raster_reading(header: dict, channels: Sequence[int] | None, zero_others: bool,
+                    expect_shape: Sequence | None) -> tuple:
+    """What a read of a raster blob makes: (output shape, dtype, channel axis, stored C, P, checked groups, output
+    row of every stored row or None, the stored rows' row mapping or None when rows stay in place)."""
     shape, dtype, axis, c, p = raster_meta(header)
     checks.check_shape(shape, expect_shape, "raster")
     if channels is not None and axis is None:
         raise BlobError("channels selected in a raster without a channel axis")
     groups = check_groups(header.get("groups"), c)
-    order, out_c = _selection(c, channels, full)
-    row_of = None if full else order
+    order, out_c = _selection(c, channels, zero_others)
+    row_of = None if zero_others else order
     if row_of is not None:
         shape = (out_c, *shape[1:]) if axis == 0 else (*shape[:-1], out_c)
+    return shape, dtype, axis, c, p, groups, order, row_of
+
+
+def decode_raster(header: dict, parts: list, out: np.ndarray | None = None, channels: Sequence[int] | None = None,
+                  expect_shape: Sequence | None = None, zero_others: bool = False,
+                  written: list | None = None) -> np.ndarray:
+    """The array of a raster blob; only `channels` (of the channel axis, in that order) when given, or with
+    `zero_others` all channels with only `channels` decoded (the others +0.0).
+
+    Args:
+        out: an all-zero C-contiguous writable array of the output's dtype and shape to decode into.
+        expect_shape: BlobError unless the stored shape fits this (checks.check_shape: what the reader knows the
+            array must be).
+        written: collects (row of the uint32 [C, P] view, pixel indices) of every store (clear_written).
+    """
+    shape, dtype, axis, c, p, groups, order, row_of = _raster_reading(header, channels, zero_others, expect_shape)
     if out is None:
         out = np.zeros(shape, dtype)  # (huge pages: a dense decode touches most of them; docs/BENCHMARKS.md)
     elif out.shape != shape or out.dtype != dtype or not out.flags.c_contiguous or not out.flags.writeable:
@@ -193,19 +202,12 @@ def clear_written(out: np.ndarray, written: list) -> None:
     written.clear()
 
 
-def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None, full: bool = False,
+def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None, zero_others: bool = False,
                 expect_shape: Sequence | None = None) -> PackedRaster:
-    """The stored entries of a raster blob (only `channels`: renumbered in that order, or in place with `full`)
-    without a dense array."""
-    shape, dtype, axis, c, p = raster_meta(header)
-    checks.check_shape(shape, expect_shape, "raster")
-    if channels is not None and axis is None:
-        raise BlobError("channels selected in a raster without a channel axis")
-    groups = check_groups(header.get("groups"), c)
-    order, out_c = _selection(c, channels, full)
-    row_of = None if full else order
-    if row_of is not None:
-        shape = (out_c, *shape[1:]) if axis == 0 else (*shape[:-1], out_c)
+    """The stored entries of a raster blob (only `channels`: renumbered in that order, or in place with
+    `zero_others`) without a dense array."""
+    shape, dtype, axis, c, p, groups, order, row_of = _raster_reading(header, channels, zero_others, expect_shape)
+    out_c = shape[0] if axis == 0 else shape[-1] if axis == -1 else 1
     size = math.prod(shape)
     index_dtype = np.int32 if size < 1 << 31 else np.int64
     store = Parts(parts, p, _budget(c, p), c)
@@ -491,28 +493,31 @@ def _raster_bytes(header: dict) -> int:
     return 4 * math.prod(shape)
 
 
-def decode_blob(key: str, blob: bytes | memoryview, out: np.ndarray | None = None, packed: bool = False,
-                channels: Sequence[int] | None = None, expect_shape: Sequence | None = None,
-                full: bool = False, written: list | None = None) -> dict:
-    """The sample keys of one array blob: {key: array} ({input_3d_coords, input_3d_feats} for the 3D input, or
-    {input_3d: PackedVoxels} when `packed`); raster keys come as PackedRaster when `packed`.
+def decode_blob(key: str, blob: bytes | memoryview, plan: ReadPlan = ALL, out: np.ndarray | None = None,
+                written: list | None = None) -> dict:
+    """The sample keys of one array blob as `plan` reads them: {key: array} ({input_3d_coords, input_3d_feats} for
+    the 3D input, or {input_3d: PackedVoxels} when packed); raster keys come as PackedRaster when packed, input_2d
+    with the plan's channels.
 
-    The stored array must fit `expect_shape` (what the caller's metadata says; default: budget.expected_shape of
-    `key`, the schema's envelope), a schema key must be of its kind and dtype, and any other key of at most
-    budget.MAX_OTHER_BYTES when nothing sizes it. Every failure is a BlobError, whatever the bytes.
+    The stored array must fit the plan's expectation for `key` (what the caller's metadata says; default:
+    budget.expected_shape, the schema's envelope), a schema key must be of its kind and dtype, and any other key of
+    at most budget.MAX_OTHER_BYTES when nothing sizes it. `out` (an all-zero array to decode a raster into) and
+    `written` are decode_raster's. Every failure is a BlobError, whatever the bytes.
     """
+    packed = plan.packed and (key == INPUT_3D or is_raster_key(key))
+    channels, zero_others = plan.channels_of(key), plan.zero_others
     try:
         header, parts = unpack_blob(blob)
         kind = header["kind"]
-        expect = expected_shape(key) if expect_shape is None else expect_shape
+        expect = expected_shape(key, plan.expect)
         _check_kind(key, kind, header)
         if kind == "raster":
             if expect is None and _raster_bytes(header) > MAX_OTHER_BYTES:
                 raise BlobError(f"raster of shape {header.get('shape')} is bigger than the {MAX_OTHER_BYTES} bytes "
                                 f"allowed for {key!r}")
             if packed:
-                return {key: pack_raster(header, parts, channels, full, expect)}
-            return {key: decode_raster(header, parts, out, channels, expect, full, written)}
+                return {key: pack_raster(header, parts, channels, zero_others, expect)}
+            return {key: decode_raster(header, parts, out, channels, expect, zero_others, written)}
         if kind == "voxel_planes":
             if packed:
                 return {INPUT_3D: decode_voxels(header, parts, True, expect)}

@@ -12,7 +12,7 @@ import io
 import json
 import math
 import struct
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +23,8 @@ from . import checks
 from ..schema.sample import has_ground_truth
 from .blob import BlobError, ShardBlobError
 from .arrays import INPUT_3D, INPUT_3D_KEYS, decode_blob, encode_array, member_keys, members_for
-from .packed_arrays import PACKED_3D_KEY, is_raster_key
+from .packed_arrays import PACKED_3D_KEY
+from .read_plan import ALL, ReadPlan
 
 ZARR_STRING_EXT = "vlen"  # zarr's vlen-utf8 chunk of one string
 ZARR_POSE_EXT = "f8"  # zarr's bytes codec chunk of one little-endian float64 row
@@ -202,20 +203,14 @@ def _decode_npy(key: str, data: bytes | memoryview) -> np.ndarray:
     return np.load(io.BytesIO(raw), allow_pickle=False)
 
 
-def decode_member(name: str, data: bytes | memoryview, out: Mapping[str, np.ndarray] | None = None,
-                  packed: bool = False, channels: Sequence[int] | None = None,
-                  expect: Mapping[str, tuple] | None = None, full: bool = False,
-                  written: Mapping[str, list] | None = None) -> dict:
-    """Decode one member to its sample keys; BlobError for any bytes that are not what the member must hold.
+def decode_member(name: str, data: bytes | memoryview, plan: ReadPlan = ALL,
+                  out: Mapping[str, np.ndarray] | None = None, written: Mapping[str, list] | None = None) -> dict:
+    """Decode one member to its sample keys as `plan` reads them (its columns aside); BlobError for any bytes that
+    are not what the member must hold.
 
     Args:
         out: for raster keys, an all-zero C-contiguous array (stored dtype, output shape) to decode into.
-        packed: give the raster keys (input_2d, gt_*) as PackedRaster and the 3D input as PackedVoxels.
-        channels: input_2d channels to decode (in this order); the others are never decoded. With `full`, input_2d
-            keeps all its channels, the others +0.0.
-        expect: key -> the shape the stored array must have (budget.schema_shapes of the dataset's metadata:
-            checked before decoding); a key without one gets the schema's envelope (budget.expected_shape).
-        written: raster key -> a list that collects where its decode stored values (encoding.clear_written).
+        written: raster key -> a list that collects where its decode stored values (arrays.clear_written).
     """
     key, _, ext = name.partition(".")
     if ext == "json":
@@ -230,23 +225,19 @@ def decode_member(name: str, data: bytes | memoryview, out: Mapping[str, np.ndar
         return {key: np.frombuffer(bytes(data), "<f8").astype(np.float64)}
     if ext != "ofb":
         raise BlobError(f"unknown member type {name[:100]!r} (an occflow sample holds .ofb, .json and .npy members)")
-    want_packed = packed and (key == INPUT_3D or is_raster_key(key))
-    return decode_blob(key, data, None if out is None else out.get(key), want_packed,
-                       channels if key == "input_2d" else None, None if expect is None else expect.get(key), full,
+    return decode_blob(key, data, plan, None if out is None else out.get(key),
                        None if written is None else written.get(key))
 
 
-def decode_members(members: Mapping[str, bytes | memoryview], columns: Iterable[str] | None = None,
-                   where: str = "", out: Mapping[str, np.ndarray] | None = None, packed: bool = False,
-                   channels: Sequence[int] | None = None, expect: Mapping[str, tuple] | None = None,
-                   full: bool = False, written: Mapping[str, list] | None = None) -> dict:
-    """A sample dict from its members (only `columns` when given); ShardBlobError (a ShardError and a BlobError)
-    naming `where` on bad bytes. See decode_member for the other arguments."""
-    cols = None if columns is None else set(columns)
+def decode_members(members: Mapping[str, bytes | memoryview], plan: ReadPlan = ALL, where: str = "",
+                   out: Mapping[str, np.ndarray] | None = None, written: Mapping[str, list] | None = None) -> dict:
+    """A sample dict from its members as `plan` reads them (only its columns); ShardBlobError (a ShardError and a
+    BlobError) naming `where` on bad bytes. See decode_member for `out` and `written`."""
+    cols = None if plan.columns is None else set(plan.columns)
     sample: dict = {}
     for name in members_for(members, cols):
         try:
-            sample.update(decode_member(name, members[name], out, packed, channels, expect, full, written))
+            sample.update(decode_member(name, members[name], plan, out, written))
         except ShardError:
             raise
         except MemoryError:

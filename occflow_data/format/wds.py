@@ -24,6 +24,7 @@ from pathlib import Path
 from .blob import BlobError, ShardBlobError
 from .budget import INPUT_3D, metadata_shapes
 from .members import decode_member, decode_members
+from .read_plan import ReadPlan
 
 MEMBER_TYPES = ("ofb", "json", "npy")  # what an occflow tar sample holds
 TAR_BLOCK = 512
@@ -47,7 +48,7 @@ class OccflowDecoder:
     directory), or without it the schema's envelope (format.budget); BlobError for anything else."""
 
     def __init__(self, metadata: Mapping | str | Path | None = None):
-        self.expect = metadata_shapes(metadata)
+        self.plan = ReadPlan(expect=metadata_shapes(metadata))
 
     def __call__(self, key: str, data: bytes):
         _refuse_inflating_decoder(sys._getframe(1))
@@ -56,7 +57,7 @@ class OccflowDecoder:
         if ext not in MEMBER_TYPES or not field or "." in field:
             raise BlobError(f"occflow shards hold no {name[:100]!r} member; refusing to decode it "
                             "(no pickles, no .gz)")
-        values = decode_member(name, data, expect=self.expect)
+        values = decode_member(name, data, self.plan)
         return values if field == INPUT_3D else values[field]
 
     def sample(self, sample: dict) -> dict:
@@ -64,7 +65,7 @@ class OccflowDecoder:
         naming the shard and key for bad bytes."""
         members = {k: v for k, v in sample.items() if not k.startswith("__")}
         where = f"{sample.get('__url__')}: sample {sample.get('__key__')!r}"
-        return decode_members(members, where=where, expect=self.expect)
+        return decode_members(members, self.plan, where=where)
 
 
 occflow_decoder = OccflowDecoder()

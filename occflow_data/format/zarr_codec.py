@@ -57,7 +57,7 @@ def _decode_chunk(data, shape: tuple[int, ...], dtype: np.dtype, channels) -> np
         if header.get("channel_axis") != 0:
             channels = None  # channel groups are along axis 1 of the array only for channels-first blobs
         out = lazy_zeros(inner, stored)
-        decode_raster(header, parts, out=out, channels=channels, expect_shape=inner, full=channels is not None)
+        decode_raster(header, parts, out=out, channels=channels, expect_shape=inner, zero_others=channels is not None)
         return out.reshape(shape)
     if kind == "voxel_planes":
         if dtype != np.uint8:

@@ -16,6 +16,7 @@ from ..format.blob import ShardBlobError
 from ..format.budget import schema_shapes
 from ..format.members import decode_members
 from ..format.packed_arrays import is_raster_key
+from ..format.read_plan import ReadPlan
 from .checksums import crc32c
 from .file_reads import as_shard_error, read_window
 from .manifest import read_manifest
@@ -120,6 +121,7 @@ class Dataset(Sequence):
         self.zero_others = bool(zero_others) and self.channels is not None
         self.channel_names = [ch.INPUT_2D_CHANNELS[c] for c in (self.channels or range(len(ch.INPUT_2D_CHANNELS)))]
         self._expect = self._expected_shapes()
+        self.plan = ReadPlan(self.columns, self.channels, self.zero_others, expect=self._expect)
         self._handles: dict[int, object] = {}
         self.reuse_outputs = bool(reuse_outputs)
         self._pool = OutputPool()
@@ -225,6 +227,7 @@ class Dataset(Sequence):
         if not -n <= i < n:
             raise IndexError(f"sample index {i} out of range for a dataset of {n}")
         i = i % n
+        plan = self.plan.with_packed(packed)
         members = self.members(i)
         given = {} if out is None else dict(out)
         record = {} if written is None else dict(written)
@@ -236,9 +239,7 @@ class Dataset(Sequence):
                     given[key], record[key] = got
                     pooled.append(key)
         try:
-            sample = decode_members(members, self.columns, where=self._where(i), out=given, packed=packed,
-                                    channels=self.channels, expect=self._expect, full=self.zero_others,
-                                    written=record)
+            sample = decode_members(members, plan, where=self._where(i), out=given, written=record)
         except BaseException:
             for key in pooled:
                 self._pool.discard(key, given[key])

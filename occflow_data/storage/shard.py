@@ -14,6 +14,7 @@ from ..atomic import replace_durably, temp_path, with_path
 from ..format.arrays import encoding_metadata
 from ..format.budget import schema_shapes
 from ..format.members import decode_members, encode_sample, tar_members, zarr_members
+from ..format.read_plan import ReadPlan
 from .checksums import crc32c_concat, shard_files
 from .tar_shard import TarShardWriter, iter_tar_members
 from .zarr_shard import ATTRS_KEY as ZARR_ATTRS_KEY
@@ -192,7 +193,6 @@ def shard_expectations(path: Path) -> dict[str, tuple]:
 
 def iter_shard(path: Path, columns: Iterable[str] | None = None) -> Iterator[dict]:
     """Decoded samples of one shard (only `columns` when given), in order, without a manifest."""
-    cols = None if columns is None else list(columns)
-    expect = shard_expectations(path)
+    plan = ReadPlan(columns=None if columns is None else tuple(columns), expect=shard_expectations(path))
     for index, members, _ in iter_shard_members(path):
-        yield decode_members(members, cols, where=f"{path}: sample {index}", expect=expect)
+        yield decode_members(members, plan, where=f"{path}: sample {index}")

@@ -27,6 +27,7 @@ from occflow_data.format.blob import BlobError
 from occflow_data.format.budget import ENVELOPE, MAX_OTHER_BYTES, schema_shapes
 from occflow_data.format.checks import largest
 from occflow_data.format.members import decode_member
+from occflow_data.format.read_plan import ReadPlan
 from occflow_data.format.wds import OccflowDecoder
 from occflow_data.format.zarr_codec import decode_chunk
 
@@ -90,9 +91,9 @@ def doors() -> dict[str, Callable[[str, bytes], object]]:
 
     return {
         "handler": lambda name, data: handler("." + name, data),
-        "dense": lambda name, data: decode_member(name, data, expect=EXACT),
-        "packed": lambda name, data: decode_member(name, data, packed=True, expect=EXACT),
-        "channels": lambda name, data: decode_member(name, data, channels=OCCUPANCY, expect=EXACT),
+        "dense": lambda name, data: decode_member(name, data, ReadPlan(expect=EXACT)),
+        "packed": lambda name, data: decode_member(name, data, ReadPlan(packed=True, expect=EXACT)),
+        "channels": lambda name, data: decode_member(name, data, ReadPlan(channels=OCCUPANCY, expect=EXACT)),
         "zarr": zarr,
         "zarr_partial": lambda name, data: zarr(name, data, np.arange(22)),
     }

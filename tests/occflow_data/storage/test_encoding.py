@@ -9,6 +9,7 @@ from occflow_data.format.blob import compress, pack_blob, unpack_blob
 from occflow_data.format.arrays import encode_input_3d, members_for
 from occflow_data.format.members import decode_members as decode_sample
 from occflow_data.format.members import encode_values, tar_members
+from occflow_data.format.read_plan import ReadPlan
 
 INPUT_3D_MEMBER = "input_3d.ofb"
 
@@ -102,11 +103,11 @@ def test_columns_decode_only_their_members(builders):
     s = builders.realistic_sample(CHALLENGE, seed=1, num_agents=5)
     members = encode_sample(s)
     assert members_for(members, ["input_3d_feats"]) == [INPUT_3D_MEMBER]
-    got = decode_sample(members, ["gt_vehicles_flow", "input_3d_feats", "scenario_id"])
+    got = decode_sample(members, ReadPlan(columns=["gt_vehicles_flow", "input_3d_feats", "scenario_id"]))
     assert sorted(got) == ["gt_vehicles_flow", "input_3d_feats", "scenario_id"]
     np.testing.assert_array_equal(got["gt_vehicles_flow"], s["gt_vehicles_flow"])
     with pytest.raises(ValueError, match="unknown columns.*nope"):
-        decode_sample(members, ["nope"])
+        decode_sample(members, ReadPlan(columns=["nope"]))
 
 
 def test_extra_keys_and_dtypes_are_kept():

@@ -13,6 +13,7 @@ from occflow_data.storage import open_dataset, read_manifest, validate_dataset, 
 from occflow_data.format.blob import BlobError, compress, decompress, frame_content_size, pack_blob, unpack_blob
 from occflow_data.format.arrays import decode_raster, encode_raster
 from occflow_data.format.members import decode_member
+from occflow_data.format.read_plan import ReadPlan
 
 
 def test_a_frame_must_declare_exactly_what_its_reader_expects():
@@ -139,8 +140,8 @@ def _every_door(name: str, blob: bytes, zarr_shape=None, zarr_dtype=np.float32):
     from occflow_testing.fuzz import EXACT
 
     doors = {"handler": lambda: occflow_decoder("." + name, blob),
-             "dense": lambda: decode_member(name, blob, expect=EXACT),
-             "packed": lambda: decode_member(name, blob, packed=True, expect=EXACT)}
+             "dense": lambda: decode_member(name, blob, ReadPlan(expect=EXACT)),
+             "packed": lambda: decode_member(name, blob, ReadPlan(packed=True, expect=EXACT))}
     if zarr_shape is not None:
         doors["zarr"] = lambda: decode_chunk(blob, zarr_shape, np.dtype(zarr_dtype))
     return {door: _peak_and_cpu(fn) for door, fn in doors.items()}

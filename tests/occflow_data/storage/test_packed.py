@@ -11,6 +11,7 @@ from occflow_data.format.arrays import encode_raster, pack_raster
 from occflow_data.format.members import decode_members as decode_sample
 from occflow_data.format.members import encode_values, tar_members
 from occflow_data.format.packed_arrays import PackedRaster, PackedVoxels, is_raster_key
+from occflow_data.format.read_plan import ReadPlan
 
 
 def encode_sample(sample) -> dict[str, bytes]:
@@ -85,7 +86,7 @@ def test_realistic_sample_packs_to_a_few_per_cent(builders):
     from occflow_data.schema import PAPER
 
     s = builders.realistic_sample(PAPER, seed=3, num_agents=50)
-    got = decode_sample(encode_sample(s), packed=True)
+    got = decode_sample(encode_sample(s), ReadPlan(packed=True))
     assert sorted(k for k in s if is_raster_key(k)) == sorted(RASTER_KEYS)
     for key in RASTER_KEYS:
         assert isinstance(got[key], PackedRaster)
@@ -123,7 +124,7 @@ def test_voxel_codes_pack_to_five_bytes_per_voxel_and_back(builders):
 
     s = builders.realistic_sample(PAPER, seed=4, num_agents=30)
     members = encode_sample(s)
-    got = decode_sample(members, packed=True)
+    got = decode_sample(members, ReadPlan(packed=True))
     assert "input_3d_coords" not in got and "input_3d_feats" not in got
     v = got["input_3d"]
     assert isinstance(v, PackedVoxels) and v.nnz == len(s["input_3d_coords"]) > 0
@@ -133,7 +134,7 @@ def test_voxel_codes_pack_to_five_bytes_per_voxel_and_back(builders):
     np.testing.assert_array_equal(coords, s["input_3d_coords"])
     np.testing.assert_array_equal(_bits(feats), _bits(s["input_3d_feats"]))
     assert coords.dtype == np.int32 and feats.dtype == np.float32
-    only = decode_sample(members, columns=["input_3d_feats"], packed=True)
+    only = decode_sample(members, ReadPlan(columns=["input_3d_feats"], packed=True))
     assert list(only) == ["input_3d"]  # a 3D column asked for keeps its packed form
 
 
@@ -141,7 +142,7 @@ def test_a_voxel_table_is_never_packed(builders):
     from occflow_data.schema import CHALLENGE
 
     s = builders.arbitrary_float_sample(CHALLENGE, seed=2, arbitrary_3d=True)  # features not 0/1: a table
-    got = decode_sample(encode_sample(s), packed=True)
+    got = decode_sample(encode_sample(s), ReadPlan(packed=True))
     assert "input_3d" not in got
     np.testing.assert_array_equal(got["input_3d_coords"], s["input_3d_coords"])
     np.testing.assert_array_equal(_bits(got["input_3d_feats"]), _bits(s["input_3d_feats"]))

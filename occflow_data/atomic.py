@@ -53,11 +53,18 @@ def with_path(e: OSError, path: Path) -> OSError:
     return e if e.filename is not None or e.errno is None else OSError(e.errno, f"{e.strerror} (writing)", str(path))
 
 
-def _remove(path: Path) -> None:
-    if path.is_dir() and not path.is_symlink():
-        shutil.rmtree(path, ignore_errors=True)
-    else:
-        path.unlink(missing_ok=True)
+def remove_path(path: str | os.PathLike, ignore_errors: bool = False) -> None:
+    """Remove a file, a link or a whole directory tree at `path` (nothing there: nothing to do); with
+    `ignore_errors`, what cannot be removed stays (a cleanup after a failure must not replace its error)."""
+    path = Path(path)
+    try:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink(missing_ok=True)
+    except OSError:
+        if not ignore_errors:
+            raise
 
 
 def replace_durably(tmp: str | os.PathLike, final: str | os.PathLike) -> None:
@@ -78,7 +85,7 @@ def atomic_path(final: str | os.PathLike, fsync: bool = True) -> Iterator[Path]:
             fsync_file(tmp)
         replace_durably(tmp, final)
     except BaseException as e:  # a full or read-only disk, or an interrupt: leave nothing half-written behind
-        _remove(tmp)
+        remove_path(tmp, ignore_errors=True)
         if isinstance(e, OSError):
             raise with_path(e, final) from e
         raise

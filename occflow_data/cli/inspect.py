@@ -13,11 +13,11 @@ from pathlib import Path
 import click
 
 from ..errors import OccflowError, ShardError
+from ..storage.names import SHARD_SUFFIXES as _SHARD_SUFFIXES
 from .errors import ToolError
 from .options import Progress, quiet_option
 
 VIEWS = ("sheet", "channels", "overlay", "compare", "filmstrip")
-_SHARD_SUFFIXES = (".zarr", ".tar")
 
 
 def resolve_path(path: Path) -> tuple[Path | None, Path | None]:

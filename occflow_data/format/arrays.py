@@ -33,7 +33,9 @@ from .budget import (
 )
 from .groups import (
     ONE_BITS,
+    GroupCodec,
     Parts,
+    Ratio,
     check_groups,
     decode_group,
     encode_dense_group,
@@ -105,7 +107,7 @@ def encode_raster(a: np.ndarray, channel_axis: int | None = None, groups: list[l
     for rows in groups:
         contiguous = rows == list(range(rows[0], rows[-1] + 1))
         sub = np.ascontiguousarray(x[rows[0] : rows[-1] + 1] if contiguous else x[rows])
-        descs.append({"rows": rows, **encode_dense_group(sub, parts)})
+        descs.append(encode_dense_group(rows, sub, parts))
     header = {"kind": "raster", "dtype": a.dtype.str, "shape": list(a.shape), "channel_axis": channel_axis,
               "groups": descs}
     return pack_blob(header, parts)
@@ -189,7 +191,7 @@ def decode_raster(header: dict, parts: list, out: np.ndarray | None = None, chan
     for g in groups:
         want = _wanted(g["rows"], order)
         if want is None or len(want):
-            decode_group(g, store, x, want, row_of, stores)
+            decode_group(GroupCodec.from_dict(g, store), store, x, want, row_of, stores)
     return out
 
 
@@ -215,7 +217,7 @@ def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None
     for g in groups:
         want = _wanted(g["rows"], order)
         if want is None or len(want):
-            found.extend(group_rows(g, store, want))
+            found.extend(group_rows(GroupCodec.from_dict(g, store), store, want))
     n = sum(len(pix) for _, pix, _ in found)
     index, vals = np.empty(n, index_dtype), np.empty(n, np.uint32)
     start = 0
@@ -258,9 +260,9 @@ def encode_flow_fractions(flow: np.ndarray, cells: np.ndarray, den: np.ndarray, 
     parts = [compress(np.packbits(mask), 1), compress(shuffle_bytes(den.astype(den_dtype)), 6)]
     parts += [compress(shuffle_bytes(q[i].astype(q_dtype)), 6) for i in range(2)]
     parts += [compress(shuffle_bytes(r[i].astype(r_dtype)), 6) for i in range(2)]
-    group = {"rows": [0, 1], "codec": "ratio", "mask": 0, "n": len(cells), "den": 1, "den_bytes": den_dtype.itemsize,
-             "q": [2, 3], "q_bytes": q_dtype.itemsize, "r": [4, 5], "r_bytes": r_dtype.itemsize}
-    header = {"kind": "raster", "dtype": "<f4", "shape": list(flow.shape), "channel_axis": -1, "groups": [group]}
+    group = Ratio([0, 1], 0, len(cells), 1, den_dtype.itemsize, [2, 3], q_dtype.itemsize, [4, 5], r_dtype.itemsize)
+    header = {"kind": "raster", "dtype": "<f4", "shape": list(flow.shape), "channel_axis": -1,
+              "groups": [group.to_dict()]}
     return pack_blob(header, parts)
 
 
@@ -274,10 +276,7 @@ def encode_gt(key: str, value: np.ndarray, fractions=None) -> bytes:
         return encode_raster(value, channel_axis=-1)
     x = _channels_view(np.ascontiguousarray(value).view(np.uint32), 0 if value.ndim == 3 else None)
     parts: list[bytes] = []
-    group = {
-        "rows": list(range(x.shape[0])),
-        **encode_dense_group(x, parts, ("zeros", "bits", "sparse"), first_fit=True),
-    }
+    group = encode_dense_group(list(range(x.shape[0])), x, parts, ("zeros", "bits", "sparse"), first_fit=True)
     header = {"kind": "raster", "dtype": value.dtype.str, "shape": list(value.shape),
               "channel_axis": 0 if value.ndim == 3 else None, "groups": [group]}
     return pack_blob(header, parts)

@@ -21,7 +21,9 @@ decompressing (blob.decompress).
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from typing import ClassVar
 
 import numpy as np
 
@@ -166,24 +168,26 @@ def _nonzero_pixels(x: np.ndarray) -> np.ndarray:
     return np.flatnonzero(x.any(axis=0)) if x.shape[0] > 1 else np.flatnonzero(x[0] != 0)
 
 
-def encode_dense_group(x: np.ndarray, parts: list[bytes], codecs=("zeros", "bits", "palette", "sparse"),
-                       first_fit: bool = False) -> dict:
-    """Encode a uint32 [C, P] group with the smallest applicable codec of `codecs` (with `first_fit`, the first
-    applicable one: faster), appending its parts to `parts`.
+def encode_dense_group(rows: list[int], x: np.ndarray, parts: list[bytes],
+                       codecs=("zeros", "bits", "palette", "sparse"), first_fit: bool = False) -> dict:
+    """Encode a uint32 [C, P] group of raster rows `rows` with the smallest applicable codec of `codecs` (with
+    `first_fit`, the first applicable one: faster), appending its parts to `parts`.
 
     Returns:
-        The group description without "rows" (codec name, part indices, parameters).
+        The group's header entry (GroupCodec.to_dict).
     """
     assert x.dtype == np.uint32 and x.ndim == 2, (x.dtype, x.shape)
     c, p = x.shape
     pix = _nonzero_pixels(x)
     if len(pix) == 0 and "zeros" in codecs:
-        return {"codec": "zeros"}
-    options: list[tuple[dict, list[bytes]]] = []
+        return Zeros(rows).to_dict()
+    options: list[tuple[Callable[[int], dict], list[bytes]]] = []  # (the entry given its first part, parts)
     if "bits" in codecs:
         ones = x == ONE_BITS
         if np.count_nonzero(ones) == np.count_nonzero(x):
-            options.append(({"codec": "bits", "planes": list(range(c)), "nplanes": c},
+            # (this writer has always put the part last; the compact encoders write Bits' own field order)
+            options.append((lambda first: _reordered(Bits(rows, first, list(range(c)), c).to_dict(),
+                                                     ("rows", "codec", "planes", "nplanes", "part")),
                             [compress(np.packbits(ones, axis=1), 1)]))
     if "palette" in codecs and len(pix) and not (first_fit and options):
         tuples = np.ascontiguousarray(x[:, pix].T)  # [n, C]
@@ -194,82 +198,107 @@ def encode_dense_group(x: np.ndarray, parts: list[bytes], codecs=("zeros", "bits
             ids = np.zeros(p, id_dtype)
             ids[pix] = inverse.reshape(-1) + 1
             table = np.frombuffer(uniq.tobytes(), "<u4").reshape(k, c).T  # [C, K]
-            options.append(({"codec": "palette", "k": k, "id_bytes": id_dtype.itemsize},
+            options.append((lambda first: Palette(rows, k, id_dtype.itemsize, first, first + 1).to_dict(),
                             [compress(shuffle_bytes(ids) if id_dtype.itemsize > 1 else ids, 6),
                              compress(shuffle_bytes(table), 6)]))
     if ("sparse" in codecs and not (first_fit and options)) or not options:
         mask = np.zeros(p, bool)
         mask[pix] = True
-        options.append(({"codec": "sparse", "n": int(len(pix))},
+        options.append((lambda first: Sparse(rows, int(len(pix)), first, first + 1).to_dict(),
                         [compress(np.packbits(mask), 1), compress(shuffle_bytes(x[:, pix]), 6)]))
-    desc, own = min(options, key=lambda o: sum(map(len, o[1])))
+    entry, own = min(options, key=lambda o: sum(map(len, o[1])))
     first = len(parts)
     parts.extend(own)
-    refs = {"bits": ("part",), "palette": ("ids", "table"), "sparse": ("mask", "values")}[desc["codec"]]
-    return {**desc, **{name: first + j for j, name in enumerate(refs)}}
+    return entry(first)
 
 
-# -- the one parser ----------------------------------------------------------------------------------------------
+def _reordered(entry: dict, order: tuple[str, ...]) -> dict:
+    return {k: entry[k] for k in order}
+
+
+# -- the group codecs --------------------------------------------------------------------------------------------
 #
-# Every group field is checked before it is used (checks.py): part references exist, counts are bounded by what
-# they count (pixels by P, planes and table rows by the raster's C channels, everything inflated by the budget of
-# Parts), index lists lie inside what they index and, where a repeat has no use (the planes of a mask union), are
-# distinct. check_groups has already made every group's rows distinct channels, each in one group only, so a
+# One frozen dataclass per codec, in one registry (CODECS), as zarr-python's codecs are: from_dict checks every
+# field of a group's header entry against its raster before it is used (checks.py: part references exist, counts
+# are bounded by what they count — pixels by P, planes and table rows by the raster's C channels, everything
+# inflated by the budget of Parts — and index lists lie inside what they index and, where a repeat has no use,
+# are distinct); to_dict gives the entry back, its fields in the order the encoders write them; read yields the
+# decoded rows. check_groups has already made every group's rows distinct channels, each in one group only, so a
 # decode does each stored row's work once: the work and the memory of a decode are O(header) in Python plus
-# numpy work bounded by the inflated parts and rows x P.
+# numpy work bounded by the inflated parts and rows x P. A group whose rows a read does not want is never parsed.
+
+CODECS: dict[str, type[GroupCodec]] = {}
 
 
-def check_groups(groups, c: int) -> list[dict]:
-    """The groups of a raster header: a list of {rows, codec, ...} whose rows are distinct channels in [0, c), no
-    channel in two groups (a channel in none is +0.0), each codec known."""
-    if not isinstance(groups, list):
-        raise BlobError(f"raster groups {str(groups)[:80]!r} are not a list")
-    seen: set[int] = set()
-    listed = 0
-    for g in groups:
-        if not isinstance(g, dict):
-            raise BlobError(f"raster group {str(g)[:80]!r} is not an object")
-        rows = checks.index_list(g.get("rows"), c, "group row")
-        if g.get("codec") not in _READERS:
-            raise BlobError(f"unknown channel codec {str(g.get('codec'))[:80]!r}")
-        listed += len(rows)
-        seen.update(rows)
-        if len(seen) != listed:
-            raise BlobError("raster groups list a channel twice (within a group or in two groups)")
-    return groups
+def register(cls: type[GroupCodec]) -> type[GroupCodec]:
+    """Add a codec class to CODECS under its `name`."""
+    CODECS[cls.name] = cls
+    return cls
 
 
-def group_rows(desc: dict, parts: Parts, want: Sequence[int] | None = None,
-               zeros_ok: bool = False) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """The decoded group row by row: (row, ascending pixel indices, uint32 values there); all other pixels +0.0.
+@dataclass(frozen=True)
+class GroupCodec:
+    """A group of raster rows (channels) and how they are stored; subclasses add the fields of their codec."""
 
-    Values may be one uint32 scalar for all pixels (``bits``). Only the rows at positions `want` of the group's
-    rows are decoded (None: all). With `zeros_ok` the listed values may include +0.0 (what a scatter into zeros
-    can take: it saves filtering them out). The one place that parses the codecs: dense decoding scatters these,
-    packing keeps them. `desc` must have passed check_groups.
-    """
-    group = desc["rows"]
-    want = range(len(group)) if want is None else want
-    if len(want) == 0:
+    name: ClassVar[str]
+    rows: list[int]
+
+    @classmethod
+    def from_dict(cls, data: Mapping, raster: Parts) -> GroupCodec:
+        """The codec of a checked header entry (`rows` checked by check_groups) of a raster whose parts are
+        `raster` (BlobError naming the field that does not fit)."""
+        return CODECS[data["codec"]].parse(data, raster)
+
+    @classmethod
+    def parse(cls, data: Mapping, raster: Parts) -> GroupCodec:
+        return cls(data["rows"])
+
+    def to_dict(self) -> dict:
+        """The header entry: rows, codec and the codec's fields (flags only when set)."""
+        out = {"rows": self.rows, "codec": self.name}
+        for f in fields(self)[1:]:
+            value = getattr(self, f.name)
+            if not (f.default is False and value is False):
+                out[f.name] = value
+        return out
+
+    def read(self, parts: Parts, want: Sequence[int], zeros_ok: bool) -> Iterator[tuple[int, np.ndarray, object]]:
+        """(row, ascending pixel indices, uint32 values there) of the rows at positions `want`; see group_rows."""
         return iter(())
-    return _READERS[desc["codec"]](desc, parts, group, want, zeros_ok)
 
 
-def _zeros(desc, parts, group, want, zeros_ok):
-    return iter(())
+@register
+@dataclass(frozen=True)
+class Zeros(GroupCodec):
+    """Every value is +0.0."""
+
+    name: ClassVar[str] = "zeros"
 
 
-def _bits(desc, parts, group, want, zeros_ok):
-    n = checks.count(desc, "nplanes", parts.c, "bits group")
-    planes = checks.index_list(desc.get("planes"), n, "plane", length=len(group))
-    packed = parts.packed(parts.ref(desc, "part"), n)
-    for i in want:
-        yield group[i], set_bits(packed[planes[i]], parts.p), ONE_BITS
+@register
+@dataclass(frozen=True)
+class Bits(GroupCodec):
+    """Every value is +0.0 or 1.0; plane `planes[i]` of `part` (packed bit planes [nplanes, P]) is row i."""
+
+    name: ClassVar[str] = "bits"
+    part: int = 0
+    planes: list[int] = field(default_factory=list)
+    nplanes: int = 0
+
+    @classmethod
+    def parse(cls, data: Mapping, raster: Parts) -> Bits:
+        n = checks.count(data, "nplanes", raster.c, "bits group")
+        planes = checks.index_list(data.get("planes"), n, "plane", length=len(data["rows"]))
+        return cls(data["rows"], raster.ref(data, "part"), planes, n)
+
+    def read(self, parts, want, zeros_ok):
+        packed = parts.packed(self.part, self.nplanes)
+        for i in want:
+            yield self.rows[i], set_bits(packed[self.planes[i]], parts.p), ONE_BITS
 
 
-def _table(desc: dict, parts: Parts, tn: int, k: int, delta: bool) -> tuple[np.ndarray, np.ndarray]:
-    """(uint32 table [tn, k], whether each table row holds a non-zero entry) of an ids or idmap group."""
-    i = parts.ref(desc, "table")
+def _table(parts: Parts, i: int, tn: int, k: int, delta: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(uint32 table [tn, k] of part i, whether each table row holds a non-zero entry) of an ids or idmap group."""
     raw = parts.array(i, np.uint32, tn * k, shuffled=True).reshape(tn, k)
     table = raw
     if delta:  # entries stored as differences of successive bit patterns (mod 2**32)
@@ -280,44 +309,13 @@ def _table(desc: dict, parts: Parts, tn: int, k: int, delta: bool) -> tuple[np.n
     return table, row_nonzero
 
 
-def _ids(desc, parts, group, want, zeros_ok):
-    codec = desc["codec"]
-    id_dtype = checks.choice(desc, "id_bytes", _ID_DTYPES)
-    if codec == "palette":
-        k = checks.count(desc, "k", MAX_PALETTE, "palette group")
-        i = parts.ref(desc, "table")
-        table = parts.array(i, np.uint32, len(group) * k, shuffled=True).reshape(len(group), k)  # ids 1..k
-        row_nonzero = np.any(table != 0, axis=1)
-        trows = range(len(group))
-    else:
-        tn, k = checks.count(desc, "tn", parts.c, "ids group"), checks.count(desc, "k", 1 << 31, "ids group")
-        trows = checks.index_list(desc.get("trows"), tn, "table row", length=len(group))
-        table, row_nonzero = _table(desc, parts, tn, k, checks.flag(desc, "table_delta"))
-    ids_part = parts.ref(desc, "ids")
-    if codec == "ids":
-        nplanes = checks.count(desc, "nplanes", parts.c, "ids group")
-        planes = checks.index_list(desc.get("planes"), nplanes, "mask plane", unique=True, nonempty=True)
-        pix = parts.union(parts.ref(desc, "mask"), nplanes, planes)
-        n = checks.count(desc, "count", parts.p, "ids group")
-        if n != len(pix):
-            raise BlobError(f"ids group has {n} ids for {len(pix)} pixels")
-        total = checks.count(desc, "total", 1 << 40, "ids group")
-        offset = checks.count(desc, "offset", total, "ids group")
-        if offset + n > total:
-            raise BlobError(f"ids [{offset}, {offset + n}) outside the {total} stored")
-        stream = parts.array(ids_part, id_dtype, total, shuffled=True)
-        if checks.flag(desc, "ids_delta"):  # stored as differences of successive ids (mod 2**bits)
-            plain = stream
-            stream = parts.derived(("ids", ids_part, id_dtype.str, total), stream.nbytes,
-                                   f"part {ids_part} cumulated", lambda: np.cumsum(plain, dtype=id_dtype))
-        ids = stream[offset : offset + n]
-    else:
-        ids = parts.array(ids_part, id_dtype, parts.p, shuffled=True)
-        pix = np.flatnonzero(ids != 0)  # (a scan of bools is several times faster than one of ints)
-        ids = ids[pix]
+def _id_rows(rows: list[int], want, pix: np.ndarray, ids: np.ndarray, table: np.ndarray, row_nonzero: np.ndarray,
+             trows, k: int, zeros_ok: bool, first: int = 0):
+    """The rows of a group that stores an id per listed pixel and a table of values per id (id `first` + j is
+    table column j)."""
     sel = ids.astype(np.intp)  # (fancy indexing is fastest with intp indices)
-    if codec == "palette":
-        sel -= 1  # palette id i > 0 is table column i - 1 (0: all zero, never listed)
+    if first:
+        sel -= first
     if sel.size and int(sel.max()) >= k:
         raise BlobError(f"id {int(sel.max())} beyond the table's {k} entries")
     for i in want:
@@ -326,61 +324,247 @@ def _ids(desc, parts, group, want, zeros_ok):
             continue
         values = table[t][sel]
         if zeros_ok:
-            yield group[i], pix, values
+            yield rows[i], pix, values
             continue
         keep = np.flatnonzero(values)
         if len(keep) == len(values):
-            yield group[i], pix, values
+            yield rows[i], pix, values
         else:  # only the non-zero values: fewer scattered stores and untouched zero pages
-            yield group[i], pix[keep], values[keep]
+            yield rows[i], pix[keep], values[keep]
 
 
-def _masked(desc, parts, what: str) -> tuple[int, np.ndarray]:
-    """(n, the n pixels of the group's one-plane mask part)."""
-    n = checks.count(desc, "n", parts.p, what)
-    pix = parts.plane_pixels(parts.ref(desc, "mask"), 1, 0)
+@register
+@dataclass(frozen=True)
+class Palette(GroupCodec):
+    """A part with an id per pixel (0 = all zero) and a part with the table [C, K] of non-zero tuples (id i > 0 is
+    column i - 1)."""
+
+    name: ClassVar[str] = "palette"
+    k: int = 0
+    id_bytes: int = 1
+    ids: int = 0
+    table: int = 0
+
+    @classmethod
+    def parse(cls, data: Mapping, raster: Parts) -> Palette:
+        checks.choice(data, "id_bytes", _ID_DTYPES)
+        k = checks.count(data, "k", MAX_PALETTE, "palette group")
+        return cls(data["rows"], k, data["id_bytes"], raster.ref(data, "ids"), raster.ref(data, "table"))
+
+    def read(self, parts, want, zeros_ok):
+        table = parts.array(self.table, np.uint32, len(self.rows) * self.k, shuffled=True).reshape(len(self.rows),
+                                                                                                 self.k)
+        row_nonzero = np.any(table != 0, axis=1)
+        ids = parts.array(self.ids, _ID_DTYPES[self.id_bytes], parts.p, shuffled=True)
+        pix = np.flatnonzero(ids != 0)  # (a scan of bools is several times faster than one of ints)
+        return _id_rows(self.rows, want, pix, ids[pix], table, row_nonzero, range(len(self.rows)), self.k, zeros_ok,
+                        first=1)
+
+
+@register
+@dataclass(frozen=True)
+class IdMap(GroupCodec):
+    """A part with an id per pixel (0 = none) and a table part [tn, K] of values: row i is table[trows[i]][id]."""
+
+    name: ClassVar[str] = "idmap"
+    ids: int = 0
+    id_bytes: int = 1
+    table: int = 0
+    k: int = 0
+    tn: int = 0
+    trows: list[int] = field(default_factory=list)
+    table_delta: bool = False
+
+    @classmethod
+    def parse(cls, data: Mapping, raster: Parts) -> IdMap:
+        checks.choice(data, "id_bytes", _ID_DTYPES)
+        tn, k = checks.count(data, "tn", raster.c, "ids group"), checks.count(data, "k", 1 << 31, "ids group")
+        trows = checks.index_list(data.get("trows"), tn, "table row", length=len(data["rows"]))
+        delta = checks.flag(data, "table_delta")
+        return cls(data["rows"], raster.ref(data, "ids"), data["id_bytes"], raster.ref(data, "table"), k, tn, trows,
+                   delta)
+
+    def read(self, parts, want, zeros_ok):
+        table, row_nonzero = _table(parts, self.table, self.tn, self.k, self.table_delta)
+        ids = parts.array(self.ids, _ID_DTYPES[self.id_bytes], parts.p, shuffled=True)
+        pix = np.flatnonzero(ids != 0)
+        return _id_rows(self.rows, want, pix, ids[pix], table, row_nonzero, self.trows, self.k, zeros_ok)
+
+
+@register
+@dataclass(frozen=True)
+class Ids(GroupCodec):
+    """The union of `planes` of the bit-plane part `mask` gives the pixels; part `ids` holds one id per such pixel
+    (raster order, from `offset`, `count` of them, of a stream of `total`), a table part [tn, K] the values: row i
+    is table[trows[i]][id]. Ids and table may be stored as differences of successive values (the deltas)."""
+
+    name: ClassVar[str] = "ids"
+    mask: int = 0
+    nplanes: int = 0
+    planes: list[int] = field(default_factory=list)
+    ids: int = 0
+    offset: int = 0
+    count: int = 0
+    total: int = 0
+    id_bytes: int = 1
+    table: int = 0
+    k: int = 0
+    tn: int = 0
+    trows: list[int] = field(default_factory=list)
+    table_delta: bool = False
+    ids_delta: bool = False
+
+    @classmethod
+    def parse(cls, data: Mapping, raster: Parts) -> Ids:
+        checks.choice(data, "id_bytes", _ID_DTYPES)
+        tn, k = checks.count(data, "tn", raster.c, "ids group"), checks.count(data, "k", 1 << 31, "ids group")
+        trows = checks.index_list(data.get("trows"), tn, "table row", length=len(data["rows"]))
+        table_delta = checks.flag(data, "table_delta")
+        table, ids = raster.ref(data, "table"), raster.ref(data, "ids")
+        nplanes = checks.count(data, "nplanes", raster.c, "ids group")
+        planes = checks.index_list(data.get("planes"), nplanes, "mask plane", unique=True, nonempty=True)
+        mask = raster.ref(data, "mask")
+        n = checks.count(data, "count", raster.p, "ids group")
+        total = checks.count(data, "total", 1 << 40, "ids group")
+        offset = checks.count(data, "offset", total, "ids group")
+        if offset + n > total:
+            raise BlobError(f"ids [{offset}, {offset + n}) outside the {total} stored")
+        return cls(data["rows"], mask, nplanes, planes, ids, offset, n, total, data["id_bytes"], table, k, tn, trows,
+                   table_delta, checks.flag(data, "ids_delta"))
+
+    def read(self, parts, want, zeros_ok):
+        table, row_nonzero = _table(parts, self.table, self.tn, self.k, self.table_delta)
+        pix = parts.union(self.mask, self.nplanes, self.planes)
+        if self.count != len(pix):
+            raise BlobError(f"ids group has {self.count} ids for {len(pix)} pixels")
+        id_dtype = _ID_DTYPES[self.id_bytes]
+        stream = parts.array(self.ids, id_dtype, self.total, shuffled=True)
+        if self.ids_delta:  # stored as differences of successive ids (mod 2**bits)
+            plain = stream
+            stream = parts.derived(("ids", self.ids, id_dtype.str, self.total), stream.nbytes,
+                                   f"part {self.ids} cumulated", lambda: np.cumsum(plain, dtype=id_dtype))
+        ids = stream[self.offset : self.offset + self.count]
+        return _id_rows(self.rows, want, pix, ids, table, row_nonzero, self.trows, self.k, zeros_ok)
+
+
+def _masked(parts: Parts, mask: int, n: int, what: str) -> np.ndarray:
+    """The n pixels of a group's one-plane mask part."""
+    pix = parts.plane_pixels(mask, 1, 0)
     if len(pix) != n:
         raise BlobError(f"{what} mask has {len(pix)} pixels set, its header says {n}")
-    return n, pix
+    return pix
 
 
-def _sparse(desc, parts, group, want, zeros_ok):
-    n, pix = _masked(desc, parts, "sparse group")
-    values = parts.array(parts.ref(desc, "values"), np.uint32, len(group) * n, shuffled=True).reshape(len(group), n)
-    for i in want:
-        yield group[i], pix, values[i]
+@register
+@dataclass(frozen=True)
+class Sparse(GroupCodec):
+    """A part with the P-bit mask of pixels with a non-zero tuple and a part with their values [C, n]."""
+
+    name: ClassVar[str] = "sparse"
+    n: int = 0
+    mask: int = 0
+    values: int = 0
+
+    @classmethod
+    def parse(cls, data: Mapping, raster: Parts) -> Sparse:
+        n = checks.count(data, "n", raster.p, "sparse group")
+        return cls(data["rows"], n, raster.ref(data, "mask"), raster.ref(data, "values"))
+
+    def read(self, parts, want, zeros_ok):
+        pix = _masked(parts, self.mask, self.n, "sparse group")
+        values = parts.array(self.values, np.uint32, len(self.rows) * self.n, shuffled=True).reshape(len(self.rows),
+                                                                                                   self.n)
+        for i in want:
+            yield self.rows[i], pix, values[i]
 
 
-def _ratio(desc, parts, group, want, zeros_ok):
-    n, pix = _masked(desc, parts, "ratio group")
-    den_dtype = checks.choice(desc, "den_bytes", _ID_DTYPES)
-    q_dtype, r_dtype = checks.choice(desc, "q_bytes", _NUM_DTYPES), checks.choice(desc, "r_bytes", _NUM_DTYPES)
-    q_parts = checks.index_list(desc.get("q"), parts.count, "q part", length=len(group))
-    r_parts = checks.index_list(desc.get("r"), parts.count, "r part", length=len(group))
-    den_int = parts.array(parts.ref(desc, "den"), den_dtype, n, shuffled=True).astype(np.int64)
-    den = den_int.astype(np.float64)
-    for i in want:
-        q = parts.array(q_parts[i], q_dtype, n, shuffled=True).astype(np.int64)
-        num = (q * den_int + parts.array(r_parts[i], r_dtype, n, shuffled=True)).astype(np.float64)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            values = (num / den).astype(np.float32).view(np.uint32)
-        if zeros_ok:
-            yield group[i], pix, values
-            continue
-        keep = np.flatnonzero(values != 0)
-        yield group[i], pix[keep], values[keep]
+@register
+@dataclass(frozen=True)
+class Ratio(GroupCodec):
+    """float32 values that are float32(num / den) of integers: a P-bit mask, per masked pixel a den and, per row,
+    num as q * den + r with q = round(num / den) (the ground truth flow: a mean of integer displacements)."""
+
+    name: ClassVar[str] = "ratio"
+    mask: int = 0
+    n: int = 0
+    den: int = 0
+    den_bytes: int = 1
+    q: list[int] = field(default_factory=list)
+    q_bytes: int = 1
+    r: list[int] = field(default_factory=list)
+    r_bytes: int = 1
+
+    @classmethod
+    def parse(cls, data: Mapping, raster: Parts) -> Ratio:
+        n = checks.count(data, "n", raster.p, "ratio group")
+        mask = raster.ref(data, "mask")
+        for key, options in (("den_bytes", _ID_DTYPES), ("q_bytes", _NUM_DTYPES), ("r_bytes", _NUM_DTYPES)):
+            checks.choice(data, key, options)
+        q = checks.index_list(data.get("q"), raster.count, "q part", length=len(data["rows"]))
+        r = checks.index_list(data.get("r"), raster.count, "r part", length=len(data["rows"]))
+        return cls(data["rows"], mask, n, raster.ref(data, "den"), data["den_bytes"], q, data["q_bytes"], r,
+                   data["r_bytes"])
+
+    def read(self, parts, want, zeros_ok):
+        pix = _masked(parts, self.mask, self.n, "ratio group")
+        n = self.n
+        q_dtype, r_dtype = _NUM_DTYPES[self.q_bytes], _NUM_DTYPES[self.r_bytes]
+        den_int = parts.array(self.den, _ID_DTYPES[self.den_bytes], n, shuffled=True).astype(np.int64)
+        den = den_int.astype(np.float64)
+        for i in want:
+            q = parts.array(self.q[i], q_dtype, n, shuffled=True).astype(np.int64)
+            num = (q * den_int + parts.array(self.r[i], r_dtype, n, shuffled=True)).astype(np.float64)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                values = (num / den).astype(np.float32).view(np.uint32)
+            if zeros_ok:
+                yield self.rows[i], pix, values
+                continue
+            keep = np.flatnonzero(values != 0)
+            yield self.rows[i], pix[keep], values[keep]
 
 
-_READERS = {"zeros": _zeros, "bits": _bits, "ids": _ids, "idmap": _ids, "palette": _ids, "sparse": _sparse,
-            "ratio": _ratio}
+def check_groups(groups, c: int) -> list[dict]:
+    """The groups of a raster header: a list of {rows, codec, ...} whose rows are distinct channels in [0, c), no
+    channel in two groups (a channel in none is +0.0), each codec known (its other fields: GroupCodec.from_dict,
+    when a read wants the group's rows)."""
+    if not isinstance(groups, list):
+        raise BlobError(f"raster groups {str(groups)[:80]!r} are not a list")
+    seen: set[int] = set()
+    listed = 0
+    for g in groups:
+        if not isinstance(g, dict):
+            raise BlobError(f"raster group {str(g)[:80]!r} is not an object")
+        rows = checks.index_list(g.get("rows"), c, "group row")
+        if g.get("codec") not in CODECS:
+            raise BlobError(f"unknown channel codec {str(g.get('codec'))[:80]!r}")
+        listed += len(rows)
+        seen.update(rows)
+        if len(seen) != listed:
+            raise BlobError("raster groups list a channel twice (within a group or in two groups)")
+    return groups
 
 
-def decode_group(desc: dict, parts: Parts, out: np.ndarray, want: Sequence[int] | None = None,
+def group_rows(codec: GroupCodec, parts: Parts, want: Sequence[int] | None = None,
+               zeros_ok: bool = False) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """The decoded group row by row: (row, ascending pixel indices, uint32 values there); all other pixels +0.0.
+
+    Values may be one uint32 scalar for all pixels (``bits``). Only the rows at positions `want` of the group's
+    rows are decoded (None: all). With `zeros_ok` the listed values may include +0.0 (what a scatter into zeros
+    can take: it saves filtering them out). The one place that reads the codecs: dense decoding scatters these,
+    packing keeps them.
+    """
+    want = range(len(codec.rows)) if want is None else want
+    if len(want) == 0:
+        return iter(())
+    return codec.read(parts, want, zeros_ok)
+
+
+def decode_group(codec: GroupCodec, parts: Parts, out: np.ndarray, want: Sequence[int] | None = None,
                  row_of: np.ndarray | None = None, written: list | None = None) -> None:
     """Write the rows at positions `want` of a group (None: all) into `out`, a uint32 [R, P] array that is all
     zero there (row r goes to out[row_of[r]] when `row_of` is given, else to out[r]); `written` collects (output
     row, pixels) of every store, what a reused buffer must clear."""
-    for r, pix, values in group_rows(desc, parts, want, zeros_ok=True):
+    for r, pix, values in group_rows(codec, parts, want, zeros_ok=True):
         r = r if row_of is None else int(row_of[r])
         if written is not None:
             written.append((r, pix))

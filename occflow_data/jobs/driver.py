@@ -45,7 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import errors
-from ..atomic import write_bytes_atomic
+from ..atomic import remove_path, write_bytes_atomic
 from ..schema.ids import id_for_log
 from ..storage.names import CHECKSUMS_NAME as CHECKSUMS
 from ..urls import is_url, redact
@@ -61,7 +61,6 @@ from .lock import DirectoryLock
 from .inputs import expand_inputs, input_fingerprint, inputs_have_future, task_name
 from .parts import (
     _recorded_exclusions,
-    _remove,
     jsonl_bytes,
     read_jsonl,
     read_task_record,
@@ -285,7 +284,7 @@ def _clean_merge_temps(out_dir: Path) -> None:
     the names occflow_data.atomic.temp_path gives them, never another file."""
     for entry in os.listdir(out_dir):
         if _MERGE_TEMP.fullmatch(entry):
-            _remove(out_dir / entry)
+            remove_path(out_dir / entry)
 
 
 def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path | str], names: list[str], t0: float,

@@ -13,17 +13,16 @@ import json
 import logging
 import os
 import re
-import shutil
 from pathlib import Path
 
-from ..storage.names import PARTS_DIR, SHARDS_DIR
+from ..atomic import remove_path
+from ..storage.names import PARTS_DIR, SHARD_SUFFIXES, SHARDS_DIR
 from .config import JobConfigError
 
 log = logging.getLogger(__name__)
 
 SHARD_INDEX_DIGITS = 5
 _PART_SUFFIXES = (".parquet", ".rejects.jsonl", ".json")
-_SHARD_SUFFIXES = (".zarr", ".tar")
 
 
 def shard_name(task: str, k: int, fmt: str) -> str:
@@ -64,17 +63,10 @@ def _owned_by(name: str, entry: str) -> bool:
     task's; any other file (a user's notes, a backup copy, ".<final>.tmp-mine") is not the task's and is never
     removed.
     """
-    finals = (rf"{re.escape(name)}-\d{{{SHARD_INDEX_DIGITS}}}(?:{'|'.join(map(re.escape, _SHARD_SUFFIXES))})"
+    finals = (rf"{re.escape(name)}-\d{{{SHARD_INDEX_DIGITS}}}(?:{'|'.join(map(re.escape, SHARD_SUFFIXES))})"
               rf"|{re.escape(name)}(?:{'|'.join(map(re.escape, _PART_SUFFIXES))})")
     temps = r"\.tmp-\d+-[0-9a-f]{8}|\.old-[0-9a-f]{8}"
     return re.fullmatch(rf"(?:{finals})|\.(?:{finals})(?:{temps})", entry) is not None
-
-
-def _remove(path: Path) -> None:
-    if path.is_dir() and not path.is_symlink():
-        shutil.rmtree(path)
-    else:
-        path.unlink(missing_ok=True)
 
 
 def clean_task_outputs(out_dir: Path, name: str, keep_complete_shards: bool = False) -> None:
@@ -89,7 +81,7 @@ def clean_task_outputs(out_dir: Path, name: str, keep_complete_shards: bool = Fa
             is_temp = entry.startswith(".")  # temp names (ours and storage's) are hidden files
             if keep_complete_shards and sub == SHARDS_DIR and not is_temp:
                 continue
-            _remove(d / entry)
+            remove_path(d / entry)
 
 
 def _task_record_path(out_dir: Path, name: str) -> Path:

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..format.arrays import INPUT_3D, encode_gt, voxel_planes_blob
 from ..format.blob import compress, pack_blob, shuffle_bytes
-from ..format.groups import packed_bytes
+from ..format.groups import Bits, Ids, packed_bytes
 from ..format.members import EncodedSample
 from ..schema import channels as ch
 from ..schema.grids import NUM_HISTORY_STEPS
@@ -62,8 +62,7 @@ def encode_input_2d_compact(compact, occupancy: np.ndarray | None = None) -> byt
     occ = np.concatenate([occ3[0], occ3[1] | occ3[2]])  # vehicle t0..t10, pedestrian or cyclist t0..t10
     n_planes = 2 * NUM_HISTORY_STEPS
     parts = [compress(occ, 1)]
-    groups: list[dict] = [{"rows": list(range(n_planes)), "codec": "bits", "part": 0,
-                           "planes": list(range(n_planes)), "nplanes": n_planes}]
+    groups: list[dict] = [Bits(list(range(n_planes)), 0, list(range(n_planes)), n_planes).to_dict()]
 
     # Attribute channels: each step's agent ids at its occupied pixels (the union of its two occupancy planes).
     n_agents = len(a.classes)
@@ -76,27 +75,25 @@ def encode_input_2d_compact(compact, occupancy: np.ndarray | None = None) -> byt
     parts += [_ids_part(stream), _table_part(table)]
     offset = 0
     for t, s in enumerate(streams):
-        groups.append({"rows": [g.start + t for g in (ch.Z, ch.VELOCITY_X, ch.VELOCITY_Y, ch.SPEED)], "codec": "ids",
-                       "mask": 0, "nplanes": n_planes, "planes": [t, NUM_HISTORY_STEPS + t],
-                       "ids": 1, "offset": offset, "count": len(s), "total": len(stream),
-                       "id_bytes": stream.dtype.itemsize, "table": 2, "k": n_agents, "tn": len(table),
-                       "trows": [k * NUM_HISTORY_STEPS + t for k in range(4)]})
+        rows = [g.start + t for g in (ch.Z, ch.VELOCITY_X, ch.VELOCITY_Y, ch.SPEED)]
+        groups.append(Ids(rows, mask=0, nplanes=n_planes, planes=[t, NUM_HISTORY_STEPS + t], ids=1, offset=offset,
+                          count=len(s), total=len(stream), id_bytes=stream.dtype.itemsize, table=2, k=n_agents,
+                          tn=len(table), trows=[k * NUM_HISTORY_STEPS + t for k in range(4)]).to_dict())
         offset += len(s)
 
     def id_group(rows: list[int], ids: np.ndarray, table: np.ndarray, delta: bool = False) -> dict:
         first = len(parts)
         mask, values = _mask_and_stream(ids)
         parts.extend([compress(mask, 1), _ids_part(values, delta), _table_part(table, delta)])
-        return {"rows": rows, "codec": "ids", "mask": first, "nplanes": 1, "planes": [0], "ids": first + 1,
-                "offset": 0, "count": len(values), "total": len(values), "id_bytes": values.dtype.itemsize,
-                "table": first + 2, "k": table.shape[1], "tn": len(table), "trows": list(range(len(rows))),
-                **({"table_delta": True, "ids_delta": True} if delta else {})}
+        return Ids(rows, mask=first, nplanes=1, planes=[0], ids=first + 1, offset=0, count=len(values),
+                   total=len(values), id_bytes=values.dtype.itemsize, table=first + 2, k=table.shape[1], tn=len(table),
+                   trows=list(range(len(rows))), table_delta=delta, ids_delta=delta).to_dict()
 
     groups.append(id_group([ch.WIDTH, ch.HEIGHT, ch.LENGTH], a.box_ids, a.sizes.T))
     drawn = np.flatnonzero(r.drawn)
     road = np.packbits(r.masks[drawn].reshape(len(drawn), -1), axis=1)
-    groups.append({"rows": [ch.ROAD_ALL + int(k) for k in drawn], "codec": "bits", "part": len(parts),
-                   "planes": list(range(len(drawn))), "nplanes": len(drawn)})
+    road_rows = [ch.ROAD_ALL + int(k) for k in drawn]
+    groups.append(Bits(road_rows, len(parts), list(range(len(drawn))), len(drawn)).to_dict())
     parts.append(compress(road, 3))
     if r.lane is not None:
         groups.append(

@@ -11,7 +11,8 @@ from .dataset import Dataset, open_dataset, resolve_channels
 from .dataset_writer import dataset_metadata, write_dataset
 from .manifest import MANIFEST_COLUMNS, read_manifest, write_manifest
 from .metadata import read_dataset_metadata, write_dataset_metadata
-from .shard import FORMATS, iter_shard, shard_suffix, write_shard
+from .names import FORMATS
+from .shard import iter_shard, shard_suffix, write_shard
 from .validate import ValidationReport, validate_dataset
 
 __all__ = [

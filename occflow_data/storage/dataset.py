@@ -21,9 +21,8 @@ from .checksums import crc32c
 from .file_reads import as_shard_error, read_window
 from .manifest import read_manifest
 from .metadata import check_schema_version, read_dataset_metadata
-from .names import MANIFEST_NAME, METADATA_NAME
+from .names import FORMATS, MANIFEST_NAME, METADATA_NAME
 from .reuse import OutputPool
-from .shard import FORMATS
 
 ChannelSpec = str | int | slice | Iterable
 

@@ -17,7 +17,7 @@ from ..schema import SCHEMA_VERSION, GridPreset, describe_dataset
 from ..schema.grids import grid_from_metadata
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
 from ..schema.info import has_ground_truth_from_metadata
-from .names import METADATA_NAME, SHARDS_DIR
+from .names import FORMATS, METADATA_NAME, SHARDS_DIR
 
 
 
@@ -49,8 +49,6 @@ def metadata_document(fmt: str, grid: GridPreset, raster_meta: Mapping, counts: 
 
 def write_dataset_metadata(out_dir: Path, meta: dict) -> Path:
     """Write `out_dir/metadata.json` atomically; schema_version, code_version and encoding are filled in if absent."""
-    from .shard import FORMATS
-
     if meta.get("format") not in FORMATS:
         raise ValueError(f"metadata format {meta.get('format')!r} must be one of {FORMATS}")
     doc = {"schema_version": SCHEMA_VERSION, "code_version": __version__, "encoding": encoding_metadata(), **meta}

@@ -13,3 +13,6 @@ PARTS_DIR = "_parts"
 REJECTS_NAME = "rejects.jsonl"
 RESOLVED_CONFIG_NAME = "resolved_config.json"
 LOCK_NAME = ".rasterize.lock"
+FORMAT_SUFFIXES = {"zarr": ".zarr", "webdataset": ".tar"}  # shards/<name>.zarr (a zarr group), <name>.tar
+FORMATS = tuple(FORMAT_SUFFIXES)
+SHARD_SUFFIXES = tuple(FORMAT_SUFFIXES.values())

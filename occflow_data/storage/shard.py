@@ -5,23 +5,22 @@ from __future__ import annotations
 import contextlib
 import itertools
 import json
-import shutil
 import uuid
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
-from ..atomic import replace_durably, temp_path, with_path
+from ..atomic import remove_path, replace_durably, temp_path, with_path
 from ..format.arrays import encoding_metadata
 from ..format.budget import schema_shapes
-from ..format.members import decode_members, encode_sample, tar_members, zarr_members
+from ..format.members import decode_members, encode_sample
 from ..format.read_plan import ReadPlan
 from .checksums import crc32c_concat, shard_files
+from .names import FORMAT_SUFFIXES, FORMATS, SHARD_SUFFIXES
 from .tar_shard import TarShardWriter, iter_tar_members
 from .zarr_shard import ATTRS_KEY as ZARR_ATTRS_KEY
 from .zarr_shard import ZarrShardWriter, iter_zarr_members
 
-FORMATS = ("zarr", "webdataset")
-_SUFFIX = {"zarr": ".zarr", "webdataset": ".tar"}
+WRITERS = {"zarr": ZarrShardWriter, "webdataset": TarShardWriter}
 MANIFEST_SOURCE_DEFAULTS = {"source_file": "", "source_record": -1, "source_offset": -1}
 
 
@@ -40,24 +39,17 @@ def shard_metadata(meta: dict) -> dict:
 def shard_suffix(fmt: str) -> str:
     """'.zarr' for zarr, '.tar' for webdataset."""
     try:
-        return _SUFFIX[fmt]
+        return FORMAT_SUFFIXES[fmt]
     except KeyError:
         raise ValueError(f"unknown shard format {fmt!r}; choose one of {FORMATS}") from None
 
 
 def shard_format(path: Path) -> str:
     """The format of a shard path, from its suffix."""
-    for fmt, suffix in _SUFFIX.items():
+    for fmt, suffix in FORMAT_SUFFIXES.items():
         if Path(path).name.endswith(suffix):
             return fmt
-    raise ValueError(f"{path}: not a shard (expected a name ending in one of {sorted(_SUFFIX.values())})")
-
-
-def _remove(path: Path) -> None:
-    if path.is_dir() and not path.is_symlink():
-        shutil.rmtree(path)
-    elif path.exists() or path.is_symlink():
-        path.unlink()
+    raise ValueError(f"{path}: not a shard (expected a name ending in one of {sorted(SHARD_SUFFIXES)})")
 
 
 def _replace(tmp: Path, path: Path) -> None:
@@ -67,7 +59,7 @@ def _replace(tmp: Path, path: Path) -> None:
         old = path.with_name(f".{path.name}.old-{uuid.uuid4().hex[:8]}")
         replace_durably(path, old)
         replace_durably(tmp, path)
-        _remove(old)
+        remove_path(old)
     else:
         replace_durably(tmp, path)
 
@@ -129,17 +121,12 @@ def write_shard(
     path.parent.mkdir(parents=True, exist_ok=True)
     writer = None
     try:
-        writer = ZarrShardWriter(tmp, attrs) if fmt == "zarr" else TarShardWriter(tmp, attrs)
+        writer = WRITERS[fmt](tmp, attrs)
         for index, (sample, extra) in enumerate(items):
             encoded = encode_sample(sample, size)
-            values = encoded.values
-            sid = values.get("scenario_id", "")
-            if fmt == "zarr":
-                members = zarr_members(values)
-                files, offsets = writer.add(members)
-            else:
-                members = tar_members(values)
-                files, offsets = writer.add(members, sid)
+            sid = encoded.values.get("scenario_id", "")
+            added = writer.add(encoded.values)
+            members = added.members
             row = {"scenario_id": sid, **MANIFEST_SOURCE_DEFAULTS, **encoded.counts, **extra}
             row.update(
                 shard=shard_name,
@@ -148,8 +135,8 @@ def write_shard(
                 checksum=crc32c_concat(members.values()),
                 has_ground_truth=encoded.has_ground_truth,
                 member_names=list(members),
-                member_files=[f"{shard_name}/{f}" if f else shard_name for f in files],
-                member_offsets=offsets,
+                member_files=[f"{shard_name}/{f}" if f else shard_name for f in added.files],
+                member_offsets=added.offsets,
                 member_sizes=[len(b) for b in members.values()],
                 member_checksums=[crc32c_concat([b]) for b in members.values()],
             )
@@ -161,8 +148,7 @@ def write_shard(
         if writer is not None:
             with contextlib.suppress(OSError):  # closing flushes, and a full disk fails that flush too
                 writer.abort()
-        if tmp.exists():
-            _remove(tmp)
+        remove_path(tmp, ignore_errors=True)  # (a failed cleanup must not hide why the write failed)
         raise
     files = json.dumps(shard_files(path))
     for row in rows:

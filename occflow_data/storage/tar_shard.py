@@ -14,11 +14,13 @@ import io
 import os
 import re
 import tarfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 from ..errors import ShardError
+from ..format.members import tar_members
 from ..schema.ids import id_filename
+from .container import ShardWriter
 
 BLOCK = tarfile.BLOCKSIZE
 MAX_MEMBER_BYTES = 1 << 30
@@ -47,23 +49,22 @@ def sample_key(scenario_id: str, used: set[str], longest_member: int = 0) -> str
     return key
 
 
-class TarShardWriter:
-    """Appends samples' members to a new tar file at `path` (the caller renames it into place)."""
+class TarShardWriter(ShardWriter):
+    """Appends samples' members to a new tar file at `path` (the caller renames it into place); `attrs` (what a
+    zarr shard records in its group) has no place in a tar: the dataset's metadata.json holds it."""
 
     def __init__(self, path: Path, attrs: dict | None = None):
-        self.path = Path(path)
+        super().__init__(path)
         self._file = open(self.path, "xb")
         self._tar = tarfile.open(fileobj=self._file, mode="w", format=tarfile.USTAR_FORMAT)
         self._keys: set[str] = set()
-        self.member_names: list[str] | None = None
 
-    def add(self, members: dict[str, bytes], scenario_id: str) -> tuple[list[str], list[int]]:
-        """Append one sample; returns (the file of each member, relative to the shard: "", its data offsets)."""
+    def members(self, values: Mapping[str, object]) -> dict[str, bytes]:
+        return tar_members(values)
+
+    def append(self, members: dict[str, bytes], scenario_id: str) -> tuple[list[str], list[int]]:
+        """Write one sample; returns (the file of each member, relative to the shard: "", its data offsets)."""
         names = list(members)
-        if self.member_names is None:
-            self.member_names = names
-        elif names != self.member_names:
-            raise ValueError(f"{self.path}: sample members {names} differ from the shard's {self.member_names}")
         key = sample_key(scenario_id, self._keys, max(len(name.encode()) for name in names))
         offsets = []
         for name, data in members.items():

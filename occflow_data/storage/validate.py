@@ -16,8 +16,8 @@ from ..schema.grids import grid_from_metadata
 from ..schema.info import gt_classes_from_metadata, has_ground_truth_from_metadata
 from .checksums import check_dataset_checksums, crc32c_concat, shard_files
 from .dataset import Dataset, confined
-from .names import SHARDS_DIR
-from .shard import _SUFFIX, iter_shard_members
+from .names import SHARD_SUFFIXES, SHARDS_DIR
+from .shard import iter_shard_members
 
 _REQUIRED = ("scenario_id", "shard", "index_in_shard", "checksum", "member_names", "member_files", "member_offsets",
              "member_sizes", "member_checksums", "shard_files")
@@ -90,7 +90,7 @@ def _check_disk(root: Path, shards: list[str], report: ValidationReport) -> None
             rel = p.relative_to(root).as_posix()
             if p.name.startswith("."):
                 report.warnings.append(f"{rel}: leftover temporary file (not part of the dataset)")
-            elif any(p.name.endswith(s) for s in _SUFFIX.values()):
+            elif p.name.endswith(SHARD_SUFFIXES):
                 if rel not in listed:
                     report.faults.append(Fault("shard on disk is not in the manifest", rel))
             elif not (p.name == "zarr.json" and p.is_file() and not p.is_symlink()):

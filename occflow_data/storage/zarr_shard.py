@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import struct
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -26,9 +27,10 @@ from ..atomic import write_bytes_atomic, write_text_atomic
 from ..errors import ShardError
 from ..schema import channels as ch
 from ..format.blob import read_header
-from ..format.members import ZARR_POSE_EXT, ZARR_STRING_EXT
+from ..format.members import ZARR_POSE_EXT, ZARR_STRING_EXT, zarr_members
 from ..format.zarr_codec import CODEC_NAME
 from .checksums import crc32c
+from .container import ShardWriter
 from .file_reads import read_window
 
 ATTRS_KEY = "occflow_shard"
@@ -115,17 +117,17 @@ def write_group_json(path: Path, attrs: dict | None = None) -> None:
     _write_json(Path(path) / "zarr.json", {"zarr_format": 3, "node_type": "group", "attributes": attrs or {}})
 
 
-class ZarrShardWriter:
-    """Appends samples' chunks to a new zarr group at `path` (the caller renames it into place)."""
+class ZarrShardWriter(ShardWriter):
+    """Appends samples' chunks to a new zarr group at `path` (the caller renames it into place); `attrs` go into
+    the group's attributes (ATTRS_KEY)."""
 
     def __init__(self, path: Path, attrs: dict):
-        self.path = Path(path)
+        super().__init__(path)
         self.path.mkdir()
         self._attrs = attrs
         self._files: dict[str, object] = {}
         self._index: dict[str, list[tuple[int, int]]] = {}
         self._shapes: dict[str, tuple[list[int], str]] = {}
-        self.member_names: list[str] | None = None
         self.count = 0
 
     def _spec(self, name: str, data: bytes) -> tuple[list[int], str]:
@@ -142,13 +144,11 @@ class ZarrShardWriter:
         raise ValueError(f"sample key {key!r} is stored as a {header['kind']} blob, which a zarr array cannot hold "
                          "(a 3D input of non-binary features: use the webdataset format)")
 
-    def add(self, members: dict[str, bytes]) -> tuple[list[str], list[int]]:
-        """Append one sample; returns (each member's file relative to the shard, its offset in that file)."""
-        names = list(members)
-        if self.member_names is None:
-            self.member_names = names
-        elif names != self.member_names:
-            raise ValueError(f"{self.path}: sample members {names} differ from the shard's {self.member_names}")
+    def members(self, values: Mapping[str, object]) -> dict[str, bytes]:
+        return zarr_members(values)
+
+    def append(self, members: dict[str, bytes], scenario_id: str) -> tuple[list[str], list[int]]:
+        """Write one sample; returns (each member's file relative to the shard, its offset in that file)."""
         files, offsets = [], []
         for name, data in members.items():
             key = name.partition(".")[0]

@@ -79,8 +79,7 @@ def rewrite_dataset(root: Path, replace: dict[tuple[int, str], bytes]) -> Path:
             writer = TarShardWriter(tmp)
         for j, members in zip(idx, originals):
             new = {n: replace.get((j, n), bytes(b)) for n, b in members.items()}
-            is_zarr = shard_format(path) == "zarr"
-            _, offsets = writer.add(new) if is_zarr else writer.add(new, rows[j]["scenario_id"])
+            _, offsets = writer.add_members(new, rows[j]["scenario_id"])
             rows[j].update(byte_size=sum(map(len, new.values())), checksum=crc32c_concat(new.values()),
                            member_offsets=offsets, member_sizes=[len(b) for b in new.values()],
                            member_checksums=[crc32c_concat([b]) for b in new.values()])

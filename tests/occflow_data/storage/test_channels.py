@@ -48,7 +48,7 @@ def test_occupancy_only_decodes_no_attribute_group(dataset_dir, monkeypatch):
     real = codecs.group_rows
 
     def spy(desc, parts, rows, **kw):
-        seen.append(desc["rows"][0])
+        seen.append(desc.rows[0])
         return real(desc, parts, rows, **kw)
 
     monkeypatch.setattr(codecs, "group_rows", spy)

@@ -44,7 +44,7 @@ def test_plain_zarr_decodes_only_the_selected_channel_groups(tmp_path, builders,
     real = codecs.group_rows
 
     def spy(desc, parts, rows, **kw):
-        seen.append(desc["rows"][0])
+        seen.append(desc.rows[0])
         return real(desc, parts, rows, **kw)
 
     monkeypatch.setattr(codecs, "group_rows", spy)

@@ -1,22 +1,31 @@
-"""occflow_data: WOMD readers, rasterizer, shards and metrics for occupancy-and-flow prediction (no torch)."""
+"""occflow_data: WOMD readers, rasterizer, shards and metrics for occupancy-and-flow prediction (no torch).
+
+The two entry points a user starts from are forwarded, not re-declared, so they cannot drift from the functions
+they name (and `import occflow_data` stays light: a zarr reader loading the codec pays for nothing else):
+
+- `open_dataset(path, columns=None, channels=None, zero_others=False, reuse_outputs=False)`: a rasterized dataset
+  directory (zarr or webdataset, detected) as a sequence of samples (occflow_data.storage.open_dataset).
+- `dataset_info(path)`: its grid, input_2d channel names and ground-truth classes (occflow_data.schema.DatasetInfo;
+  occflow_data.storage.dataset_info).
+"""
+
+from importlib import import_module
 
 from ._version import __version__
 
 __all__ = ["__version__", "dataset_info", "open_dataset"]
 
-
-def open_dataset(path, columns=None, channels=None, zero_others=False):
-    """Open a rasterized dataset directory (zarr or webdataset, detected) as a sequence of samples; `columns`
-    limits the keys, `channels` the input_2d channels read (see occflow_data.storage.open_dataset)."""
-    from .storage.dataset import open_dataset as _open
-
-    return _open(path, columns=columns, channels=channels, zero_others=zero_others)
+_FORWARDED = {"open_dataset": "occflow_data.storage.dataset", "dataset_info": "occflow_data.storage.metadata"}
 
 
-def dataset_info(path):
-    """The grid, input_2d channel names and ground-truth classes of a dataset directory (its metadata.json), as a
-    `occflow_data.schema.DatasetInfo`: e.g. `dataset_info("ds").channels("vehicle_occupancy_t*", "road_all")`."""
-    from .schema.info import DatasetInfo
-    from .storage.metadata import read_dataset_metadata
+def __getattr__(name: str):
+    """The forwarded functions, imported on first use (PEP 562)."""
+    module = _FORWARDED.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = globals()[name] = getattr(import_module(module), name)
+    return value
 
-    return DatasetInfo.from_metadata(read_dataset_metadata(path))
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_FORWARDED})

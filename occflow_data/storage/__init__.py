@@ -1,6 +1,7 @@
-"""Shards (zarr v3 groups of real arrays and webdataset tars) of encoded samples, the manifest, metadata, reading
-and validation. `zarr_codec` registers the occflow codec with zarr; `wds.occflow_decoder` is the webdataset
-handler."""
+"""Shard containers (zarr v3 groups of real arrays, webdataset tars) of encoded samples and the dataset directory
+around them: manifest, metadata, checksums, reading and validation. The sample format itself is
+occflow_data.format (its zarr codec registers with zarr on import here too; `occflow_decoder` is its webdataset
+handler, re-exported below with the other public names)."""
 
 from ..format import zarr_codec  # noqa: F401  (registers the codec with zarr when occflow is imported first)
 from ..format.members import decode_members as decode_sample
@@ -10,7 +11,7 @@ from .checksums import write_dataset_checksums
 from .dataset import Dataset, open_dataset, resolve_channels
 from .dataset_writer import dataset_metadata, write_dataset
 from .manifest import MANIFEST_COLUMNS, read_manifest, write_manifest
-from .metadata import read_dataset_metadata, write_dataset_metadata
+from .metadata import dataset_info, read_dataset_metadata, write_dataset_metadata
 from .names import FORMATS
 from .shard import iter_shard, shard_suffix, write_shard
 from .validate import ValidationReport, validate_dataset
@@ -20,6 +21,7 @@ __all__ = [
     "MANIFEST_COLUMNS",
     "Dataset",
     "ValidationReport",
+    "dataset_info",
     "dataset_metadata",
     "decode_sample",
     "encode_values",

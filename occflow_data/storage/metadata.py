@@ -16,7 +16,7 @@ from ..format.budget import read_dataset_metadata
 from ..schema import SCHEMA_VERSION, GridPreset, describe_dataset
 from ..schema.grids import grid_from_metadata
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
-from ..schema.info import has_ground_truth_from_metadata
+from ..schema.info import DatasetInfo, has_ground_truth_from_metadata
 from .names import FORMATS, METADATA_NAME, SHARDS_DIR
 
 
@@ -61,6 +61,12 @@ def write_dataset_metadata(out_dir: Path, meta: dict) -> Path:
         write_group_json(out_dir / SHARDS_DIR)
     path = out_dir / METADATA_NAME
     return write_text_atomic(path, json.dumps(doc, indent=1, sort_keys=True, allow_nan=False))
+
+
+def dataset_info(path: str | Path) -> DatasetInfo:
+    """The grid, input_2d channel names and ground-truth classes of a dataset directory (its metadata.json), as a
+    `occflow_data.schema.DatasetInfo`: e.g. `dataset_info("ds").channels("vehicle_occupancy_t*", "road_all")`."""
+    return DatasetInfo.from_metadata(read_dataset_metadata(path))
 
 
 def check_schema_version(meta: dict, path: Path) -> None:

@@ -91,7 +91,7 @@ def inner_parts(repeats: int) -> dict[str, float]:
     """Minimum CPU ms per real scene of each part of the write path, in this process."""
     from occflow_data.raster.compact import rasterize_compact
     from occflow_data.raster.config import RasterConfig
-    from occflow_data.scratch import reuse_freed_memory
+    from occflow_data.memory import reuse_freed_memory
     from occflow_data.readers.womd import read_scenarios
     from occflow_data.schema import PAPER
     from occflow_data.storage import dataset_metadata, write_shard

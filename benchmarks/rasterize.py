@@ -9,7 +9,7 @@ whole sample, the load average before and after, the peak RSS of this process (r
 /work/venvs/waymo-gt/bin/python exists, the official TensorFlow ground truth time of the real scenes
 (scripts/official/make_gt_fixtures.py, run in that venv).
 
-The process first calls occflow_data.scratch.reuse_freed_memory(), as the rasterize pipeline's workers do
+The process first calls occflow_data.memory.reuse_freed_memory(), as the rasterize pipeline's workers do
 (freed memory is reused instead of fresh pages every sample); --default-malloc measures without it.
 
 Usage:
@@ -37,7 +37,7 @@ from occflow_data.raster import RasterConfig, rasterize_sample
 from occflow_data.raster.ground_truth import compute_ground_truth
 from occflow_data.raster.inputs_2d import render_input_layers
 from occflow_data.raster.inputs_3d import input_3d_from_layers
-from occflow_data.scratch import reuse_freed_memory
+from occflow_data.memory import reuse_freed_memory
 from occflow_data.readers.womd import read_scenarios
 from occflow_data.schema import GRID_PRESETS
 from occflow_data.synth import generate_scenarios

@@ -22,7 +22,7 @@ PACKAGES = ("occflow_data", "hope_model", "scripts")
 LAYERS: tuple[tuple[str, ...], ...] = (
     # mechanisms with no knowledge of the data
     ("occflow_data._version", "occflow_data.errors", "occflow_data.atomic", "occflow_data.dataclass_dicts",
-     "occflow_data.scratch", "occflow_data.lazy_zeros", "occflow_data.parallel"),
+     "occflow_data.memory", "occflow_data.parallel"),
     ("occflow_data.urls",),  # local paths and URLs (fsspec) behind one set of file operations, retried
     ("occflow_data.schema",),  # grid presets, channel tables, the sample schema, WOMD type ids
     ("occflow_data.format",),  # the .ofb format: blobs, codecs, members, the zarr codec, the webdataset handler
@@ -186,7 +186,7 @@ def test_the_model_never_reads_womd_files(graph):
 
 def test_the_format_imports_only_schema_and_mechanisms(graph):
     """The .ofb format sits just above the schema: the zarr codec and the webdataset handler need nothing else."""
-    allowed = ("occflow_data.format", "occflow_data.schema", "occflow_data.errors", "occflow_data.lazy_zeros")
+    allowed = ("occflow_data.format", "occflow_data.schema", "occflow_data.errors", "occflow_data.memory")
     bad = [f"{m} imports {t}" for m, ts in graph.items() if m.startswith("occflow_data.format")
            for t in ts if not t.startswith(allowed)]
     assert not bad, bad

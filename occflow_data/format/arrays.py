@@ -1,12 +1,14 @@
-"""The sample encoding both shard formats share: one `.ofb` blob per array key (docs/ENCODING.md).
+"""The array kinds of the sample format both shard containers share: one `.ofb` blob per array key
+(docs/ENCODING.md).
 
 A blob (blob.py) holds one array of one sample: `raster` (input_2d, gt_*, any 4-byte array: channel groups of
-codecs.py), `voxel_planes` (the 3D input as bit planes of voxel feature codes), `voxel_table` (an exact fallback
+groups.py), `voxel_planes` (the 3D input as bit planes of voxel feature codes), `voxel_table` (an exact fallback
 for 3D inputs that are not 0/1 features) or `raw` (any other numeric array). The zarr codec decodes a chunk
 from these bytes and the webdataset handler a member: they are the same bytes.
 
-Two encoders give the same layouts: from SPEC §5 arrays (any input, each group's smallest exact codec), and from
-the rasterizer's compact layers (occflow_data.raster.compact), which never makes or scans the dense input_2d.
+Two encoders give the same layouts: this module's, from SPEC §5 arrays (any input, each group's smallest exact
+codec), and the rasterizer's (occflow_data.raster.compact_encoding, built on this one), from its compact layers,
+which never makes or scans the dense input_2d.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from ..schema import channels as ch
 from ..schema.grids import NUM_HISTORY_STEPS
 from ..schema.voxels import NUM_FEATURES, voxels_from_codes
 from . import checks
-from .blob import BlobError, compress, pack_blob, shuffle_bytes, unpack_blob
+from .blob import BlobError, blob_errors, compress, pack_blob, shuffle_bytes, unpack_blob
 from .budget import (
     INPUT_3D,
     INPUT_3D_KEYS,
@@ -505,7 +507,7 @@ def decode_blob(key: str, blob: bytes | memoryview, plan: ReadPlan = ALL, out: n
     """
     packed = plan.packed and (key == INPUT_3D or is_raster_key(key))
     channels, zero_others = plan.channels_of(key), plan.zero_others
-    try:
+    with blob_errors(f"{key} blob"):
         header, parts = unpack_blob(blob)
         kind = header["kind"]
         expect = expected_shape(key, plan.expect)
@@ -524,12 +526,6 @@ def decode_blob(key: str, blob: bytes | memoryview, plan: ReadPlan = ALL, out: n
         if kind == "voxel_table":
             return dict(zip(INPUT_3D_KEYS, decode_voxel_table(header, parts, expect)))
         return {key: decode_raw(header, parts, expect, MAX_OTHER_BYTES if expect is None else None)}
-    except BlobError:
-        raise
-    except MemoryError:
-        raise
-    except Exception as e:  # a check missed: still the one documented type (the fuzz tests look for these)
-        raise BlobError(f"malformed {key} blob ({type(e).__name__}: {str(e)[:200]})") from e
 
 
 _KINDS = {"raster", "voxel_planes", "voxel_table", "raw"}

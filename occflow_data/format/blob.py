@@ -10,8 +10,10 @@ byte is decompressed, and a frame never inflates beyond its declared size.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import struct
+from collections.abc import Iterator
 
 import numcodecs
 import numpy as np
@@ -31,6 +33,18 @@ class BlobError(ValueError):
 
 class ShardBlobError(ShardError, BlobError):
     """Bad bytes of a sample read from a shard: a ShardError naming the shard and sample, and a BlobError."""
+
+
+@contextlib.contextmanager
+def blob_errors(what: str) -> Iterator[None]:
+    """Any failure of a decode inside as a BlobError naming `what` (a check that missed a malformed value still
+    surfaces as the one documented type: the fuzz tests look for these); MemoryError passes."""
+    try:
+        yield
+    except (BlobError, MemoryError):
+        raise
+    except Exception as e:
+        raise BlobError(f"malformed {what} ({type(e).__name__}: {str(e)[:200]})") from e
 
 
 def compress(data: bytes | np.ndarray, level: int = 3) -> bytes:

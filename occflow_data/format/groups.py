@@ -1,7 +1,8 @@
 """Lossless codecs for groups of raster channels, on the raw 32-bit patterns (docs/ENCODING.md, "raster").
 
 A raster is viewed as uint32 [C, P] (C channels of P pixels). A group covers some channels ("rows") and names
-the blob parts it reads; parts may be shared by groups (the occupancy planes tell the attribute groups where
+the blob parts it reads (each codec is a frozen dataclass in the registry CODECS, from_dict / to_dict for its
+header entry); parts may be shared by groups (the occupancy planes tell the attribute groups where
 agents are). Every codec reproduces the bit patterns exactly (-0.0, NaN payloads and denormals survive):
 
 - ``zeros``:   every value is +0.0.
@@ -309,6 +310,14 @@ def _table(parts: Parts, i: int, tn: int, k: int, delta: bool) -> tuple[np.ndarr
     return table, row_nonzero
 
 
+def _table_fields(data: Mapping, raster: Parts) -> tuple[int, int, list[int], bool]:
+    """(tn, k, trows, table_delta) of an ids or idmap group, checked (and its id_bytes)."""
+    checks.choice(data, "id_bytes", _ID_DTYPES)
+    tn, k = checks.count(data, "tn", raster.c, "ids group"), checks.count(data, "k", 1 << 31, "ids group")
+    trows = checks.index_list(data.get("trows"), tn, "table row", length=len(data["rows"]))
+    return tn, k, trows, checks.flag(data, "table_delta")
+
+
 def _id_rows(rows: list[int], want, pix: np.ndarray, ids: np.ndarray, table: np.ndarray, row_nonzero: np.ndarray,
              trows, k: int, zeros_ok: bool, first: int = 0):
     """The rows of a group that stores an id per listed pixel and a table of values per id (id `first` + j is
@@ -377,10 +386,7 @@ class IdMap(GroupCodec):
 
     @classmethod
     def parse(cls, data: Mapping, raster: Parts) -> IdMap:
-        checks.choice(data, "id_bytes", _ID_DTYPES)
-        tn, k = checks.count(data, "tn", raster.c, "ids group"), checks.count(data, "k", 1 << 31, "ids group")
-        trows = checks.index_list(data.get("trows"), tn, "table row", length=len(data["rows"]))
-        delta = checks.flag(data, "table_delta")
+        tn, k, trows, delta = _table_fields(data, raster)
         return cls(data["rows"], raster.ref(data, "ids"), data["id_bytes"], raster.ref(data, "table"), k, tn, trows,
                    delta)
 
@@ -416,10 +422,7 @@ class Ids(GroupCodec):
 
     @classmethod
     def parse(cls, data: Mapping, raster: Parts) -> Ids:
-        checks.choice(data, "id_bytes", _ID_DTYPES)
-        tn, k = checks.count(data, "tn", raster.c, "ids group"), checks.count(data, "k", 1 << 31, "ids group")
-        trows = checks.index_list(data.get("trows"), tn, "table row", length=len(data["rows"]))
-        table_delta = checks.flag(data, "table_delta")
+        tn, k, trows, table_delta = _table_fields(data, raster)
         table, ids = raster.ref(data, "table"), raster.ref(data, "ids")
         nplanes = checks.count(data, "nplanes", raster.c, "ids group")
         planes = checks.index_list(data.get("planes"), nplanes, "mask plane", unique=True, nonempty=True)

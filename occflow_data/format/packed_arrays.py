@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..lazy_zeros import lazy_zeros
+from ..memory import lazy_zeros
 from ..schema.voxels import CODE_FEATURES
 
 INT32_LIMIT = 1 << 31

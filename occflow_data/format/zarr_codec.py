@@ -16,8 +16,8 @@ from zarr.abc.codec import ArrayBytesCodec, ArrayBytesCodecPartialDecodeMixin
 from zarr.core.common import parse_named_configuration
 from zarr.registry import register_codec
 
-from ..lazy_zeros import lazy_zeros
-from .blob import BlobError, unpack_blob
+from ..memory import lazy_zeros
+from .blob import BlobError, blob_errors, unpack_blob
 from .arrays import decode_raster, decode_raw, encode_raster, encode_raw, raster_meta, voxel_codes
 
 if TYPE_CHECKING:
@@ -35,14 +35,8 @@ def decode_chunk(
     The chunk shape is what the array's metadata says the array is: the blob must declare exactly that (and its
     dtype) before anything is allocated. Every failure is a BlobError.
     """
-    try:
+    with blob_errors("chunk"):
         return _decode_chunk(data, tuple(shape), np.dtype(dtype), channels)
-    except BlobError:
-        raise
-    except MemoryError:
-        raise
-    except Exception as e:  # a check missed: still the one documented type (the fuzz tests look for these)
-        raise BlobError(f"malformed chunk ({type(e).__name__}: {str(e)[:200]})") from e
 
 
 def _decode_chunk(data, shape: tuple[int, ...], dtype: np.dtype, channels) -> np.ndarray:

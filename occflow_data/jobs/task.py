@@ -138,7 +138,7 @@ def run_task(task: RasterizeTask) -> TaskResult:
 
 def _run_task(task: RasterizeTask) -> TaskResult:
     from occflow_data.raster.compact import rasterize_compact
-    from occflow_data.scratch import reuse_freed_memory
+    from occflow_data.memory import reuse_freed_memory
     from occflow_data.readers.av2 import iter_av2_scenarios
     from occflow_data.readers.womd import iter_scenarios
     from occflow_data.schema.timeline import WOMD

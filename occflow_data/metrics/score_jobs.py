@@ -19,7 +19,7 @@ from ..errors import OccflowError, ShardError
 from ..parallel import SharedArrayRing, SharedArrays, chunked, in_order, map_completed
 from ..schema.ids import id_for_log
 from ..schema.sample import gt_key
-from ..scratch import thread_cached
+from ..memory import thread_cached
 from .occupancy_flow import PRED_KEYS, TRUE_KEYS, compute_per_scenario_metrics
 from .submission import EncodedPrediction, empty_prediction
 

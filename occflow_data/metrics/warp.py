@@ -23,7 +23,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ..scratch import thread_cached
+from ..memory import thread_cached
 
 _PAD = 2  # one zero border from the metric code, one from tensorflow_graphics' BorderType.ZERO
 _QUAD = np.ones((2, 2), np.uint8)

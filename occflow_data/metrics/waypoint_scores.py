@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..scratch import thread_cached
+from ..memory import thread_cached
 from .auc import (HISTOGRAM_BINS, NUM_THRESHOLDS, buckets_from_histograms, label_offsets, plane_histogram,
                   pr_auc_from_buckets)
 from .inputs import WaypointInputs

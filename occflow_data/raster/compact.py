@@ -45,7 +45,7 @@ from .inputs_2d import (
 )
 from .inputs_3d import input_3d_from_layers
 from .sample import check_grid_timeline
-from ..scratch import scratch
+from ..memory import scratch
 
 NUM_ROAD_MASKS = ch.LANE_DIR_COS - ch.ROAD_ALL  # channels 69..95
 _generation = threading.local()

@@ -14,7 +14,7 @@ from ..schema.voxels import voxels_from_codes
 from ..scenario import Scenario
 from .config import RasterConfig
 from .inputs_2d import InputLayers, render_input_layers
-from ..scratch import scratch
+from ..memory import scratch
 
 def input_3d_from_layers(layers: InputLayers) -> tuple[np.ndarray, np.ndarray]:
     """Sparse voxels of drawn input layers.

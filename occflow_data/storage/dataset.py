@@ -11,18 +11,18 @@ import pyarrow as pa
 
 from ..errors import ShardError
 from ..schema import channels as ch
-from ..format.arrays import members_for
+from ..format.arrays import clear_written, members_for
 from ..format.blob import ShardBlobError
 from ..format.budget import schema_shapes
 from ..format.members import decode_members
 from ..format.packed_arrays import is_raster_key
 from ..format.read_plan import ReadPlan
+from ..memory import OutputPool
 from .checksums import crc32c
 from .file_reads import as_shard_error, read_window
 from .manifest import read_manifest
 from .metadata import check_schema_version, read_dataset_metadata
 from .names import FORMATS, MANIFEST_NAME, METADATA_NAME
-from .reuse import OutputPool
 
 ChannelSpec = str | int | slice | Iterable
 
@@ -215,7 +215,7 @@ class Dataset(Sequence):
         `PackedVoxels`: a small hand-off, made dense where it is used. input_2d holds the selected `channels`
         only, or all 98 with the others +0.0 when `zero_others`. Dense rasters not given in `out` are fresh
         arrays; with `reuse_outputs` they are decoded into arrays of an earlier call that nothing refers to any
-        more, handed out read-only so that no edit can leak into a later sample (storage.reuse: the values are
+        more, handed out read-only so that no edit can leak into a later sample (memory.OutputPool: the values are
         those of fresh zeros plus the sample's). `written` maps keys of `out` to lists that collect where the
         decode stored values, so that a caller who reuses its buffers can zero just those
         (format.arrays.clear_written).
@@ -233,7 +233,7 @@ class Dataset(Sequence):
         pooled = []
         for key, (shape, dtype) in self._pooled.items():
             if key not in given and not packed:
-                got = self._pool.take(key, shape, dtype)
+                got = self._pool.take(key, shape, dtype, clear_written)
                 if got is not None:
                     given[key], record[key] = got
                     pooled.append(key)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..lazy_zeros import lazy_zeros
+from ..memory import lazy_zeros
 from ..format.packed_arrays import PACKED_3D_KEY, PackedRaster, PackedVoxels
 from .tensors import SPARSE_COORDS, SPARSE_FEATS, _concat
 

@@ -9,10 +9,9 @@ import numpy as np
 import torch
 from torch.utils.data import IterableDataset, get_worker_info
 
-from ..lazy_zeros import lazy_zeros
+from ..memory import OutputPool, lazy_zeros
 from ..format.arrays import clear_written
 from ..format.packed_arrays import is_raster_key
-from ..storage.reuse import OutputPool
 from ..storage.sampling import plan_epoch, shard_sizes
 from .collate import collate_samples
 from .datasets import LazyDataset

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 from torch.utils.data import get_worker_info
 
-from ..lazy_zeros import lazy_zeros
+from ..memory import lazy_zeros
 
 SPARSE_COORDS = "input_3d_coords"
 SPARSE_FEATS = "input_3d_feats"

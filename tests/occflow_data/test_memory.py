@@ -1,8 +1,10 @@
-"""Reused work buffers and the malloc setting that keeps freed memory for reuse."""
+"""occflow_data.memory: reused work buffers, the malloc setting that keeps freed memory for reuse, and lazily zeroed
+arrays (the pooled outputs: tests/occflow_data/storage/test_reuse.py)."""
 
 from __future__ import annotations
 
 import ast
+import mmap
 import subprocess
 import sys
 import threading
@@ -10,11 +12,11 @@ import threading
 import numpy as np
 import pytest
 
-from occflow_data.scratch import scratch
+from occflow_data.memory import MIN_MAPPED_BYTES, lazy_zeros, scratch
 
 _FAULTS_AFTER_REUSE = """
 import resource, numpy as np
-from occflow_data.scratch import reuse_freed_memory
+from occflow_data.memory import reuse_freed_memory
 assert reuse_freed_memory()
 faults = []
 for _ in range(4):
@@ -48,3 +50,28 @@ def test_freed_memory_is_reused_without_page_faults():
     faults = ast.literal_eval(out.stdout.strip())
     assert faults[0] > 0  # the first 8 MB block is new memory
     assert max(faults[1:]) < 16, faults  # later blocks reuse it (4 KiB pages would take 2048 faults)
+
+
+def _owner(a: np.ndarray):
+    """The object that owns the memory of `a` (the end of its .base chain)."""
+    while isinstance(a, np.ndarray) and a.base is not None:
+        a = a.base
+    return a.obj if isinstance(a, memoryview) else a
+
+
+def test_big_arrays_are_zero_writable_and_own_mapping():
+    a = lazy_zeros((3, 512, 512), np.float32)
+    assert a.shape == (3, 512, 512) and a.dtype == np.float32 and a.flags.c_contiguous and a.flags.writeable
+    assert isinstance(_owner(a), mmap.mmap) and a.nbytes >= MIN_MAPPED_BYTES
+    assert not a.any()
+    a[1, 2, 3] = 5.0
+    view = a[1]
+    del a
+    assert view[2, 3] == 5.0 and view.sum() == 5.0  # the mapping lives as long as a view of it
+
+
+def test_small_arrays_and_int_shapes():
+    b = lazy_zeros(10, np.uint8)
+    assert b.shape == (10,) and b.dtype == np.uint8 and not b.any() and not isinstance(_owner(b), mmap.mmap)
+    c = lazy_zeros((2, 1 << 20), np.int16)
+    assert isinstance(_owner(c), mmap.mmap) and c.dtype == np.int16 and not c.any()

@@ -1,4 +1,4 @@
-"""Reused dense outputs (storage.reuse, opt-in): every read equals a fresh decode, a held array is never reused, and
+"""Reused dense outputs (memory.OutputPool, opt-in): every read equals a fresh decode, a held array is never reused, and
 no edit of a handed-out array can reach a later sample."""
 
 from __future__ import annotations
@@ -10,8 +10,9 @@ import weakref
 import numpy as np
 import pytest
 
+from occflow_data.format.arrays import clear_written
+from occflow_data.memory import OutputPool
 from occflow_data.storage import open_dataset
-from occflow_data.storage.reuse import OutputPool
 
 
 def _same(got: dict, expected: dict) -> None:
@@ -87,7 +88,7 @@ def test_the_pool_pickles_empty_and_hands_an_array_to_one_holder_at_a_time(datas
     def grab() -> None:
         barrier.wait()
         for _ in range(20):
-            held.append(pool.take("k", (1 << 20,), np.uint8)[0])
+            held.append(pool.take("k", (1 << 20,), np.uint8, clear_written)[0])
 
     threads = [threading.Thread(target=grab) for _ in range(6)]
     for t in threads:

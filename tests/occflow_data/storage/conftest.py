@@ -1,19 +1,13 @@
-"""Fixtures of the storage tests: the sample builders of occflow_testing.samples and small datasets of either format."""
+"""Fixtures of the storage tests: samples of the challenge grid and small datasets of either format (the sample
+builders: tests/occflow_data/conftest.py)."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from types import ModuleType
 
 import pytest
 
 from occflow_data.schema import CHALLENGE
-from occflow_testing import samples
-
-
-@pytest.fixture(scope="session")
-def builders() -> ModuleType:
-    return samples
 
 
 @pytest.fixture(scope="session")

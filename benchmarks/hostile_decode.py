@@ -37,8 +37,9 @@ CHILD = textwrap.dedent("""
     resource.setrlimit(resource.RLIMIT_AS, (8 << 30, 8 << 30))
     import numpy as np
     import occflow_data.storage
-    from occflow_data.storage.layout import decode_member
-    from occflow_data.storage.zarr_codec import decode_chunk
+    from occflow_data.format.members import decode_member
+    from occflow_data.format.read_plan import ReadPlan
+    from occflow_data.format.zarr_codec import decode_chunk
     from occflow_data.storage import occflow_decoder, open_webdataset, validate_dataset
     import webdataset as wds  # (imports torch when it is installed: before the baseline, like the rest)
     door, path, arg = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
@@ -55,7 +56,7 @@ CHILD = textwrap.dedent("""
         elif door == "handler":
             occflow_decoder("." + arg["member"], data)
         elif door == "packed":
-            decode_member(arg["member"], data, packed=True)
+            decode_member(arg["member"], data, ReadPlan(packed=True))
         elif door == "validate":
             report = validate_dataset(path)
             outcome = f"{len(report.faults)} faults"

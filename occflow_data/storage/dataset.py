@@ -11,17 +11,18 @@ import pyarrow as pa
 
 from ..errors import ShardError
 from ..schema import channels as ch
-from .blob import ShardBlobError
-from .budget import schema_shapes
+from ..format.arrays import clear_written, members_for
+from ..format.blob import ShardBlobError
+from ..format.budget import schema_shapes
+from ..format.members import decode_members
+from ..format.packed_arrays import is_raster_key
+from ..format.read_plan import ReadPlan
+from ..memory import OutputPool
 from .checksums import crc32c
 from .file_reads import as_shard_error, read_window
-from .layout import decode_members, members_for
 from .manifest import read_manifest
 from .metadata import check_schema_version, read_dataset_metadata
-from .names import MANIFEST_NAME, METADATA_NAME
-from .packed import is_raster_key
-from .reuse import OutputPool
-from .shard import FORMATS
+from .names import FORMATS, MANIFEST_NAME, METADATA_NAME
 
 ChannelSpec = str | int | slice | Iterable
 
@@ -119,6 +120,7 @@ class Dataset(Sequence):
         self.zero_others = bool(zero_others) and self.channels is not None
         self.channel_names = [ch.INPUT_2D_CHANNELS[c] for c in (self.channels or range(len(ch.INPUT_2D_CHANNELS)))]
         self._expect = self._expected_shapes()
+        self.plan = ReadPlan(self.columns, self.channels, self.zero_others, expect=self._expect)
         self._handles: dict[int, object] = {}
         self.reuse_outputs = bool(reuse_outputs)
         self._pool = OutputPool()
@@ -148,7 +150,7 @@ class Dataset(Sequence):
 
     def _expected_shapes(self) -> dict[str, tuple]:
         """What each stored array must be (checked before decoding: hostile shards); keys the metadata does not
-        size get the schema's envelope (storage.budget)."""
+        size get the schema's envelope (format.budget)."""
         try:
             return schema_shapes(self.metadata)
         except ValueError as e:
@@ -213,10 +215,10 @@ class Dataset(Sequence):
         `PackedVoxels`: a small hand-off, made dense where it is used. input_2d holds the selected `channels`
         only, or all 98 with the others +0.0 when `zero_others`. Dense rasters not given in `out` are fresh
         arrays; with `reuse_outputs` they are decoded into arrays of an earlier call that nothing refers to any
-        more, handed out read-only so that no edit can leak into a later sample (storage.reuse: the values are
+        more, handed out read-only so that no edit can leak into a later sample (memory.OutputPool: the values are
         those of fresh zeros plus the sample's). `written` maps keys of `out` to lists that collect where the
         decode stored values, so that a caller who reuses its buffers can zero just those
-        (storage.encoding.clear_written).
+        (format.arrays.clear_written).
         """
         if not isinstance(packed, bool):  # a key list (the old form) would read as True and pack every raster
             raise TypeError(f"packed is True or False, got {packed!r}")
@@ -224,20 +226,19 @@ class Dataset(Sequence):
         if not -n <= i < n:
             raise IndexError(f"sample index {i} out of range for a dataset of {n}")
         i = i % n
+        plan = self.plan.with_packed(packed)
         members = self.members(i)
         given = {} if out is None else dict(out)
         record = {} if written is None else dict(written)
         pooled = []
         for key, (shape, dtype) in self._pooled.items():
             if key not in given and not packed:
-                got = self._pool.take(key, shape, dtype)
+                got = self._pool.take(key, shape, dtype, clear_written)
                 if got is not None:
                     given[key], record[key] = got
                     pooled.append(key)
         try:
-            sample = decode_members(members, self.columns, where=self._where(i), out=given, packed=packed,
-                                    channels=self.channels, expect=self._expect, full=self.zero_others,
-                                    written=record)
+            sample = decode_members(members, plan, where=self._where(i), out=given, written=record)
         except BaseException:
             for key in pooled:
                 self._pool.discard(key, given[key])

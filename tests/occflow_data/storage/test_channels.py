@@ -42,13 +42,13 @@ def test_selected_channels_equal_the_full_decode(dataset_dir, challenge_samples)
 
 def test_occupancy_only_decodes_no_attribute_group(dataset_dir, monkeypatch):
     """The groups of unselected channels are never parsed: their decoder is not even called."""
-    from occflow_data.storage import codecs
+    from occflow_data.format import groups as codecs
 
     seen = []
     real = codecs.group_rows
 
     def spy(desc, parts, rows, **kw):
-        seen.append(desc["rows"][0])
+        seen.append(desc.rows[0])
         return real(desc, parts, rows, **kw)
 
     monkeypatch.setattr(codecs, "group_rows", spy)

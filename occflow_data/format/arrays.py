@@ -1,12 +1,14 @@
-"""The sample encoding both shard formats share: one `.ofb` blob per array key (docs/ENCODING.md).
+"""The array kinds of the sample format both shard containers share: one `.ofb` blob per array key
+(docs/ENCODING.md).
 
 A blob (blob.py) holds one array of one sample: `raster` (input_2d, gt_*, any 4-byte array: channel groups of
-codecs.py), `voxel_planes` (the 3D input as bit planes of voxel feature codes), `voxel_table` (an exact fallback
+groups.py), `voxel_planes` (the 3D input as bit planes of voxel feature codes), `voxel_table` (an exact fallback
 for 3D inputs that are not 0/1 features) or `raw` (any other numeric array). The zarr codec decodes a chunk
 from these bytes and the webdataset handler a member: they are the same bytes.
 
-Two encoders give the same layouts: from SPEC §5 arrays (any input, each group's smallest exact codec), and from
-the rasterizer's compact layers (occflow_data.raster.compact), which never makes or scans the dense input_2d.
+Two encoders give the same layouts: this module's, from SPEC §5 arrays (any input, each group's smallest exact
+codec), and the rasterizer's (occflow_data.raster.compact_encoding, built on this one), from its compact layers,
+which never makes or scans the dense input_2d.
 """
 
 from __future__ import annotations
@@ -20,26 +22,35 @@ from ..schema import channels as ch
 from ..schema.grids import NUM_HISTORY_STEPS
 from ..schema.voxels import NUM_FEATURES, voxels_from_codes
 from . import checks
-from .blob import BlobError, compress, pack_blob, shuffle_bytes, unpack_blob
-from .budget import MAX_ELEMENTS, MAX_OTHER_BYTES, RASTER_KEYS_DTYPE, expected_shape, is_schema_raster, part_budget
-from .codecs import (
+from .blob import BlobError, blob_errors, compress, pack_blob, shuffle_bytes, unpack_blob
+from .budget import (
+    INPUT_3D,
+    INPUT_3D_KEYS,
+    MAX_ELEMENTS,
+    MAX_OTHER_BYTES,
+    RASTER_KEYS_DTYPE,
+    expected_shape,
+    is_schema_raster,
+    part_budget,
+)
+from .groups import (
     ONE_BITS,
+    GroupCodec,
     Parts,
+    Ratio,
     check_groups,
     decode_group,
     encode_dense_group,
     group_rows,
-    packed_bytes,
     set_bits,
     smallest_int,
     smallest_uint,
 )
-from .packed import PackedRaster, pack_voxel_codes
+from .packed_arrays import PackedRaster, is_raster_key, pack_voxel_codes
+from .read_plan import ALL, ReadPlan
 
 ENCODING_NAME = "occflow-ofb"
 ENCODING_VERSION = 2
-INPUT_3D_KEYS = ("input_3d_coords", "input_3d_feats")
-INPUT_3D = "input_3d"  # the stored key of the 3D input (both SPEC keys)
 ROAD_CODE_BITS = (3, 4, 5)  # road centre, road edge, other road: the same at every t
 RASTER_KINDS = "iufSUV"  # numpy kinds of the 4-byte arrays a raster blob holds (encode_array)
 RAW_KINDS = "biufcmMSUV"  # numpy kinds of the arrays a raw blob holds: anything but objects
@@ -98,7 +109,7 @@ def encode_raster(a: np.ndarray, channel_axis: int | None = None, groups: list[l
     for rows in groups:
         contiguous = rows == list(range(rows[0], rows[-1] + 1))
         sub = np.ascontiguousarray(x[rows[0] : rows[-1] + 1] if contiguous else x[rows])
-        descs.append({"rows": rows, **encode_dense_group(sub, parts)})
+        descs.append(encode_dense_group(rows, sub, parts))
     header = {"kind": "raster", "dtype": a.dtype.str, "shape": list(a.shape), "channel_axis": channel_axis,
               "groups": descs}
     return pack_blob(header, parts)
@@ -119,7 +130,7 @@ def _budget(c: int, p: int) -> int:
     return part_budget(4 * c * p)
 
 
-def _selection(c: int, channels: Sequence[int] | None, full: bool) -> tuple[np.ndarray | None, int]:
+def _selection(c: int, channels: Sequence[int] | None, zero_others: bool) -> tuple[np.ndarray | None, int]:
     """(output row of every stored row, -1 where not read; None when all are read in place, output channels)."""
     if channels is None:
         return None, c
@@ -129,10 +140,10 @@ def _selection(c: int, channels: Sequence[int] | None, full: bool) -> tuple[np.n
     if sel.size and (int(sel.min()) < 0 or int(sel.max()) >= c):
         raise BlobError(f"channels {str(list(channels))[:80]} outside the raster's {c}")
     order = np.full(c, -1, np.int32 if c < 1 << 31 else np.int64)
-    order[sel] = sel if full else np.arange(len(sel))
+    order[sel] = sel if zero_others else np.arange(len(sel))
     if np.count_nonzero(order >= 0) != len(sel):
         raise BlobError(f"channels {str(list(channels))[:80]} repeat")
-    return order, c if full else len(sel)
+    return order, c if zero_others else len(sel)
 
 
 def _wanted(rows: list[int], order: np.ndarray | None) -> np.ndarray | None:
@@ -140,27 +151,35 @@ def _wanted(rows: list[int], order: np.ndarray | None) -> np.ndarray | None:
     return None if order is None else np.flatnonzero(order[np.asarray(rows, np.int64)] >= 0)
 
 
-def decode_raster(header: dict, parts: list, out: np.ndarray | None = None, channels: Sequence[int] | None = None,
-                  expect_shape: Sequence | None = None, full: bool = False,
-                  written: list | None = None) -> np.ndarray:
-    """The array of a raster blob; only `channels` (of the channel axis, in that order) when given, or with
-    `full` all channels with only `channels` decoded (the others +0.0).
-
-    Args:
-        out: an all-zero C-contiguous writable array of the output's dtype and shape to decode into.
-        expect_shape: BlobError unless the stored shape fits this (checks.check_shape: what the reader knows the
-            array must be).
-        written: collects (row of the uint32 [C, P] view, pixel indices) of every store (storage.reuse).
-    """
+def _raster_reading(header: dict, channels: Sequence[int] | None, zero_others: bool,
+                    expect_shape: Sequence | None) -> tuple:
+    """What a read of a raster blob makes: (output shape, dtype, channel axis, stored C, P, checked groups, output
+    row of every stored row or None, the stored rows' row mapping or None when rows stay in place)."""
     shape, dtype, axis, c, p = raster_meta(header)
     checks.check_shape(shape, expect_shape, "raster")
     if channels is not None and axis is None:
         raise BlobError("channels selected in a raster without a channel axis")
     groups = check_groups(header.get("groups"), c)
-    order, out_c = _selection(c, channels, full)
-    row_of = None if full else order
+    order, out_c = _selection(c, channels, zero_others)
+    row_of = None if zero_others else order
     if row_of is not None:
         shape = (out_c, *shape[1:]) if axis == 0 else (*shape[:-1], out_c)
+    return shape, dtype, axis, c, p, groups, order, row_of
+
+
+def decode_raster(header: dict, parts: list, out: np.ndarray | None = None, channels: Sequence[int] | None = None,
+                  expect_shape: Sequence | None = None, zero_others: bool = False,
+                  written: list | None = None) -> np.ndarray:
+    """The array of a raster blob; only `channels` (of the channel axis, in that order) when given, or with
+    `zero_others` all channels with only `channels` decoded (the others +0.0).
+
+    Args:
+        out: an all-zero C-contiguous writable array of the output's dtype and shape to decode into.
+        expect_shape: BlobError unless the stored shape fits this (checks.check_shape: what the reader knows the
+            array must be).
+        written: collects (row of the uint32 [C, P] view, pixel indices) of every store (clear_written).
+    """
+    shape, dtype, axis, c, p, groups, order, row_of = _raster_reading(header, channels, zero_others, expect_shape)
     if out is None:
         out = np.zeros(shape, dtype)  # (huge pages: a dense decode touches most of them; docs/BENCHMARKS.md)
     elif out.shape != shape or out.dtype != dtype or not out.flags.c_contiguous or not out.flags.writeable:
@@ -174,7 +193,7 @@ def decode_raster(header: dict, parts: list, out: np.ndarray | None = None, chan
     for g in groups:
         want = _wanted(g["rows"], order)
         if want is None or len(want):
-            decode_group(g, store, x, want, row_of, stores)
+            decode_group(GroupCodec.from_dict(g, store), store, x, want, row_of, stores)
     return out
 
 
@@ -187,19 +206,12 @@ def clear_written(out: np.ndarray, written: list) -> None:
     written.clear()
 
 
-def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None, full: bool = False,
+def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None, zero_others: bool = False,
                 expect_shape: Sequence | None = None) -> PackedRaster:
-    """The stored entries of a raster blob (only `channels`: renumbered in that order, or in place with `full`)
-    without a dense array."""
-    shape, dtype, axis, c, p = raster_meta(header)
-    checks.check_shape(shape, expect_shape, "raster")
-    if channels is not None and axis is None:
-        raise BlobError("channels selected in a raster without a channel axis")
-    groups = check_groups(header.get("groups"), c)
-    order, out_c = _selection(c, channels, full)
-    row_of = None if full else order
-    if row_of is not None:
-        shape = (out_c, *shape[1:]) if axis == 0 else (*shape[:-1], out_c)
+    """The stored entries of a raster blob (only `channels`: renumbered in that order, or in place with
+    `zero_others`) without a dense array."""
+    shape, dtype, axis, c, p, groups, order, row_of = _raster_reading(header, channels, zero_others, expect_shape)
+    out_c = shape[0] if axis == 0 else shape[-1] if axis == -1 else 1
     size = math.prod(shape)
     index_dtype = np.int32 if size < 1 << 31 else np.int64
     store = Parts(parts, p, _budget(c, p), c)
@@ -207,7 +219,7 @@ def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None
     for g in groups:
         want = _wanted(g["rows"], order)
         if want is None or len(want):
-            found.extend(group_rows(g, store, want))
+            found.extend(group_rows(GroupCodec.from_dict(g, store), store, want))
     n = sum(len(pix) for _, pix, _ in found)
     index, vals = np.empty(n, index_dtype), np.empty(n, np.uint32)
     start = 0
@@ -222,98 +234,6 @@ def pack_raster(header: dict, parts: list, channels: Sequence[int] | None = None
         vals[start:stop] = v
         start = stop
     return PackedRaster(shape, dtype, index, vals.view(dtype))
-
-
-# -- the compact encoders ----------------------------------------------------------------------------------------
-
-
-def _ids_part(ids: np.ndarray, delta: bool = False) -> bytes:
-    if delta:  # ids along a drawn line count up: their differences are mostly 0 and 1
-        ids = np.diff(ids, prepend=np.zeros(1, ids.dtype))
-    return compress(shuffle_bytes(ids) if ids.dtype.itemsize > 1 else ids, 9)  # small input: level 9 is cheap
-
-
-def _table_part(table: np.ndarray, delta: bool = False) -> bytes:
-    u = np.ascontiguousarray(table, np.float32).view(np.uint32)
-    if delta:  # successive entries of a smooth table (lane segments in drawing order) differ in few bits
-        u = np.diff(u, axis=1, prepend=np.zeros((u.shape[0], 1), np.uint32))
-    return compress(shuffle_bytes(u), 6)
-
-
-def packed_occupancy(compact) -> np.ndarray:
-    """uint8 [3, 11, packed] the occupancy masks of a CompactSample as bit planes (undrawn ones all zero)."""
-    cached = compact.cache.get("packed_occupancy")
-    if cached is not None:
-        return cached
-    a, p = compact.agents, compact.size * compact.size
-    out = np.zeros((3, NUM_HISTORY_STEPS, packed_bytes(p)), np.uint8)
-    for c, t in zip(*np.nonzero(a.occupancy_drawn)):
-        out[c, t] = np.packbits(a.occupancy[c, t].reshape(-1))
-    compact.cache["packed_occupancy"] = out
-    return out
-
-
-def _mask_and_stream(ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(packed plane of ids != 0, the non-zero ids in raster order) of an id map."""
-    mask = ids.reshape(-1) != 0
-    return np.packbits(mask), ids.reshape(-1)[mask]
-
-
-def encode_input_2d_compact(compact, occupancy: np.ndarray | None = None) -> bytes:
-    """input_2d of a CompactSample: occupancy planes, per-step agent ids with their attribute table, box ids and
-    sizes, road planes, lane segment ids and their cos/sin (docs/ENCODING.md, "input_2d from compact layers").
-
-    Args:
-        occupancy: packed_occupancy(compact), when the caller has it already.
-    """
-    a, r, size = compact.agents, compact.road, compact.size
-    occ3 = packed_occupancy(compact) if occupancy is None else occupancy
-    occ = np.concatenate([occ3[0], occ3[1] | occ3[2]])  # vehicle t0..t10, pedestrian or cyclist t0..t10
-    n_planes = 2 * NUM_HISTORY_STEPS
-    parts = [compress(occ, 1)]
-    groups: list[dict] = [{"rows": list(range(n_planes)), "codec": "bits", "part": 0,
-                           "planes": list(range(n_planes)), "nplanes": n_planes}]
-
-    # Attribute channels: each step's agent ids at its occupied pixels (the union of its two occupancy planes).
-    n_agents = len(a.classes)
-    streams = [ids[ids != 0] for ids in a.ids]
-    union_counts = np.bitwise_count(occ[:NUM_HISTORY_STEPS] | occ[NUM_HISTORY_STEPS:]).sum(axis=1, dtype=np.int64)
-    if union_counts.tolist() != [len(s) for s in streams]:
-        raise AssertionError("agent id maps and occupancy planes disagree")  # a rasterizer bug, never data
-    stream = np.concatenate(streams)
-    table = a.attributes.transpose(2, 1, 0).reshape(4 * NUM_HISTORY_STEPS, n_agents)  # row k * 11 + t
-    parts += [_ids_part(stream), _table_part(table)]
-    offset = 0
-    for t, s in enumerate(streams):
-        groups.append({"rows": [g.start + t for g in (ch.Z, ch.VELOCITY_X, ch.VELOCITY_Y, ch.SPEED)], "codec": "ids",
-                       "mask": 0, "nplanes": n_planes, "planes": [t, NUM_HISTORY_STEPS + t],
-                       "ids": 1, "offset": offset, "count": len(s), "total": len(stream),
-                       "id_bytes": stream.dtype.itemsize, "table": 2, "k": n_agents, "tn": len(table),
-                       "trows": [k * NUM_HISTORY_STEPS + t for k in range(4)]})
-        offset += len(s)
-
-    def id_group(rows: list[int], ids: np.ndarray, table: np.ndarray, delta: bool = False) -> dict:
-        first = len(parts)
-        mask, values = _mask_and_stream(ids)
-        parts.extend([compress(mask, 1), _ids_part(values, delta), _table_part(table, delta)])
-        return {"rows": rows, "codec": "ids", "mask": first, "nplanes": 1, "planes": [0], "ids": first + 1,
-                "offset": 0, "count": len(values), "total": len(values), "id_bytes": values.dtype.itemsize,
-                "table": first + 2, "k": table.shape[1], "tn": len(table), "trows": list(range(len(rows))),
-                **({"table_delta": True, "ids_delta": True} if delta else {})}
-
-    groups.append(id_group([ch.WIDTH, ch.HEIGHT, ch.LENGTH], a.box_ids, a.sizes.T))
-    drawn = np.flatnonzero(r.drawn)
-    road = np.packbits(r.masks[drawn].reshape(len(drawn), -1), axis=1)
-    groups.append({"rows": [ch.ROAD_ALL + int(k) for k in drawn], "codec": "bits", "part": len(parts),
-                   "planes": list(range(len(drawn))), "nplanes": len(drawn)})
-    parts.append(compress(road, 3))
-    if r.lane is not None:
-        groups.append(
-            id_group([ch.LANE_DIR_COS, ch.LANE_DIR_SIN], r.lane.ids, np.stack([r.lane.cos, r.lane.sin]), True)
-        )
-    header = {"kind": "raster", "dtype": "<f4", "shape": [len(ch.INPUT_2D_CHANNELS), size, size], "channel_axis": 0,
-              "groups": groups}
-    return pack_blob(header, parts)
 
 
 def encode_flow_fractions(flow: np.ndarray, cells: np.ndarray, den: np.ndarray, num: np.ndarray) -> bytes | None:
@@ -342,9 +262,9 @@ def encode_flow_fractions(flow: np.ndarray, cells: np.ndarray, den: np.ndarray, 
     parts = [compress(np.packbits(mask), 1), compress(shuffle_bytes(den.astype(den_dtype)), 6)]
     parts += [compress(shuffle_bytes(q[i].astype(q_dtype)), 6) for i in range(2)]
     parts += [compress(shuffle_bytes(r[i].astype(r_dtype)), 6) for i in range(2)]
-    group = {"rows": [0, 1], "codec": "ratio", "mask": 0, "n": len(cells), "den": 1, "den_bytes": den_dtype.itemsize,
-             "q": [2, 3], "q_bytes": q_dtype.itemsize, "r": [4, 5], "r_bytes": r_dtype.itemsize}
-    header = {"kind": "raster", "dtype": "<f4", "shape": list(flow.shape), "channel_axis": -1, "groups": [group]}
+    group = Ratio([0, 1], 0, len(cells), 1, den_dtype.itemsize, [2, 3], q_dtype.itemsize, [4, 5], r_dtype.itemsize)
+    header = {"kind": "raster", "dtype": "<f4", "shape": list(flow.shape), "channel_axis": -1,
+              "groups": [group.to_dict()]}
     return pack_blob(header, parts)
 
 
@@ -358,10 +278,7 @@ def encode_gt(key: str, value: np.ndarray, fractions=None) -> bytes:
         return encode_raster(value, channel_axis=-1)
     x = _channels_view(np.ascontiguousarray(value).view(np.uint32), 0 if value.ndim == 3 else None)
     parts: list[bytes] = []
-    group = {
-        "rows": list(range(x.shape[0])),
-        **encode_dense_group(x, parts, ("zeros", "bits", "sparse"), first_fit=True),
-    }
+    group = encode_dense_group(list(range(x.shape[0])), x, parts, ("zeros", "bits", "sparse"), first_fit=True)
     header = {"kind": "raster", "dtype": value.dtype.str, "shape": list(value.shape),
               "channel_axis": 0 if value.ndim == 3 else None, "groups": [group]}
     return pack_blob(header, parts)
@@ -370,25 +287,10 @@ def encode_gt(key: str, value: np.ndarray, fractions=None) -> bytes:
 # -- the sparse 3D input -----------------------------------------------------------------------------------------
 
 
-def _voxel_planes(agents: np.ndarray, road: np.ndarray, t_n: int, h: int, w: int) -> bytes:
+def voxel_planes_blob(agents: np.ndarray, road: np.ndarray, t_n: int, h: int, w: int) -> bytes:
     """agents uint8 [3 * t_n, packed] (vehicle t.., pedestrian t.., cyclist t..), road uint8 [3, packed]."""
     header = {"kind": "voxel_planes", "t": t_n, "h": h, "w": w}
     return pack_blob(header, [compress(agents, 1), compress(road, 1)])  # (packed planes: level 1 is as small as 3)
-
-
-def packed_road_groups(compact) -> np.ndarray:
-    """uint8 [3, packed] the road groups of a CompactSample as bit planes (computed once per sample)."""
-    got = compact.cache.get("packed_road_groups")
-    if got is None:
-        got = compact.cache["packed_road_groups"] = np.packbits(compact.road.groups.reshape(3, -1), axis=1)
-    return got
-
-
-def encode_input_3d_compact(compact, occupancy: np.ndarray | None = None) -> bytes:
-    """The 3D input of a CompactSample: its occupancy masks (packed_occupancy) and road groups as bit planes."""
-    occ = packed_occupancy(compact) if occupancy is None else occupancy
-    road = packed_road_groups(compact)
-    return _voxel_planes(occ.reshape(3 * NUM_HISTORY_STEPS, -1), road, NUM_HISTORY_STEPS, compact.size, compact.size)
 
 
 def codes_to_planes(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -434,7 +336,7 @@ def _try_voxel_planes(coords: np.ndarray, feats: np.ndarray, size: int | None) -
     road[lin] |= code & 0b111000
     codes |= road
     agents, road_planes = codes_to_planes(codes)
-    blob = _voxel_planes(agents, road_planes, t_n, h, w)
+    blob = voxel_planes_blob(agents, road_planes, t_n, h, w)
     header, parts = unpack_blob(blob)
     c2, f2 = decode_voxels(header, parts)
     if not (np.array_equal(c2, coords) and np.array_equal(f2.view(np.uint32), fb)):
@@ -592,28 +494,31 @@ def _raster_bytes(header: dict) -> int:
     return 4 * math.prod(shape)
 
 
-def decode_blob(key: str, blob: bytes | memoryview, out: np.ndarray | None = None, packed: bool = False,
-                channels: Sequence[int] | None = None, expect_shape: Sequence | None = None,
-                full: bool = False, written: list | None = None) -> dict:
-    """The sample keys of one array blob: {key: array} ({input_3d_coords, input_3d_feats} for the 3D input, or
-    {input_3d: PackedVoxels} when `packed`); raster keys come as PackedRaster when `packed`.
+def decode_blob(key: str, blob: bytes | memoryview, plan: ReadPlan = ALL, out: np.ndarray | None = None,
+                written: list | None = None) -> dict:
+    """The sample keys of one array blob as `plan` reads them: {key: array} ({input_3d_coords, input_3d_feats} for
+    the 3D input, or {input_3d: PackedVoxels} when packed); raster keys come as PackedRaster when packed, input_2d
+    with the plan's channels.
 
-    The stored array must fit `expect_shape` (what the caller's metadata says; default: budget.expected_shape of
-    `key`, the schema's envelope), a schema key must be of its kind and dtype, and any other key of at most
-    budget.MAX_OTHER_BYTES when nothing sizes it. Every failure is a BlobError, whatever the bytes.
+    The stored array must fit the plan's expectation for `key` (what the caller's metadata says; default:
+    budget.expected_shape, the schema's envelope), a schema key must be of its kind and dtype, and any other key of
+    at most budget.MAX_OTHER_BYTES when nothing sizes it. `out` (an all-zero array to decode a raster into) and
+    `written` are decode_raster's. Every failure is a BlobError, whatever the bytes.
     """
-    try:
+    packed = plan.packed and (key == INPUT_3D or is_raster_key(key))
+    channels, zero_others = plan.channels_of(key), plan.zero_others
+    with blob_errors(f"{key} blob"):
         header, parts = unpack_blob(blob)
         kind = header["kind"]
-        expect = expected_shape(key) if expect_shape is None else expect_shape
+        expect = expected_shape(key, plan.expect)
         _check_kind(key, kind, header)
         if kind == "raster":
             if expect is None and _raster_bytes(header) > MAX_OTHER_BYTES:
                 raise BlobError(f"raster of shape {header.get('shape')} is bigger than the {MAX_OTHER_BYTES} bytes "
                                 f"allowed for {key!r}")
             if packed:
-                return {key: pack_raster(header, parts, channels, full, expect)}
-            return {key: decode_raster(header, parts, out, channels, expect, full, written)}
+                return {key: pack_raster(header, parts, channels, zero_others, expect)}
+            return {key: decode_raster(header, parts, out, channels, expect, zero_others, written)}
         if kind == "voxel_planes":
             if packed:
                 return {INPUT_3D: decode_voxels(header, parts, True, expect)}
@@ -621,12 +526,6 @@ def decode_blob(key: str, blob: bytes | memoryview, out: np.ndarray | None = Non
         if kind == "voxel_table":
             return dict(zip(INPUT_3D_KEYS, decode_voxel_table(header, parts, expect)))
         return {key: decode_raw(header, parts, expect, MAX_OTHER_BYTES if expect is None else None)}
-    except BlobError:
-        raise
-    except MemoryError:
-        raise
-    except Exception as e:  # a check missed: still the one documented type (the fuzz tests look for these)
-        raise BlobError(f"malformed {key} blob ({type(e).__name__}: {str(e)[:200]})") from e
 
 
 _KINDS = {"raster", "voxel_planes", "voxel_table", "raw"}

@@ -57,8 +57,8 @@ from benchmarks.gpu_estimate import estimate, peak_gib_at, step_s_at  # noqa: E4
 from hope_model import create_model  # noqa: E402
 from hope_model.checkpoint import save_checkpoint  # noqa: E402
 from hope_model.config_files import load_config  # noqa: E402
-from hope_model.interval import peak_memory_mb  # noqa: E402
-from hope_model.losses import hope_loss  # noqa: E402
+from hope_model.training.interval import peak_memory_mb  # noqa: E402
+from hope_model.training.losses import hope_loss  # noqa: E402
 from occflow_data.raster.config import RasterConfig  # noqa: E402
 from occflow_data.raster.sample import rasterize_sample  # noqa: E402
 from occflow_data.schema.grids import get_grid  # noqa: E402
@@ -86,7 +86,7 @@ def _sync(device: torch.device) -> None:
 
 
 def part_env(device: torch.device) -> dict:
-    from hope_model.sparse import spconv_available
+    from hope_model.model.sparse import spconv_available
 
     from importlib.metadata import distributions
 
@@ -214,14 +214,14 @@ def part_train(variant: str, args, device: torch.device, samples: list[dict]) ->
 
 
 def part_spconv(args, device: torch.device, samples: list[dict]) -> dict:
-    from hope_model.encoders import Sparse3DEncoder
-    from hope_model.sparse import spconv_available
+    from hope_model.model.encoders import Sparse3DEncoder
+    from hope_model.model.sparse import spconv_available
 
     if not spconv_available():
         return {"skipped": "spconv is not importable (pip install spconv-cu12x on a CUDA machine)"}
     if device.type != "cuda":
         return {"skipped": "spconv runs on CUDA only"}
-    from hope_model.config import HopeConfig
+    from hope_model.model.config import HopeConfig
 
     grid = get_grid("challenge" if args.tiny else "paper")
     shape = (11, grid.input_size, grid.input_size)

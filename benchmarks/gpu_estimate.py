@@ -49,8 +49,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))  # the repo's packages, also from a bare checkout
 
 from hope_model import create_model  # noqa: E402
-from hope_model.encoders.sparse3d import T_STRIDED_STAGES  # noqa: E402
-from hope_model.losses import hope_loss  # noqa: E402
+from hope_model.model.encoders.sparse3d import T_STRIDED_STAGES  # noqa: E402
+from hope_model.training.losses import hope_loss  # noqa: E402
 from occflow_data.raster.config import RasterConfig  # noqa: E402
 from occflow_data.raster.sample import rasterize_sample  # noqa: E402
 from occflow_data.schema.grids import get_grid  # noqa: E402

@@ -3,10 +3,10 @@
     .venv/bin/python benchmarks/heldout.py [--steps 300] [--synthetic 16] [--threads 2] [--json out.json]
 
 Scenes: the two real WOMD records (../shared/data/womd, when present) and `--synthetic` generated ones
-(`occflow_data.synth.generate_scenarios`, seed 7), rasterized at the challenge grid and written as zarr shards.
-Split: training = real record `--train-real` + the first 3/4 of the synthetic scenes; held out = the other real
-record + the rest. Each mode runs `hope_model.train.train` (the hope-train loop: streamed shards, AdamW, cosine from
-`--lr` to 0, gradient clip 1, validation with the torch metrics on the device) with the same seed:
+(`occflow_data.synth.generate_scenarios`, seed 7), rasterized at the challenge grid and written as zarr shards. Split:
+training = real record `--train-real` + the first 3/4 of the synthetic scenes; held out = the other real record + the
+rest. Each mode runs `hope_model.training.train.train` (the hope-train loop: streamed shards, AdamW, cosine from `--lr`
+to 0, gradient clip 1, validation with the torch metrics on the device) with the same seed:
 
 - bounded: the traced loss reaches the flow, its gradient bounded per cell (`traced_flow_floor`, the default);
 - detached: `traced_flow_gradient=False`, the traced loss trains only the occupancy.
@@ -30,8 +30,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo's packages, also from a bare checkout
 
-from hope_model.train import train
-from hope_model.train_config import config_from_dict
+from hope_model.training.train import train
+from hope_model.training.train_config import config_from_dict
 from occflow_data.raster.config import RasterConfig
 from occflow_data.raster.sample import rasterize_sample
 from occflow_data.schema.grids import CHALLENGE

@@ -95,7 +95,8 @@ def main() -> None:
     ap.add_argument("--distinct", type=int, default=16, help="distinct synthetic scenes, cycled")
     ap.add_argument("--workers", type=int, default=available_workers(), help="processes for the parallel runs")
     ap.add_argument("--skip-serial-evaluate", action="store_true", help="time evaluate only with --workers")
-    ap.add_argument("--torch", action="store_true", help="also time hope_model.metrics on CPU (and CUDA if present)")
+    ap.add_argument("--torch", action="store_true",
+                    help="also time hope_model.training.metrics on CPU (and CUDA if present)")
     ap.add_argument("--json", type=Path, help="also write the results here")
     args = ap.parse_args()
 
@@ -146,7 +147,7 @@ def main() -> None:
     if args.torch:
         import torch
 
-        from hope_model.metrics import occupancy_flow_metrics_torch
+        from hope_model.training.metrics import occupancy_flow_metrics_torch
 
         devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
         batch = 8

@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo's packa
 
 from occflow_data.schema.grids import get_grid
 from hope_model import create_model, list_models
-from hope_model.losses import hope_loss
+from hope_model.training.losses import hope_loss
 from occflow_data.schema.grids import NUM_WAYPOINTS, OUTPUT_SIZE
 
 PARTS = ("regnet", "swin", "sparse3d", "fusion", "bifpn", "latent", "fpn3d", "refiner", "heads")

@@ -2,15 +2,16 @@
 
     .venv/bin/python benchmarks/overfit.py [--variant swin] [--steps 300] [--lr 3e-3] [--threads 1] [--json out.json]
 
-Training is hope-train's recipe (report: AdamW, weight decay 0.01, cosine annealing): `hope_model.schedule.lr_at`
-from `lr` to 0 over `steps`, gradients clipped to norm 1 (`OptimConfig.grad_clip`), the default loss.
+Training is hope-train's recipe (report: AdamW, weight decay 0.01, cosine annealing):
+`hope_model.training.schedule.lr_at` from `lr` to 0 over `steps`, gradients clipped to norm 1 (`OptimConfig.grad_clip`),
+the default loss.
 
 Samples are real pipeline samples: `occflow_data.synth.generate_scenarios(4, seed)` rasterized by `rasterize_sample`
 at the challenge grid and collated by `collate_samples`, all four in every step (one batch, so BatchNorm's running
 statistics converge to that batch's statistics). Metrics are `occflow_data.metrics.compute_occupancy_flow_metrics`
 of the eval-mode model (BatchNorm running statistics, the latent's present mean: what inference does), and, to show
 the latent's train/eval gap, of the same model using the future (posterior) mean, which sees the ground truth.
-Also times the training steps. Covers the slow test tests/hope_model/test_overfit.py (observed AUC > 0.9).
+Also times the training steps. Covers the slow test tests/hope_model/training/test_overfit.py (observed AUC > 0.9).
 `--set traced_flow_gradient=false` trains with the traced loss detached from the flow (the default lets it reach
 the flow, bounded per cell by `traced_flow_floor`).
 """
@@ -30,9 +31,9 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo's packages, also from a bare checkout
 
 from hope_model import create_model
-from hope_model.losses import hope_loss
-from hope_model.schedule import LrSchedule, lr_at
-from hope_model.train_config import OptimConfig
+from hope_model.training.losses import hope_loss
+from hope_model.training.schedule import LrSchedule, lr_at
+from hope_model.training.train_config import OptimConfig
 from occflow_data.metrics import compute_occupancy_flow_metrics
 from occflow_data.raster.sample import rasterize_sample
 from occflow_data.schema.grids import CHALLENGE

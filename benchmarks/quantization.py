@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hope_model.predict import load_model
-from hope_model.tta import predict as predict_batch
+from hope_model.inference.predict import load_model
+from hope_model.inference.tta import predict as predict_batch
 from occflow_data import open_dataset
 from occflow_data.metrics import (METRIC_NAMES, ScenarioPredictionArrays, SubmissionInfo, compute_per_scenario_metrics,
                                   evaluate_dataset, mean_metrics, write_submission_files)

@@ -28,7 +28,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo's packages, also from a bare checkout
 
 from hope_model import create_model
-from hope_model.losses import flow_loss, traced_loss
+from hope_model.training.losses import flow_loss, traced_loss
 from occflow_data.raster.sample import rasterize_sample
 from occflow_data.schema.grids import CHALLENGE
 from occflow_data.schema.sample import gt_key

@@ -3,11 +3,10 @@
     nice -n 10 .venv/bin/python benchmarks/traced_recipe.py [--steps 150] [--seeds 0 1 2] [--jobs 2] [--json out.json]
     nice -n 10 .venv/bin/python benchmarks/traced_recipe.py --init-only [--seeds 0 1 2] [--json out.json]
 
-Every run is hope-train itself (`hope_model.train.train`: zarr shards on disk, the streamed loader, validation with
-the torch metrics) with `paper-hope-swin`'s settings as the packaged config gives them — AdamW lr 2.5e-4, weight
-decay 0.01 on every parameter, no warmup, cosine to 0 over the run, **no gradient clipping**, batch 2, the loss
-weights 500 / 1 / 500 / 1, every Table-2 switch on, the paper preset's flow output scale 1 — shrunk only in width
-and data:
+Every run is hope-train itself (`hope_model.training.train.train`: zarr shards on disk, the streamed loader, validation
+with the torch metrics) with `paper-hope-swin`'s settings as the packaged config gives them — AdamW lr 2.5e-4, weight
+decay 0.01 on every parameter, no warmup, cosine to 0 over the run, **no gradient clipping**, batch 2, the loss weights
+500 / 1 / 500 / 1, every Table-2 switch on, the paper preset's flow output scale 1 — shrunk only in width and data:
 
 - width (`NARROW`): the paper preset's depths and structure (RegNetX-32GF's 23 blocks in 4 stages; SwinV2-T's
   2-2-6-2 blocks, patch 2, window 16; 3 BiFPN layers; decoder dilations 1-2-4 in 8 groups), every width divided by
@@ -97,9 +96,9 @@ def one_run(split: dict, root: str, form: str, seed: int, args) -> dict:
     torch.set_num_threads(args.threads)
     from hope_model import create_model
     from hope_model.checkpoint import load_checkpoint
-    from hope_model.train import train
-    from hope_model.train_config import config_from_dict
-    from hope_model.validation import evaluate
+    from hope_model.training.train import train
+    from hope_model.training.train_config import config_from_dict
+    from hope_model.training.validation import evaluate
 
     run = Path(root) / f"{form}-s{seed}"
     cfg = config_from_dict(run_config(split, run, form, seed, args))

@@ -13,8 +13,8 @@ import click
 
 from occflow_data.cli.errors import EXIT_BAD_INPUT, Command, Group, ToolError, debug_option
 
-from .registry import PRESETS, list_models
-from .train_config import DEFAULT_MAX_STEPS, TrainConfig, config_from_dict
+from .model.registry import PRESETS, list_models
+from .training.train_config import DEFAULT_MAX_STEPS, TrainConfig, config_from_dict
 
 
 class HopeCommand(Command):
@@ -228,11 +228,11 @@ def train_main(config_file, model_options, pretrained, quiet, verbose, **flags) 
       torchrun --nproc_per_node=2 -m hope_model.cli train --shards ds --max-steps 100 --out runs/ddp
     """
     require_model_extra("hope-train")
-    from .train import train
+    from .training.train import train
 
     from occflow_data.errors import NoGroundTruthError
 
-    from .preflight import preflight_train
+    from .training.preflight import preflight_train
 
     _setup_logging(quiet, verbose)
     cfg = resolve_train_config(config_file, flags, model_options, pretrained)
@@ -302,8 +302,8 @@ def predict_main(checkpoints, weights, account_name, method_name, authors, affil
     require_model_extra("hope-predict")
     from occflow_data.errors import OccflowError
 
-    from .ensemble import parse_weights
-    from .predict import PredictConfig, missing_upload_fields, predict
+    from .inference.ensemble import parse_weights
+    from .inference.predict import PredictConfig, missing_upload_fields, predict
 
     _setup_logging(quiet, verbose)
     submission = {"account_name": account_name, "affiliation": affiliation, "method_link": method_link,

@@ -77,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _clear_run(run_dir: Path) -> None:
     """Remove the files of the demo's own earlier training run (exactly the names hope-train writes), so a second
     `make demo` trains anew: hope-train refuses to write a new run over another one."""
-    from hope_model.preflight import RUN_FILE_PATTERNS, RUN_FILES
+    from hope_model.training.preflight import RUN_FILE_PATTERNS, RUN_FILES
 
     for name in RUN_FILES:
         (run_dir / name).unlink(missing_ok=True)

@@ -37,8 +37,8 @@ def _prediction(scenario, checkpoint: Path | None, cheap: bool) -> tuple[dict, d
     import torch
 
     from hope_model import create_model
-    from hope_model.predict import load_model
-    from hope_model.tta import predict as predict_batch
+    from hope_model.inference.predict import load_model
+    from hope_model.inference.tta import predict as predict_batch
     from occflow_data.raster import RasterConfig
     from occflow_data.raster.sample import rasterize_sample
     from occflow_data.schema import get_grid

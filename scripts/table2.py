@@ -39,7 +39,7 @@ def row_config(row: str) -> str:
 
 def switches(name: str) -> dict[str, bool]:
     """The Table 2 switches of a row's resolved model."""
-    from hope_model.registry import model_config
+    from hope_model.model.registry import model_config
 
     model = load_config(name)["model"]
     cfg = model_config(model["variant"], model.get("preset", "paper"), model.get("grid") or "paper",

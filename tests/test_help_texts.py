@@ -62,8 +62,9 @@ def test_hope_train_passes_no_bar_to_training_when_stderr_is_not_a_terminal(monk
         seen["progress"] = cfg.progress
         raise SystemExit(0)
 
-    monkeypatch.setattr("hope_model.train.train", fake_train)
-    monkeypatch.setattr("hope_model.preflight.preflight_train", lambda cfg: None)  # (no dataset here: tested apart)
+    monkeypatch.setattr("hope_model.training.train.train", fake_train)
+    # (no dataset here: preflight is tested apart)
+    monkeypatch.setattr("hope_model.training.preflight.preflight_train", lambda cfg: None)
     CliRunner().invoke(hope_cli.train_main, ["--shards", str(tmp_path), "--out", str(tmp_path / "run")],
                        standalone_mode=False)
     assert seen == {"progress": False}  # CliRunner's stderr is not a terminal

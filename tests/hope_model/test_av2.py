@@ -11,7 +11,7 @@ from click.testing import CliRunner
 from hope_model import create_model
 from hope_model.checkpoint import load_checkpoint, save_checkpoint
 from hope_model.cli import predict_main, train_main
-from hope_model.registry import model_config
+from hope_model.model.registry import model_config
 from occflow_data.cli.main import cli as occflow_cli
 from occflow_data.metrics.submission import read_submission
 

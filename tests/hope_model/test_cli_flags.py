@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from hope_model.cli import TRAIN_FLAGS, _config_default, resolve_train_config, train_main
-from hope_model.train_config import TrainConfig
+from hope_model.training.train_config import TrainConfig
 
 
 def test_every_flag_names_a_field_and_every_option_is_a_flag_or_a_known_extra():

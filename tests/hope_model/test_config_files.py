@@ -15,9 +15,9 @@ import torch.nn.functional as F
 from hope_model import create_model
 from hope_model.cli import resolve_train_config
 from hope_model.config_files import config_path, describe, list_configs, load_config, merge
-from hope_model.losses import hope_loss, sigmoid_focal_loss
-from hope_model.registry import model_config
-from hope_model.train_config import config_from_dict
+from hope_model.training.losses import hope_loss, sigmoid_focal_loss
+from hope_model.model.registry import model_config
+from hope_model.training.train_config import config_from_dict
 
 ROOT = Path(__file__).resolve().parents[2]
 ROWS = {1: "table2-1-baseline", 2: "table2-2-focal", 3: "table2-3-traced", 4: "table2-4-enriched",
@@ -118,7 +118,7 @@ def test_each_switch_does_what_its_row_says(make_batch):
                                  **{k: v for k, v in cfgs[r].to_dict().items()
                                     if k not in ("preset", "grid", "use_swin", "use_3d")}).eval()
     # enriched inputs: row 3 reads only occupancy + road_all, row 4 every channel
-    from hope_model.hope import basic_input_mask
+    from hope_model.model.hope import basic_input_mask
 
     other = dict(batch, input_2d=batch["input_2d"] + (1 - basic_input_mask()).view(1, -1, 1, 1))
     with torch.no_grad():
@@ -138,8 +138,8 @@ def test_each_switch_does_what_its_row_says(make_batch):
                 p.add_(0.05)
             assert not shifted(batch)["flow"].equal(models[r](batch)["flow"])
     # TTA: row 9 is row 8's model predicted with test-time augmentation (hope-predict and validation read cfg.tta)
-    from hope_model.predict import LoadedModel, predict_batches
-    from hope_model.tta import combine_tta, probabilities, rotate_batch
+    from hope_model.inference.predict import LoadedModel, predict_batches
+    from hope_model.inference.tta import combine_tta, probabilities, rotate_batch
 
     m = models[8]
     plain = predict_batches([LoadedModel(Path("8"), m, {}, cfgs[8])], batch, None, False, 256)

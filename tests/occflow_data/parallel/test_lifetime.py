@@ -1,7 +1,8 @@
 """Worker processes end with the command that started them (occflow_data.parallel.lifetime), on real processes: a
 command running `map_completed` is stopped by a signal or killed outright, and no worker survives it; the workers'
 own cleanup (removing what they had half written) runs either way. DataLoader workers (hope-train, hope-predict)
-are in tests/hope_model/test_lifetime.py; the rasterize command itself in tests/occflow_data/jobs/test_signals.py."""
+are in tests/hope_model/training/test_lifetime.py; the rasterize command itself in
+tests/occflow_data/jobs/test_signals.py."""
 
 from __future__ import annotations
 

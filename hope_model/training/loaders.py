@@ -1,0 +1,107 @@
+"""What a HOPE model reads from the shards, and the training and validation loaders of hope-train.
+
+`model_columns` / `model_channels` name the sample keys and input_2d channels a HopeConfig reads (the loaders decode
+nothing else); `train_stream` is one rank's epoch of training batches (`hope_model.training.shards`, resumable at a
+batch index; its `plan.num_batches` is the epoch length), `make_train_loader` wraps it in a DataLoader, and
+`make_eval_loader` gives each rank its share of the validation set, unpadded.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from typing import TYPE_CHECKING
+
+import torch
+from torch.utils.data import DataLoader, Subset
+
+from occflow_data.parallel.lifetime import end_with_parent_worker
+from occflow_data.schema import gt_key
+from occflow_data.torch_adapters import ShardDataset, collate_samples
+
+from .shards import MultiShardBatchStream, shard_dirs
+
+if TYPE_CHECKING:
+    from .distributed import DistInfo
+    from .train_config import DataConfig
+
+
+def model_columns(hope_cfg) -> list[str]:
+    """Sample keys the model and its loss read (the sparse 3D input only for models with the 3D encoder)."""
+    cols = ["scenario_id", "input_2d"]
+    if hope_cfg.use_3d:
+        cols += ["input_3d_coords", "input_3d_feats"]
+    return cols + [
+        gt_key("vehicles", f) for f in ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")
+    ]
+
+
+def model_channels(hope_cfg) -> list[int] | None:
+    """input_2d channels the model reads (None: all 98); without enriched inputs only occupancy and road_all,
+    so the loaders read and decode only those channel groups (the others stay +0.0)."""
+    if getattr(hope_cfg, "enriched_inputs", True):
+        return None
+    from ..model.hope import basic_input_mask
+
+    return [int(c) for c in torch.nonzero(basic_input_mask()).flatten().tolist()]
+
+
+def worker_init(num_workers: int):
+    """The DataLoader `worker_init_fn`: its workers end with this process, even when it is killed outright
+    (occflow_data.parallel.lifetime)."""
+    return functools.partial(end_with_parent_worker, os.getpid()) if num_workers else None
+
+
+def make_eval_loader(data: DataConfig, seed: int, dist: DistInfo, columns: list[str],
+                     channels: list[int] | None = None) -> DataLoader | None:
+    """This rank's share of `data.val_shards` (every world_size-th sample, no padding); None without val_shards."""
+    if not data.val_shards:
+        return None
+    ds = ShardDataset(data.val_shards, columns=columns, packed=True, channels=channels, zero_others=True)
+    n = len(ds) if data.max_eval_samples is None else min(len(ds), data.max_eval_samples)
+    mine = list(range(dist.rank, n, dist.world_size))  # no padding: metric sums are all-reduced, no duplicates
+    return DataLoader(
+        Subset(ds, mine),
+        batch_size=data.batch_size,
+        shuffle=False,
+        num_workers=data.num_workers,
+        collate_fn=collate_samples,
+        pin_memory=dist.device.type == "cuda",
+        worker_init_fn=worker_init(data.num_workers),
+        generator=torch.Generator().manual_seed(seed),  # never draws from the global RNG
+    )
+
+
+def train_stream(data: DataConfig, seed: int, dist: DistInfo, columns: list[str], channels: list[int] | None,
+                 epoch: int, start_batch: int) -> MultiShardBatchStream:
+    """This rank's batches of `epoch` from batch `start_batch` on (the epoch's length: `.plan.num_batches`)."""
+    return MultiShardBatchStream(
+        shard_dirs(data.shards),
+        batch_size=data.batch_size,
+        rank=dist.rank,
+        world_size=dist.world_size,
+        seed=seed,
+        epoch=epoch,
+        start_batch=start_batch,
+        columns=columns,
+        packed=True,  # non-zero entries cross from workers; to_device makes them dense on the device
+        fraction=data.fraction,
+        subset_seed=data.subset_seed,
+        channels=channels,  # only the channel groups the model reads are decoded; all 98 kept, the others +0.0
+        zero_others=True,
+    )
+
+
+def make_train_loader(stream: MultiShardBatchStream, data: DataConfig, seed: int, dist: DistInfo,
+                      epoch: int) -> DataLoader:
+    """A DataLoader over `stream` (batches come collated; workers split them round-robin, in order)."""
+    workers = data.num_workers
+    return DataLoader(
+        stream,
+        batch_size=None,
+        num_workers=workers,
+        pin_memory=dist.device.type == "cuda",
+        prefetch_factor=2 if workers else None,
+        worker_init_fn=worker_init(workers),
+        generator=torch.Generator().manual_seed(seed + epoch),  # never draws from the global RNG
+    )

@@ -13,7 +13,7 @@ input_3d_coords/input_3d_feats. DataLoader workers hand these over cheaply and `
 SPEC arrays on the device that uses them.
 """
 
-from ..storage.sampling import StreamPlan, plan_epoch, shard_sizes
+from .plan import StreamPlan, plan_epoch, shard_sizes
 from .collate import collate_samples
 from .datasets import LazyDataset, ShardDataset
 from .device import to_device

@@ -13,7 +13,7 @@ from ..lazy_zeros import lazy_zeros
 from ..storage.encoding import clear_written
 from ..storage.packed import is_raster_key
 from ..storage.reuse import OutputPool
-from ..storage.sampling import plan_epoch, shard_sizes
+from .plan import plan_epoch, shard_sizes
 from .collate import collate_samples
 from .datasets import LazyDataset
 from .tensors import _zeros

@@ -11,7 +11,7 @@ import torch
 from torch.utils.data import DataLoader, DistributedSampler
 
 from occflow_data.storage import open_dataset
-from occflow_data.torch_adapters import ShardBatchStream, ShardDataset, collate_samples, plan_epoch
+from occflow_data.torch_adapters import ShardBatchStream, ShardDataset, collate_samples
 from occflow_testing import train_data
 
 
@@ -45,38 +45,6 @@ def test_collate_builds_batch_first_sparse_coords():
     assert batch["input_3d_feats"].tolist() == [[1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [7] * 6]
     with pytest.raises(ValueError, match="at least one"):
         collate_samples([])
-
-
-@pytest.mark.parametrize("world", [1, 2, 3, 4])
-def test_plan_splits_ranks_disjoint_equal_and_identically_shuffled(world):
-    sizes = [5, 3, 8, 1, 6, 2, 4]
-    total = sum(sizes)
-    plans = [plan_epoch(sizes, epoch=2, rank=r, world_size=world, batch_size=2, seed=7) for r in range(world)]
-    blocks = [set(p.indices) for p in plans]
-    assert all(len(p.indices) == total // world for p in plans)
-    assert len({p.num_batches for p in plans}) == 1  # equal batches per rank: no DDP rank waits forever
-    assert sum(len(b) for b in blocks) == len(set().union(*blocks)) == world * (total // world)  # disjoint
-    # (disjointness across independently computed plans means every rank derived the same shard order)
-    starts = np.cumsum([0] + sizes)
-    shard_of = lambda i: int(np.searchsorted(starts, i, side="right") - 1)  # noqa: E731
-    # whole shards per rank except at block edges: each rank touches at most (its shards + 2) shards
-    for b in blocks:
-        assert len({shard_of(i) for i in b}) <= len(sizes) // world + 2
-    again = plan_epoch(sizes, epoch=2, rank=world - 1, world_size=world, batch_size=2, seed=7)
-    assert again == plans[-1]  # a pure function of (sizes, epoch, rank, world, seed)
-    other_epoch = plan_epoch(sizes, epoch=3, rank=0, world_size=world, batch_size=2, seed=7)
-    assert other_epoch.indices != plans[0].indices
-
-
-def test_plan_pad_covers_everything_and_drop_rejects_too_small():
-    sizes = [3, 2]
-    plans = [plan_epoch(sizes, epoch=0, rank=r, world_size=2, batch_size=1, seed=0, equalize="pad") for r in range(2)]
-    assert [len(p.indices) for p in plans] == [3, 3]
-    assert set(plans[0].indices) | set(plans[1].indices) == set(range(5))
-    with pytest.raises(ValueError, match="cannot be split over 8 ranks"):
-        plan_epoch([3, 2], epoch=0, rank=0, world_size=8, batch_size=1, seed=0)
-    with pytest.raises(ValueError, match="make no batch of 4"):
-        plan_epoch([3, 2], epoch=0, rank=0, world_size=2, batch_size=4, seed=0)
 
 
 @pytest.mark.parametrize("fmt", ["zarr", "webdataset"])

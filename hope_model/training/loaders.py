@@ -1,8 +1,9 @@
 """What a HOPE model reads from the shards, and the training and validation loaders of hope-train.
 
 `model_columns` / `model_channels` name the sample keys and input_2d channels a HopeConfig reads (the loaders decode
-nothing else); `train_stream` is one rank's epoch of training batches (`hope_model.training.shards`, resumable at a
-batch index; its `plan.num_batches` is the epoch length), `make_train_loader` wraps it in a DataLoader, and
+nothing else); `train_stream` is one rank's epoch of training batches over the `data.shards` directories (a
+`ShardBatchStream`: plan -> read -> decode -> batch, resumable at a batch index), `epoch_length` the batches of an
+epoch, learnt from the same plan without reading a sample; `make_train_loader` wraps a stream in a DataLoader, and
 `make_eval_loader` gives each rank its share of the validation set, unpadded.
 """
 
@@ -17,9 +18,10 @@ from torch.utils.data import DataLoader, Subset
 
 from occflow_data.parallel.lifetime import end_with_parent_worker
 from occflow_data.schema import gt_key
-from occflow_data.torch_adapters import ShardDataset, collate_samples
+from occflow_data.storage import open_dataset
+from occflow_data.torch_adapters import ShardBatchStream, ShardDataset, collate_samples, plan_epoch, select_samples
 
-from .shards import MultiShardBatchStream, shard_dirs
+from .shards import shard_dirs
 
 if TYPE_CHECKING:
     from .distributed import DistInfo
@@ -72,10 +74,18 @@ def make_eval_loader(data: DataConfig, seed: int, dist: DistInfo, columns: list[
     )
 
 
+def epoch_length(data: DataConfig, seed: int, dist: DistInfo) -> int:
+    """Batches per rank of one training epoch: the reading plan's, from the manifests alone."""
+    dirs = shard_dirs(data.shards)
+    samples = select_samples(dirs, [open_dataset(d).manifest for d in dirs], data.fraction, data.subset_seed)
+    return plan_epoch(samples.shard_sizes, epoch=0, rank=dist.rank, world_size=dist.world_size,
+                      batch_size=data.batch_size, seed=seed).num_batches
+
+
 def train_stream(data: DataConfig, seed: int, dist: DistInfo, columns: list[str], channels: list[int] | None,
-                 epoch: int, start_batch: int) -> MultiShardBatchStream:
+                 epoch: int, start_batch: int) -> ShardBatchStream:
     """This rank's batches of `epoch` from batch `start_batch` on (the epoch's length: `.plan.num_batches`)."""
-    return MultiShardBatchStream(
+    return ShardBatchStream(
         shard_dirs(data.shards),
         batch_size=data.batch_size,
         rank=dist.rank,
@@ -92,7 +102,7 @@ def train_stream(data: DataConfig, seed: int, dist: DistInfo, columns: list[str]
     )
 
 
-def make_train_loader(stream: MultiShardBatchStream, data: DataConfig, seed: int, dist: DistInfo,
+def make_train_loader(stream: ShardBatchStream, data: DataConfig, seed: int, dist: DistInfo,
                       epoch: int) -> DataLoader:
     """A DataLoader over `stream` (batches come collated; workers split them round-robin, in order)."""
     workers = data.num_workers

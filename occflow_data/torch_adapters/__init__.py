@@ -1,5 +1,8 @@
 """Torch views of rasterized datasets: a map-style dataset, a rank- and worker-split batch stream, and the collate.
 
+Reading goes in stages: a plan (`plan`: which samples of one or several datasets, a fraction of them, cut over epochs,
+ranks and batches; torch-free) -> a DataLoader worker's share of its batches -> read and decode (storage) -> batch.
+
 The only occflow_data module that imports torch. Both views read through `occflow_data.storage` (zarr or
 webdataset shards, random access through the manifest's member offsets) and open the dataset lazily inside each
 process, so they can be handed to DataLoader workers (they pickle as a path plus options).
@@ -13,11 +16,11 @@ input_3d_coords/input_3d_feats. DataLoader workers hand these over cheaply and `
 SPEC arrays on the device that uses them.
 """
 
-from .plan import StreamPlan, plan_epoch, shard_sizes
 from .collate import collate_samples
 from .datasets import LazyDataset, ShardDataset
 from .device import to_device
 from .packed import PackedBatch, PackedVoxelBatch
+from .plan import SampleSet, StreamPlan, plan_epoch, select_samples, shard_sizes
 from .stream import ShardBatchStream, read_batch
 from .tensors import SPARSE_COORDS, SPARSE_FEATS
 
@@ -27,12 +30,14 @@ __all__ = [
     "SPARSE_FEATS",
     "PackedBatch",
     "PackedVoxelBatch",
+    "SampleSet",
     "ShardBatchStream",
     "ShardDataset",
     "StreamPlan",
     "collate_samples",
     "plan_epoch",
     "read_batch",
+    "select_samples",
     "shard_sizes",
     "to_device",
 ]

@@ -1,7 +1,13 @@
-"""ShardBatchStream and read_batch: batches of a rank's sampling plan, decoded straight into batch tensors."""
+"""ShardBatchStream and read_batch: a rank's batches of a reading plan, decoded straight into batch tensors.
+
+Reading in stages, as webdataset pipes them: plan (`plan.select_samples` over one or several dataset directories, a
+fraction of them; `plan.plan_epoch` over epochs and ranks) -> split over DataLoader workers (`worker_batches`) ->
+read and decode (storage.Dataset.get, into the batch's own rows: `read_batch`) -> batch (`collate_samples`).
+"""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -13,15 +19,18 @@ from ..lazy_zeros import lazy_zeros
 from ..storage.encoding import clear_written
 from ..storage.packed import is_raster_key
 from ..storage.reuse import OutputPool
-from .plan import plan_epoch, shard_sizes
 from .collate import collate_samples
 from .datasets import LazyDataset
+from .plan import plan_epoch, select_samples
 from .tensors import _zeros
 
 
 class ShardBatchStream(IterableDataset):
-    """Iterable of collated batches for one rank and epoch, resumable at a batch index.
+    """Iterable of collated batches for one rank and epoch over one or several dataset directories, resumable at a
+    batch index.
 
+    `roots`: one dataset directory, or several read as one dataset in the order given (same grid and schema);
+    `fraction` / `subset_seed`: keep that fixed share of their scenarios (`plan.select_samples`).
     Split by rank with `plan_epoch` (shard-order shuffle identical on every rank, equal batch counts) and by
     DataLoader worker at batch granularity: worker w of k yields batches start+w, start+w+k, ... Because the
     DataLoader takes batches from its workers round-robin, the loader yields batches start, start+1, ... of the
@@ -34,7 +43,7 @@ class ShardBatchStream(IterableDataset):
 
     def __init__(
         self,
-        root: str | Path,
+        roots: str | Path | Sequence[str | Path],
         *,
         batch_size: int,
         rank: int = 0,
@@ -50,12 +59,16 @@ class ShardBatchStream(IterableDataset):
         channels=None,
         zero_others: bool = False,
         reuse_batches: bool = False,
+        fraction: float = 1.0,
+        subset_seed: int = 0,
     ):
-        self.root = Path(root)
+        self.roots = [Path(r) for r in ([roots] if isinstance(roots, (str, os.PathLike)) else roots)]
         self.reuse_batches = reuse_batches
-        self._store = LazyDataset(self.root, columns, channels, zero_others)
         self.packed = bool(packed)
-        self.shard_sizes = shard_sizes(self._store.get())
+        self._stores = [LazyDataset(r, columns, channels, zero_others) for r in self.roots]
+        self.samples = select_samples([str(r) for r in self.roots], [s.get().manifest for s in self._stores],
+                                      fraction, subset_seed)
+        self.shard_sizes = list(self.samples.shard_sizes)
         self.plan = plan_epoch(
             self.shard_sizes,
             epoch=epoch,
@@ -71,17 +84,36 @@ class ShardBatchStream(IterableDataset):
             raise ValueError(f"start_batch {start_batch} outside [0, {self.plan.num_batches}]")
         self.start_batch = start_batch
 
+    @property
+    def num_samples(self) -> int:
+        """Samples the stream draws its epochs from (after `fraction`)."""
+        return self.samples.num_samples
+
     def __len__(self) -> int:
         return self.plan.num_batches - self.start_batch
 
+    def read(self, b: int) -> dict:
+        """Batch b of the plan, read and decoded (straight into the batch's rows when it comes from one dataset)."""
+        flat = np.asarray(self.plan.batch(b), dtype=np.int64)
+        which, local = self.samples.which[flat], self.samples.local[flat]
+        if (which == which[0]).all():
+            return read_batch(self._stores[int(which[0])].get(), local.tolist(), packed=self.packed,
+                              reuse=self.reuse_batches)
+        return collate_samples([self._stores[int(d)].get().get(int(i), packed=self.packed)
+                                for d, i in zip(which, local)])
+
     def __iter__(self) -> Iterator[dict]:
-        info = get_worker_info()
-        worker, workers = (0, 1) if info is None else (info.id, info.num_workers)
-        ds = self._store.get()
-        for b in range(self.start_batch + worker, self.plan.num_batches, workers):
-            batch = read_batch(ds, self.plan.batch(b), packed=self.packed, reuse=self.reuse_batches)
+        for b in worker_batches(self.start_batch, self.plan.num_batches):
+            batch = self.read(b)
             batch["_batch_index"] = b
             yield batch
+
+
+def worker_batches(start: int, stop: int) -> range:
+    """The batch indices of [start, stop) this DataLoader worker reads (all of them outside a worker)."""
+    info = get_worker_info()
+    worker, workers = (0, 1) if info is None else (info.id, info.num_workers)
+    return range(start + worker, stop, workers)
 
 
 def read_batch(dataset, indices: Sequence[int], packed: bool = False, reuse: bool = False) -> dict:

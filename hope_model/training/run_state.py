@@ -29,8 +29,27 @@ class RunState:
     steps_per_epoch: int
 
 
-def save_state(path: Path, run: RunState, step: int, best: dict | None, swa: GreedySwa | None) -> None:
-    """Write a resumable checkpoint (rank 0; every rank syncs buffers and hands over its RNG state first)."""
+def save_state(path: Path, run: RunState, step: int, best: dict | None, swa: GreedySwa | None, *,
+               averaged: bool = False) -> None:
+    """Write a checkpoint of the run (every rank calls it, rank 0 writes): every file of a run is written here.
+
+    Resumable (last.pt, best.pt): weights, optimizer, scaler, data position, every rank's RNG state (each rank
+    syncs buffers and hands over its RNG state first), the best score and the SWA state. With `averaged` (swa.pt):
+    the greedy SWA average's weights with what built them, for hope-predict; nothing to resume from.
+    """
+    if averaged:
+        if run.dist.is_main:
+            save_checkpoint(path, {
+                "model": dict(swa.average),
+                "model_args": run.model_args,
+                "config": run.cfg.to_dict(),
+                "step": step,
+                "code_version": __version__,
+                "swa": {"count": swa.count, "best": swa.best},
+                "best": best,
+            })
+        barrier(run.dist)
+        return
     sync_buffers(run.model, run.dist)
     rng = all_gather(capture_rng(), run.dist)
     if run.dist.is_main:

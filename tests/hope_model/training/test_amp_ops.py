@@ -17,6 +17,7 @@ import torch
 
 import hope_model.model.aggregator.latent as latent_mod
 import hope_model.training.losses as losses_mod
+import hope_model.training.prepare as prepare_mod
 import hope_model.training.train as train_mod
 import hope_model.training.validation as validation_mod
 from hope_model.config_files import list_configs, load_config, merge
@@ -84,7 +85,7 @@ def one_thread():
 def test_autocast_step_runs_nothing_cuda_refuses_and_losses_in_float32(name, data, tmp_path, monkeypatch, one_thread):
     cfg = config_from_dict(shrunk(name, data, tmp_path / "run"))
     assert cfg.amp, f"{name}: the packaged configs train with autocast"
-    monkeypatch.setattr(train_mod, "autocast_dtype", lambda device, amp: torch.bfloat16 if amp else None)
+    monkeypatch.setattr(prepare_mod, "autocast_dtype", lambda device, amp: torch.bfloat16 if amp else None)
     rec = OpRecorder("cpu")
     rec.wrap(monkeypatch, losses_mod, "hope_loss", "loss")
     rec.wrap(monkeypatch, latent_mod, "kl_term", "loss")

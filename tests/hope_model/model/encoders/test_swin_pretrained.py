@@ -201,7 +201,7 @@ def test_hope_train_logs_the_loaded_weights_and_pins_their_hash_and_refuses_a_wr
     mis = runner.invoke(train_main, base + ["--out", str(tmp_path / "r1"), "--pretrained", str(bad)])
     assert mis.exit_code == 1 and "strip it" in mis.output and len(mis.output.strip().splitlines()) == 1, mis.output
 
-    with caplog.at_level("INFO", logger="hope_model.training.train"):
+    with caplog.at_level("INFO", logger="hope_model.training"):  # prepare logs what it loaded
         ok = runner.invoke(train_main, base + ["--out", str(tmp_path / "r2"), "--pretrained", str(good)])
     assert ok.exit_code == 0, ok.output
     digest = sha256_file(good)

@@ -61,13 +61,6 @@ def checked_file_digest(
     return p, got
 
 
-def check_pretrained_file(
-    path: str | Path, expected_sha256: str | None = None, what: str = "swin_pretrained_file"
-) -> Path:
-    """The path of an existing pretrained file, its SHA-256 checked when `expected_sha256` is given (ValueError)."""
-    return checked_file_digest(path, expected_sha256, what)[0]
-
-
 # Buffers timm computes from the window size when it builds SwinV2 (its checkpoint filter drops them from files).
 REBUILT_BUFFERS = ("relative_position_index", "relative_coords_table", "attn_mask")
 _FLATTENED = re.compile(r"^([A-Za-z_]+?)_(\d+)\.")  # features_only flattens Sequential children: layers_2. = layers.2.

@@ -16,9 +16,9 @@ from .config import HopeConfig
 # gives no widths for the sparse encoder, BiFPN, latent and decoder, so those are this project's choice.
 PRESETS: dict[str, dict] = {
     "paper": dict(),
-    # `tiny`: every block of `paper`, sized to train in ~0.25 s per step (batch 2, challenge grid) on 2 CPU cores:
-    # a 4-block RegNet of widths 8..64, SwinV2 with one block per stage and window 8, 4..8 sparse channels, width-16
-    # aggregator and decoder, an 8-channel ConvLSTM and heads (benchmarks/overfit.py times it).
+    # `tiny`: every block of `paper`, small enough to train on a CPU (benchmarks/overfit.py times its steps): a
+    # 4-block RegNet of widths 8..64, SwinV2 with one block per stage and window 8, 4..8 sparse channels, width-16
+    # aggregator and decoder, an 8-channel ConvLSTM and heads.
     "tiny": dict(
         regnet="regnetx_002",
         regnet_depth=4,

@@ -99,8 +99,8 @@ def traced_loss(outputs: dict, origin: torch.Tensor, true_occ: torch.Tensor, cfg
 
     The value and the occupancy's gradient are the report's. The flow's gradient, through the warp, is
     d(-log p_true)/dF = -(O / p_true) dW/dF, unbounded where the flow lands just short of an object (W -> 0): at
-    init ~100 of ~1M cells carry almost all of it, ~100x the flow term's (benchmarks/traced_gradient.py). With
-    `traced_flow_floor` > 0 each cell's gradient on the flow path is bounded (`bounded_flow_path`):
+    init a few cells carry almost all of it, far more than the flow term's (benchmarks/traced_gradient.py measures
+    how much). With `traced_flow_floor` > 0 each cell's gradient on the flow path is bounded (`bounded_flow_path`):
     "probability" (`traced_flow_bound`) scales it by min(1, p_true / floor), which also shrinks it wherever the
     occupancy O is still small (on objects p_true = W O); "clip" clips it at 1 / floor, exact wherever it is below
     (on objects: min(1, W / floor), whatever O). `traced_flow_floor=0` is the report's exact gradient;

@@ -19,7 +19,7 @@ from timm.layers import resample_patch_embed
 from timm.models._manipulate import adapt_input_conv  # what timm.models._builder.load_pretrained calls
 
 from hope_model.model.encoders import SwinEncoder
-from hope_model.model.pretrained import check_pretrained_file, sha256_file, warn_if_not_pretrained
+from hope_model.model.pretrained import checked_file_digest, sha256_file, warn_if_not_pretrained
 from hope_model.model.registry import model_config
 
 NAME = "swinv2_tiny_window16_256"
@@ -90,9 +90,9 @@ def test_sha256_check_and_a_missing_file(checkpoint, tmp_path):
     import hashlib
 
     assert digest == hashlib.sha256(path.read_bytes()).hexdigest()
-    assert check_pretrained_file(path, digest.upper()) == path
+    assert checked_file_digest(path, digest.upper()) == (path, digest)
     with pytest.raises(ValueError, match="SHA-256 is .* expected 0000"):
-        check_pretrained_file(path, "0" * 64)
+        checked_file_digest(path, "0" * 64)
     with pytest.raises(ValueError, match="does not exist; nothing is downloaded"):
         SwinEncoder(NAME, 98, 128, pretrained_file=str(tmp_path / "absent.safetensors"))
     with pytest.raises(ValueError, match="SHA-256"):

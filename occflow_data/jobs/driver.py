@@ -43,12 +43,13 @@ import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .. import errors
 from ..atomic import write_bytes_atomic
 from ..schema.ids import id_for_log
 from ..storage.names import CHECKSUMS_NAME as CHECKSUMS
-from ..urls import is_url, redact
+from ..urls import SecretInURLError, check_url, is_url, redact
 from ..storage.names import LOCK_NAME as LOCK
 from ..storage.names import MANIFEST_NAME as MANIFEST
 from ..storage.names import METADATA_NAME as METADATA
@@ -71,6 +72,9 @@ from .parts import (
 from .progress import JobProgress, QueueReporter
 from .task import RasterizeTask, run_task
 
+if TYPE_CHECKING:
+    from . import remote
+
 log = logging.getLogger(__name__)
 
 
@@ -83,14 +87,14 @@ class JobResult:
     """Summary of a rasterize_dataset run.
 
     Fields:
-        out_dir: the dataset directory.
+        out_dir: the dataset directory (a URL for a dataset in an object store).
         num_tasks: input files of the job; tasks_run / tasks_skipped: redone now / already complete.
         num_scenes: records read in this run.
         num_samples, num_rejects, num_shards: totals of the whole dataset.
         seconds: wall time of this run.
     """
 
-    out_dir: Path
+    out_dir: Path | str
     num_tasks: int
     tasks_run: int
     tasks_skipped: int
@@ -151,11 +155,12 @@ def _settings_diff(there: dict, now: dict) -> str:
 
 
 def _write_resolved_config(out_dir: Path, config: RasterizeJobConfig, inputs: list[Path | str],
-                           members: dict[Path, tuple[Path, ...]]) -> None:
-    """DIR/resolved_config.json: the config (paths made absolute) and the input files with their task names (an
-    Argoverse 2 task with its scenario directories)."""
+                           members: dict[Path, tuple[Path, ...]], out_name: str | None = None) -> None:
+    """DIR/resolved_config.json: the config (paths made absolute; `out` the dataset's name, `out_name` when it is
+    a URL staged in `out_dir`) and the input files with their task names (an Argoverse 2 task with its scenario
+    directories)."""
     patterns = tuple(p if is_url(p) else os.path.abspath(os.path.expanduser(p)) for p in config.inputs)
-    config = dataclasses.replace(config, inputs=patterns, out=str(out_dir))
+    config = dataclasses.replace(config, inputs=patterns, out=out_name or str(out_dir))
     doc = {
         "config": config.to_dict(),
         "inputs": [{"path": str(p), "task": task_name(p),
@@ -178,16 +183,11 @@ def _dataset_meta(config: RasterizeJobConfig, ground_truth: bool = True) -> dict
 
 
 def _merge(out_dir: Path, names: list[str], dataset_meta: dict) -> tuple[int, int, int]:
-    """Merge the task parts into manifest.parquet, rejects.jsonl and metadata.json; rewrite only what changed."""
+    """Merge the task parts into rejects.jsonl, manifest.parquet, checksums.json and metadata.json (last); rewrite
+    only what changed."""
     import pyarrow.parquet as pq
 
-    from occflow_data.storage import (
-        read_dataset_metadata,
-        read_manifest,
-        write_dataset_checksums,
-        write_dataset_metadata,
-        write_manifest,
-    )
+    from occflow_data.storage import read_dataset_metadata, read_manifest, write_dataset_checksums, write_manifest
 
     rows: list[dict] = []
     rejects: list[dict] = []
@@ -211,28 +211,56 @@ def _merge(out_dir: Path, names: list[str], dataset_meta: dict) -> tuple[int, in
         },
     }
 
-    data = jsonl_bytes(rejects)
-    rej_path = out_dir / REJECTS
-    if not rej_path.is_file() or rej_path.read_bytes() != data:
-        write_bytes_atomic(rej_path, data)
+    rejects_bytes = jsonl_bytes(rejects)
     if not rows:  # nothing to describe: no dataset (the caller fails the job)
-        for final in (MANIFEST, METADATA):
+        for final in (METADATA, MANIFEST):
             (out_dir / final).unlink(missing_ok=True)
+        _write_if_changed(out_dir / REJECTS, rejects_bytes)
         return 0, len(rejects), 0
     try:
         old_meta = read_dataset_metadata(out_dir)
     except (errors.OccflowError, OSError, ValueError):
         old_meta = None
-    if old_meta is None or any(old_meta.get(k) != v for k, v in meta.items()):
-        write_dataset_metadata(out_dir, meta)
+    meta_changed = old_meta is None or any(old_meta.get(k) != v for k, v in meta.items())
     try:
-        same = read_manifest(out_dir).to_pylist() == rows
+        same_manifest = read_manifest(out_dir).to_pylist() == rows
     except (errors.OccflowError, OSError, ValueError):
-        same = False
-    if not same:
+        same_manifest = False
+    rej_path = out_dir / REJECTS
+    same_rejects = rej_path.is_file() and rej_path.read_bytes() == rejects_bytes
+    # metadata.json last, so a directory (or prefix) with metadata.json is a complete dataset: removed first when
+    # anything else changes, its checksum in checksums.json taken from the bytes it will have
+    meta_files = _metadata_files(meta) if meta_changed or not (same_manifest and same_rejects) else {}
+    if meta_files:
+        (out_dir / METADATA).unlink(missing_ok=True)
+    _write_if_changed(rej_path, rejects_bytes)
+    if not same_manifest:
         write_manifest(out_dir, rows)
-    write_dataset_checksums(out_dir)  # last: every file of the directory as merged
+    metadata_bytes = meta_files.pop(METADATA, None)
+    for rel, data in meta_files.items():  # a zarr dataset's group nodes (zarr.json, shards/zarr.json)
+        _write_if_changed(out_dir / rel, data)
+    write_dataset_checksums(out_dir, {METADATA: metadata_bytes} if metadata_bytes is not None else None)
+    if metadata_bytes is not None:
+        _write_if_changed(out_dir / METADATA, metadata_bytes)
     return len(rows), len(rejects), num_shards
+
+
+def _write_if_changed(path: Path, data: bytes) -> None:
+    if not path.is_file() or path.read_bytes() != data:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(path, data)
+
+
+def _metadata_files(meta: dict) -> dict[str, bytes]:
+    """The files storage.write_dataset_metadata writes for `meta` (metadata.json and, for zarr, the group nodes),
+    by relative path: rendered in a private temp directory, so the merge can write metadata.json last."""
+    import tempfile
+
+    from occflow_data.storage import write_dataset_metadata
+
+    with tempfile.TemporaryDirectory(prefix="occflow-meta-") as d:
+        write_dataset_metadata(Path(d), meta)
+        return {p.relative_to(d).as_posix(): p.read_bytes() for p in sorted(Path(d).rglob("*")) if p.is_file()}
 
 
 def _reraise_failure(failure: dict) -> None:
@@ -256,8 +284,7 @@ def rasterize_dataset(config: RasterizeJobConfig) -> JobResult:
     """
     t0 = time.monotonic()
     if is_url(config.out):
-        raise JobConfigError(f"--out {redact(config.out)}: writing a dataset to an object store is not supported yet; "
-                             "give a local directory (inputs may be URLs)")
+        return _rasterize_to_bucket(config, t0)
     inputs, members = group_inputs(expand_inputs(config.inputs))
     names = [task_name(p) for p in inputs]
     out_dir = Path(config.out).resolve()
@@ -276,6 +303,34 @@ def rasterize_dataset(config: RasterizeJobConfig) -> JobResult:
         return _run(config, out_dir, inputs, names, t0, members)
 
 
+def _rasterize_to_bucket(config: RasterizeJobConfig, t0: float) -> JobResult:
+    """rasterize_dataset into a dataset prefix of an object store: the same plan, tasks and merge over a local
+    mirror of the prefix's small objects, with the commit protocol of jobs.remote."""
+    from . import remote
+
+    try:
+        check_url(config.out)  # a URL with a secret in it is refused, never written anywhere
+    except SecretInURLError as e:
+        raise JobConfigError(f"--out: {e}") from None
+    prefix = config.out.rstrip("/")
+    inputs, members = group_inputs(expand_inputs(config.inputs))
+    if members:
+        raise JobConfigError(f"--out {redact(prefix)}: Argoverse 2 scenario directories are local; rasterize them "
+                             "into a local directory (WOMD files and objects can go to a bucket)")
+    names = [task_name(p) for p in inputs]
+    with remote.ObjectLock(prefix) as lock, remote.staging_dir() as stage:
+        bucket = remote.BucketOutput(prefix, stage, lock)
+        bucket.pull()
+        if bucket.others and not (stage / RESOLVED_CONFIG).is_file():
+            raise JobConfigError(f"{redact(prefix)} is not empty and holds no {RESOLVED_CONFIG}: not a rasterize "
+                                 "output prefix")
+        try:
+            _check_output_dir(stage, config, set(names))
+        except JobConfigError as e:  # name the prefix, not the private mirror
+            raise JobConfigError(str(e).replace(str(stage), redact(prefix))) from None
+        return _run(config, stage, inputs, names, t0, members, bucket)
+
+
 _MERGE_FINALS = "|".join(map(re.escape, (MANIFEST, METADATA, REJECTS, RESOLVED_CONFIG, CHECKSUMS, "zarr.json")))
 _MERGE_TEMP = re.compile(rf"\.(?:{_MERGE_FINALS})\.tmp-\d+-[0-9a-f]{{8}}")
 
@@ -289,27 +344,39 @@ def _clean_merge_temps(out_dir: Path) -> None:
 
 
 def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path | str], names: list[str], t0: float,
-         members: dict[Path, tuple[Path, ...]]) -> JobResult:
+         members: dict[Path, tuple[Path, ...]], bucket: remote.BucketOutput | None = None) -> JobResult:
+    """Plan, run the tasks, merge. With `bucket`, `out_dir` is its local mirror (jobs.remote): the tasks write to
+    the bucket, and the bucket is made equal to the mirror after each step (metadata.json last)."""
     check_inputs_dataset(inputs, members, config.grid)  # before anything is written, as the next one
     ground_truth = inputs_have_future(inputs)  # a mix of kinds stops the job here
     fingerprints = {n: task_fingerprint(p, members.get(p)) for p, n in zip(inputs, names)}
     settings = config.output_settings()
-    todo = [(p, n) for p, n in zip(inputs, names) if not task_is_complete(out_dir, n, fingerprints[n], settings)]
+    shown = bucket.url if bucket else out_dir
+    shard_sizes = (lambda: bucket.shard_sizes) if bucket else (lambda: None)
+    todo = [(p, n) for p, n in zip(inputs, names)
+            if not task_is_complete(out_dir, n, fingerprints[n], settings, shard_sizes())]
     if todo or not (out_dir / RESOLVED_CONFIG).is_file():  # a rerun with nothing to do rewrites nothing
-        _write_resolved_config(out_dir, config, inputs, members)
+        _write_resolved_config(out_dir, config, inputs, members, bucket.url if bucket else None)
     log.info("%d input files, %d already done, %d to rasterize into %s",
-             len(inputs), len(inputs) - len(todo), len(todo), out_dir)
+             len(inputs), len(inputs) - len(todo), len(todo), redact(str(shown)))
     dataset_meta = _dataset_meta(config, ground_truth)
     scenes, tasks_run = 0, len(todo)
     exclude = required_exclusions(out_dir, inputs, names)  # from what is known now; checked again below
     for _attempt in range(3):
         if todo:  # the merged files describe a finished dataset; while tasks run there is none
-            for final in (MANIFEST, METADATA, REJECTS):
+            for final in (METADATA, MANIFEST, REJECTS):
                 (out_dir / final).unlink(missing_ok=True)
-            scenes += _run_tasks(config, out_dir, todo, exclude, dataset_meta, len(inputs), members)
-        missing = [n for n in names if not task_is_complete(out_dir, n)]
+            if bucket:
+                bucket.push()  # metadata.json first out of the bucket
+            task_out = bucket.url if bucket else str(out_dir)
+            scenes += _run_tasks(config, task_out, todo, exclude, dataset_meta, len(inputs), members,
+                                 bucket.lock.token if bucket and bucket.lock else None)
+            if bucket:
+                bucket.pull()  # the tasks' parts and shards, as the workers left them
+        missing = [n for n in names if not task_is_complete(out_dir, n, shard_sizes=shard_sizes())]
         if missing:
-            raise RuntimeError(f"tasks {missing} finished without their part files or shards in {out_dir}")
+            raise RuntimeError(f"tasks {missing} finished without their part files or shards in "
+                               f"{redact(str(shown))}")
         exclude = required_exclusions(out_dir, inputs, names)
         todo = [(p, n) for p, n in zip(inputs, names) if exclude[n] != _recorded_exclusions(out_dir, n)]
         if not todo:
@@ -318,11 +385,14 @@ def _run(config: RasterizeJobConfig, out_dir: Path, inputs: list[Path | str], na
     else:
         raise RuntimeError(f"duplicate scenario ids across input files did not settle after 3 passes in {out_dir}")
     num_samples, num_rejects, num_shards = _merge(out_dir, names, dataset_meta)
+    if bucket:
+        bucket.push()
     if num_samples == 0:
+        where = f"{bucket.url}/{REJECTS}" if bucket else out_dir / REJECTS
         raise EmptyDatasetError(
             f"no sample: the {len(inputs)} input file(s) gave {num_rejects} rejected record(s) and nothing to "
-            f"rasterize (reasons in {out_dir / REJECTS}); no dataset was written", str(out_dir))
-    return JobResult(out_dir, len(inputs), tasks_run, len(inputs) - tasks_run, scenes, num_samples, num_rejects,
+            f"rasterize (reasons in {redact(str(where))}); no dataset was written", redact(str(shown)))
+    return JobResult(shown, len(inputs), tasks_run, len(inputs) - tasks_run, scenes, num_samples, num_rejects,
                      num_shards, time.monotonic() - t0)
 
 
@@ -365,9 +435,9 @@ def check_inputs_dataset(inputs: list[Path | str], members: dict[Path, tuple[Pat
             f"{' or '.join(grids_for_timeline(timeline))}")
 
 
-def _run_tasks(config: RasterizeJobConfig, out_dir: Path, todo: list[tuple[Path | str, str]],
+def _run_tasks(config: RasterizeJobConfig, out_dir: str, todo: list[tuple[Path | str, str]],
                exclude: dict[str, tuple], dataset_meta: dict, num_inputs: int,
-               members: dict[Path, tuple[Path, ...]]) -> int:
+               members: dict[Path, tuple[Path, ...]], lock_token: str | None = None) -> int:
     """Run the tasks of `todo` on the configured executor; the number of scenes read (the first strict failure
     raises)."""
     failure = None
@@ -382,6 +452,7 @@ def _run_tasks(config: RasterizeJobConfig, out_dir: Path, todo: list[tuple[Path 
                 window_stride=config.window_stride,
                 exclude=exclude.get(n, ()),
                 members=tuple(str(m) for m in members.get(p, ())),
+                lock_token=lock_token,
             )
             for p, n in todo
         ]

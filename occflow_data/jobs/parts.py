@@ -126,11 +126,14 @@ _UNSET = object()
 
 
 def task_is_complete(out_dir: Path, name: str, fingerprint: dict | None | object = _UNSET,
-                     settings: dict | None = None) -> bool:
+                     settings: dict | None = None, shard_sizes: dict[str, int] | None = None) -> bool:
     """Complete: the task record and both part files exist, every shard file the manifest part lists is present with
     its size, (when `fingerprint` is given) the input file still has the fingerprint the record holds, and (when
     `settings` are given) the record was written with them (a record of an older version, without settings, is not
-    complete: its task is redone)."""
+    complete: its task is redone).
+
+    `shard_sizes` (path under shards/ -> size, from one listing of a bucket) stands for out_dir/shards/ when the
+    shards are in an object store and out_dir is the local mirror of its other objects (jobs.remote)."""
     record = read_task_record(out_dir, name)
     if record is None or (fingerprint is not _UNSET and record.get("fingerprint") != fingerprint):
         return False
@@ -139,6 +142,8 @@ def task_is_complete(out_dir: Path, name: str, fingerprint: dict | None | object
     files = _part_shard_files(out_dir, name)
     if files is None:
         return False
+    if shard_sizes is not None:
+        return all(shard_sizes.get(rel) == size for rel, size in files)
     for rel, size in files:
         path = out_dir / SHARDS_DIR / rel
         if not path.is_file() or path.stat().st_size != size:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import google_crc32c
@@ -70,13 +70,19 @@ def _files_doc(files: list) -> bytes:
     return json.dumps(files, separators=(",", ":")).encode()
 
 
-def write_dataset_checksums(root: Path) -> Path:
+def write_dataset_checksums(root: Path, pending: Mapping[str, bytes] | None = None) -> Path:
     """Write root/checksums.json: [path, size, CRC-32C] of every file directory_files lists, and the CRC-32C of
-    that list itself (so a flipped byte in any of them, or in checksums.json, is found by validate)."""
+    that list itself (so a flipped byte in any of them, or in checksums.json, is found by validate).
+
+    `pending`: files (relative path -> bytes) written after checksums.json, listed with those bytes (the rasterize
+    merge writes metadata.json last, so a dataset with metadata.json is complete)."""
     import json
 
     root = Path(root)
-    files = [[rel, *file_crc32c(root / rel)] for rel in directory_files(root)]
+    pending = dict(pending or {})
+    rels = sorted(set(directory_files(root)) | set(pending), key=lambda rel: Path(rel).parts)  # directory_files' order
+    files = [[rel, len(pending[rel]), crc32c(pending[rel])] if rel in pending else [rel, *file_crc32c(root / rel)]
+             for rel in rels]
     doc = {"files": files, "crc32c": crc32c(_files_doc(files))}
     text = json.dumps(doc, indent=1)
     path = root / CHECKSUMS_NAME

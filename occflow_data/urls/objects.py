@@ -137,18 +137,27 @@ def expand(pattern: str, policy: RetryPolicy | None = None) -> list[str]:
     return sorted(_rebuild(pattern, name) for name, info in found.items() if info.get("type") == "file")
 
 
-def list_prefix(url: str, policy: RetryPolicy | None = None) -> list[ObjectInfo]:
-    """Every file / object under a directory / prefix, recursively, sorted by name (none if there is none)."""
+def list_prefix(url: str, policy: RetryPolicy | None = None, name_prefix: str = "") -> list[ObjectInfo]:
+    """Every file / object under a directory / prefix, recursively, sorted by name (none if there is none); with
+    `name_prefix`, only those whose name below `url` starts with it (one listing of just those on S3 and GCS)."""
     if not is_url(url):
         root = Path(local_path(url))
         if not root.is_dir():
             return []
-        return [stat(str(p)) for p in sorted(root.rglob("*")) if p.is_file()]
+        return [stat(str(p)) for p in sorted(root.rglob("*"))
+                if p.is_file() and p.relative_to(root).as_posix().startswith(name_prefix)]
     fs, path = filesystem(url)
+    base = path.rstrip("/") + "/"
 
     def once() -> dict:
         fs.invalidate_cache(path)
-        return fs.find(path.rstrip("/") + "/", detail=True)
+        if not name_prefix:
+            return fs.find(base, detail=True)
+        if any(c.__name__ in _ATOMIC_CREATE for c in type(fs).__mro__):  # s3fs and gcsfs list by key prefix
+            found = fs.find(base, detail=True, prefix=name_prefix)
+        else:
+            found = fs.find(base, detail=True)
+        return {k: v for k, v in found.items() if k.split(base, 1)[-1].startswith(name_prefix)}
 
     try:
         found = with_retries(once, url, "listing", policy)
@@ -252,6 +261,36 @@ def probe_create_exclusive(prefix: str, policy: RetryPolicy | None = None) -> bo
     finally:
         delete([probe], policy)
     return first and not second
+
+
+def replace_if_match(url: str, data: bytes, etag: str, policy: RetryPolicy | None = None) -> bool:
+    """Overwrite an object with `data` only if it still has entity tag `etag` (S3 `If-Match`): True if this call
+    replaced it, False if another writer changed (or removed) it first. ObjectStoreError(ENOTSUP) where the store
+    cannot (local files, GCS through gcsfs, other fsspec stores): the caller falls back to delete + create.
+
+    As with create_exclusive, a refusal reads the object back: our own bytes there mean a lost answer, so `data`
+    must hold something unique to the caller."""
+    if not is_url(url) or not any(c.__name__ == "S3FileSystem" for c in type(filesystem(url)[0]).__mro__):
+        raise ObjectStoreError(errno.ENOTSUP, "this store has no conditional overwrite (If-Match)", url)
+    fs, path = filesystem(url)
+
+    def once() -> bool:
+        try:
+            fs.pipe_file(path, data, IfMatch=f'"{etag}"')
+            return True
+        except FileNotFoundError:
+            return False
+        except OSError as e:  # s3fs turns 412 PreconditionFailed into EINVAL
+            if e.errno == errno.EINVAL and not isinstance(e, ObjectStoreError):
+                return False
+            raise
+
+    if with_retries(once, url, "replacing (if unchanged)", policy):
+        return True
+    try:
+        return read_whole(url, policy) == data
+    except ObjectNotFoundError:
+        return False
 
 
 def delete(urls: list[str], policy: RetryPolicy | None = None) -> None:

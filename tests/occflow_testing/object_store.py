@@ -6,6 +6,7 @@ Fixtures (registered for the whole suite by tests/conftest.py's pytest_plugins):
     s3           a fresh bucket, the process environment pointed at the server with dummy credentials
                  (DUMMY_SECRET, which tests grep for in what was written), the loopback guard on
     fault_proxy  a FaultProxy between the clients and the server; `s3.use_endpoint(proxy.endpoint)` routes to it
+                 (its `write_delay_s` slows every PUT / POST: a slow link, for tests that must catch a job mid-run)
     gcs          a fresh bucket of a GCS emulator (gcp-storage-emulator, one per session, STORAGE_EMULATOR_HOST set):
                  gs:// URLs through gcsfs with no network. The emulator ignores ifGenerationMatch (no conditional
                  create), unlike GCS.
@@ -26,6 +27,7 @@ import random
 import socket
 import struct
 import threading
+import time
 import uuid
 from collections import Counter
 from collections.abc import Iterator
@@ -228,6 +230,7 @@ class FaultProxy:
                  deny: tuple[str, ...] = (), missing: tuple[str, ...] = ()):
         self.upstream = upstream.split("://", 1)[1]
         self.rate, self.kinds, self.deny, self.missing = rate, kinds, deny, missing
+        self.write_delay_s = 0.0  # each PUT / POST waits this long before it is relayed (a slow link)
         self._rng = random.Random(seed)
         self._lock = threading.Lock()
         self._forced: list[tuple[str, str, str]] = []
@@ -319,6 +322,8 @@ class _RelayHandler(BaseHTTPRequestHandler):
 
     def _relay(self) -> None:
         body = self._body()
+        if self.owner.write_delay_s and self.command in ("PUT", "POST"):
+            time.sleep(self.owner.write_delay_s)
         fault = self.owner.decide(self.command, self.path)
         if fault == "403":
             return self._error(403, "AccessDenied", "Access Denied")
@@ -438,6 +443,10 @@ class GCSBucket:
 
     def upload(self, path: Path, key: str | None = None) -> str:
         return self.put(key or Path(path).name, Path(path).read_bytes())
+
+    def keys(self) -> list[str]:
+        self._fs.invalidate_cache()
+        return sorted(k.split("/", 1)[1] for k in self._fs.find(self.name))
 
 
 @pytest.fixture(scope="session")

@@ -121,8 +121,10 @@ def test_urls_with_secrets_and_urls_as_out_are_refused(s3, tmp_path):
     assert "refused" in str(e.value) and DUMMY_SECRET not in str(e.value)
     with pytest.raises(JobConfigError, match="matches no object"):
         run([s3.url("womd/*.tfrecord")], tmp_path / "ds")
-    with pytest.raises(JobConfigError, match="not supported yet"):
-        run([s3.url("womd/*.tfrecord")], s3.url("datasets/womd"))
+    with pytest.raises(JobConfigError) as e:
+        run([s3.url("womd/a.tfrecord")], f"s3://{DUMMY_KEY_ID}:{DUMMY_SECRET}@{s3.name}/datasets/womd")
+    assert "refused" in str(e.value) and DUMMY_SECRET not in str(e.value)
+    assert s3.keys() == []
     assert not (tmp_path / "ds").exists()
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path, PurePosixPath
 
 import numpy as np
@@ -101,17 +101,13 @@ class Dataset(Sequence):
 
     def __init__(self, root: Path, columns: Iterable[str] | None = None, channels: ChannelSpec | None = None,
                  zero_others: bool = False, reuse_outputs: bool = False):
-        self.root = Path(root)
-        if not self.root.is_dir():
-            raise ShardError("not a dataset directory" if self.root.exists() else "no such dataset directory",
-                             self.root)
-        self.metadata = read_dataset_metadata(self.root)
+        manifest = self._open(root)
         check_schema_version(self.metadata, self.root / METADATA_NAME)
         self.format = self.metadata.get("format")
         if self.format not in FORMATS:
             raise ShardError(f"metadata format {self.format!r} is not one of {FORMATS}", self.root / METADATA_NAME)
         with as_shard_error(self.root / MANIFEST_NAME, "unreadable manifest"):
-            self._index_manifest(read_manifest(self.root))
+            self._index_manifest(manifest())
         self.columns = None if columns is None else list(columns)
         wanted = members_for(self.member_names, self.columns)
         self._members = [self.member_names.index(m) for m in wanted]
@@ -124,13 +120,26 @@ class Dataset(Sequence):
         self._pool = OutputPool()
         self._pooled = self._pooled_shapes() if self.reuse_outputs else {}
 
+    def _open(self, root) -> Callable[[], pa.Table]:
+        """Set root and metadata; the manifest's reader (the points where a dataset in an object store differs:
+        storage/bucket_dataset.py)."""
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise ShardError("not a dataset directory" if self.root.exists() else "no such dataset directory",
+                             self.root)
+        self.metadata = read_dataset_metadata(self.root)
+        return lambda: read_manifest(self.root)
+
+    def _confine(self, rel: str) -> None:
+        confined(self.root, rel)
+
     def _index_manifest(self, table: pa.Table) -> None:
         self.manifest = table.sort_by([("shard", "ascending"), ("index_in_shard", "ascending")])
         shard_col = self.manifest["shard"].to_numpy(zero_copy_only=False)
         uniq, inverse = np.unique(shard_col.astype(str), return_inverse=True)
         self.shards = [str(s) for s in uniq]
         for s in self.shards:
-            confined(self.root, s)
+            self._confine(s)
         self._shard_of = inverse.astype(np.int64).reshape(-1)
         self._index_in_shard = self.manifest["index_in_shard"].to_numpy()
         names = self.manifest["member_names"][0].as_py() if len(self.manifest) else []
@@ -143,7 +152,7 @@ class Dataset(Sequence):
         uniq_files, file_of = np.unique(files.astype(str), return_inverse=True)
         self._files = [str(f) for f in uniq_files]
         for f in self._files:
-            confined(self.root, f)
+            self._confine(f)
         self._file_of = file_of.reshape(files.shape)
 
     def _expected_shapes(self) -> dict[str, tuple]:
@@ -258,9 +267,9 @@ class Dataset(Sequence):
         self._pool.clear()
 
 
-def open_dataset(root: Path, columns: Iterable[str] | None = None, channels: ChannelSpec | None = None,
+def open_dataset(root: Path | str, columns: Iterable[str] | None = None, channels: ChannelSpec | None = None,
                  zero_others: bool = False, reuse_outputs: bool = False) -> Dataset:
-    """Open a dataset directory (format from metadata.json).
+    """Open a dataset directory, or a dataset prefix URL in an object store (format from metadata.json).
 
     Args:
         columns: sample keys to decode (default all).
@@ -277,4 +286,11 @@ def open_dataset(root: Path, columns: Iterable[str] | None = None, channels: Cha
         SchemaMismatchError: written with another schema version.
         ValueError: a column the dataset does not have, or an unknown channel.
     """
+    from ..urls import is_url
+
+    if is_url(str(root)):  # a dataset prefix in an object store: s3://bucket/prefix, gs://..., any fsspec URL
+        from .bucket_dataset import BucketDataset
+
+        return BucketDataset(str(root), columns=columns, channels=channels, zero_others=zero_others,
+                             reuse_outputs=reuse_outputs)
     return Dataset(root, columns=columns, channels=channels, zero_others=zero_others, reuse_outputs=reuse_outputs)

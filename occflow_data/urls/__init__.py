@@ -28,6 +28,7 @@ from .objects import (
     list_prefix,
     open_read,
     probe_create_exclusive,
+    read_range,
     read_whole,
     replace_if_match,
     stat,
@@ -40,6 +41,6 @@ __all__ = [
     "ObjectAccessError", "ObjectInfo", "ObjectNotFoundError", "ObjectStoreError", "ObjectStoreUnavailableError",
     "RangeReader", "RetryPolicy", "SecretInURLError", "ShortReadError", "basename", "check_url", "create_exclusive",
     "delete", "exists", "expand", "filesystem", "fingerprint", "forget_filesystems", "has_magic", "is_url",
-    "list_prefix", "local_path", "open_read", "probe_create_exclusive", "protocol", "read_whole", "redact",
-    "replace_if_match", "stat", "supports_create_exclusive", "with_retries", "write_whole",
+    "list_prefix", "local_path", "open_read", "probe_create_exclusive", "protocol", "read_range", "read_whole",
+    "redact", "replace_if_match", "stat", "supports_create_exclusive", "with_retries", "write_whole",
 ]

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 from ..atomic import temp_path, write_bytes_atomic
-from .faults import ObjectNotFoundError, ObjectStoreError, RetryPolicy, with_retries
+from .faults import ObjectNotFoundError, ObjectStoreError, RetryPolicy, ShortReadError, with_retries
 from .filesystems import filesystem
 from .names import is_url, local_path
 from .reads import CHUNK_BYTES, RangeReader
@@ -187,6 +187,29 @@ def read_whole(url: str, policy: RetryPolicy | None = None) -> bytes:
         return Path(local_path(url)).read_bytes()
     with open_read(url, policy) as f:
         return f.read()
+
+
+def read_range(url: str, offset: int, size: int, policy: RetryPolicy | None = None) -> bytes:
+    """The `size` bytes at `offset` of a remote object (one ranged GET, its length checked, retried): a member of
+    a shard read where the manifest says it is. Local paths: one pread."""
+    if size <= 0:
+        return b""
+    if not is_url(url):
+        with open(local_path(url), "rb") as f:
+            f.seek(offset)
+            data = f.read(size)
+        if len(data) != size:
+            raise ShortReadError(errno.EIO, f"short read: {len(data)} of {size} bytes at {offset}", url)
+        return data
+    fs, path = filesystem(url)
+
+    def once() -> bytes:
+        data = fs.cat_file(path, start=offset, end=offset + size)
+        if len(data) != size:
+            raise ShortReadError(errno.EIO, f"short read: {len(data)} of {size} bytes at {offset}", url)
+        return data
+
+    return with_retries(once, url, f"reading bytes {offset}-{offset + size - 1}", policy)
 
 
 def write_whole(url: str, data: bytes, policy: RetryPolicy | None = None) -> None:

@@ -1,0 +1,100 @@
+"""A dataset in an object store (s3://bucket/prefix, gs://..., any fsspec URL) as a Dataset: metadata.json and the
+manifest read whole, each member one ranged GET where the manifest says it is (urls.read_range: length-checked,
+retried), CRC-checked as on disk. A channel subset reads only its channel groups' bytes.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import PurePosixPath
+
+import pyarrow as pa
+
+from .. import urls
+from ..errors import ShardError
+from .dataset import Dataset
+from .names import MANIFEST_NAME, METADATA_NAME, PARTS_DIR
+
+
+class DatasetURL(str):
+    """A dataset prefix URL that joins like a Path (`root / "manifest.parquet"`), for messages and reads."""
+
+    def __truediv__(self, rel: object) -> DatasetURL:
+        return DatasetURL(f"{self.rstrip('/')}/{rel}")
+
+
+def _read_small(url: str, what: str) -> bytes:
+    try:
+        return urls.read_whole(url)
+    except urls.ObjectNotFoundError:
+        raise
+    except urls.ObjectStoreError as e:
+        raise ShardError(f"{what}: {e.strerror}", url) from None
+
+
+class BucketDataset(Dataset):
+    """Dataset over a prefix URL; see Dataset. The URL must carry no secret (credentials come from the storage
+    library's own chain)."""
+
+    def _open(self, root) -> Callable[[], pa.Table]:
+        try:
+            urls.check_url(str(root))
+        except urls.SecretInURLError as e:
+            raise ShardError(e.reason, e.path) from None
+        self.root = DatasetURL(str(root).rstrip("/"))
+        self._known_sizes: dict[int, int] = {}
+        meta_url = self.root / METADATA_NAME
+        try:
+            data = _read_small(meta_url, "unreadable metadata")
+        except urls.ObjectNotFoundError:
+            if urls.list_prefix(self.root / PARTS_DIR):
+                raise ShardError("incomplete dataset (no metadata.json, but task parts): a rasterize run is "
+                                 "unfinished or was killed; run it again", meta_url) from None
+            raise ShardError("dataset has no metadata.json", meta_url) from None
+        try:
+            meta = json.loads(data)
+        except (ValueError, RecursionError) as e:
+            raise ShardError(f"unreadable metadata: {e}", meta_url) from None
+        if not isinstance(meta, dict):
+            raise ShardError("metadata.json is not a JSON object", meta_url)
+        self.metadata = meta
+        return self._manifest
+
+    def _manifest(self) -> pa.Table:
+        import pyarrow.parquet as pq
+
+        url = self.root / MANIFEST_NAME
+        try:
+            data = _read_small(url, "unreadable manifest")
+        except urls.ObjectNotFoundError:
+            raise ShardError("dataset has no manifest", url) from None
+        try:
+            return pq.read_table(pa.BufferReader(data), page_checksum_verification=True)
+        except (pa.ArrowException, OSError) as e:
+            raise ShardError(f"unreadable manifest: {e}", url) from e
+
+    def _confine(self, rel: str) -> None:
+        p = PurePosixPath(rel)
+        if not rel or p.is_absolute() or "\\" in rel or any(part in ("..", "") for part in p.parts) or "\x00" in rel \
+                or "://" in rel or rel.startswith("~"):
+            raise ShardError(f"manifest path {rel!r} leaves the dataset prefix or is not a relative path", self.root)
+
+    def _read(self, file: int, offset: int, size: int) -> bytes:
+        url = self.root / self._files[file]
+        end = self._known_sizes.get(file)
+        if end is None:
+            try:
+                end = self._known_sizes[file] = urls.stat(url).size
+            except urls.ObjectNotFoundError:
+                raise ShardError("shard file missing", url) from None
+            except urls.ObjectStoreError as e:
+                raise ShardError(f"cannot look up the shard file: {e.strerror}", url) from None
+        if not (0 <= offset and 0 <= size and offset + size <= end):  # a hostile manifest: checked before reading
+            raise ShardError(f"short read: {max(0, end - offset)} of {size} bytes", url, offset=offset)
+        try:
+            return urls.read_range(url, offset, size)
+        except urls.ObjectNotFoundError:
+            raise ShardError("shard file missing", url) from None
+        except urls.ObjectStoreError as e:
+            raise ShardError(f"cannot read bytes [{offset}, {offset + size}): {e.strerror}", url) from None

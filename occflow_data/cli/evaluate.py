@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import sys
@@ -11,17 +12,19 @@ import click
 
 from ..errors import OccflowError
 from .options import Progress, quiet_option
+from .url_args import PathOrURL, fetched, shown
 
 log = logging.getLogger(__name__)
 
 
 @click.command("evaluate")
-@click.option("--shards", "shards", type=click.Path(exists=True, file_okay=False, path_type=Path), required=True,
-              help="Rasterized dataset directory (metadata.json, manifest.parquet, shards/).")
-@click.option("--predictions", "predictions", multiple=True, required=True,
-              type=click.Path(exists=True, path_type=Path),
-              help="Submission file, or a directory of occupancy_flow_submission.binproto-* files; more may follow.")
-@click.argument("more_predictions", nargs=-1, type=click.Path(exists=True, path_type=Path))
+@click.option("--shards", "shards", type=PathOrURL(file_okay=False), required=True,
+              help="Rasterized dataset directory (metadata.json, manifest.parquet, shards/), or its URL in an "
+                   "object store (s3://bucket/prefix: the ground truth read by ranged reads).")
+@click.option("--predictions", "predictions", multiple=True, required=True, type=PathOrURL(),
+              help="Submission file, or a directory of occupancy_flow_submission.binproto-* files (local or a "
+                   "URL); more may follow.")
+@click.argument("more_predictions", nargs=-1, type=PathOrURL())
 @click.option("--scenario-ids", "scenario_ids", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="Only these scenarios (one id a line, like testing_scenario_ids.txt); predictions outside fail.")
 @click.option("--subset", "subset", type=click.Path(exists=True, dir_okay=False, path_type=Path),
@@ -31,7 +34,7 @@ log = logging.getLogger(__name__)
               help="Processes that decode and score (default: the CPU cores available); "
                    "the numbers do not depend on it.")
 @quiet_option
-def evaluate(shards: Path, predictions: tuple[Path, ...], more_predictions: tuple[Path, ...],
+def evaluate(shards: Path | str, predictions: tuple[Path | str, ...], more_predictions: tuple[Path | str, ...],
              scenario_ids: Path | None, subset: Path | None, as_json: bool, workers: int | None) -> None:
     """Score challenge submission files against the ground truth in SHARDS (docs/METRICS.md).
 
@@ -44,6 +47,7 @@ def evaluate(shards: Path, predictions: tuple[Path, ...], more_predictions: tupl
       occflow-data evaluate --shards ds --predictions sub/ --json > metrics.json
       occflow-data evaluate --shards ds --predictions sub/ --workers 1
       occflow-data evaluate --shards ds --predictions sub/ --subset some_ids.txt
+      occflow-data evaluate --shards s3://my-bucket/datasets/womd_val --predictions s3://my-bucket/subs/run1/
     """
     from ..metrics.evaluate import available_workers, evaluate_dataset
     from ..metrics.submission import read_scenario_ids
@@ -51,9 +55,15 @@ def evaluate(shards: Path, predictions: tuple[Path, ...], more_predictions: tupl
     try:
         ids = None if scenario_ids is None else read_scenario_ids(scenario_ids)
         only = None if subset is None else read_scenario_ids(subset)
-        with Progress("evaluate", "scenario") as bar:
-            result = evaluate_dataset(shards, list(predictions) + list(more_predictions), scenario_ids=ids,
-                                      workers=workers or available_workers(), progress=bar, subset=only)
+        with contextlib.ExitStack() as stack:
+            local = [stack.enter_context(fetched(p)) for p in list(predictions) + list(more_predictions)]
+            names = {k: v for _, n in local for k, v in n.items()}
+            try:
+                with Progress("evaluate", "scenario") as bar:
+                    result = evaluate_dataset(shards, [p for p, _ in local], scenario_ids=ids,
+                                              workers=workers or available_workers(), progress=bar, subset=only)
+            except (OccflowError, ValueError) as e:
+                raise click.ClickException(shown(str(e), names)) from None
     except (OccflowError, ValueError) as e:
         raise click.ClickException(str(e)) from None
     if result.missing_predictions:

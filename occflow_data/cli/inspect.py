@@ -14,6 +14,7 @@ import click
 
 from ..errors import OccflowError, ShardError
 from .errors import ToolError
+from .url_args import PathOrURL, fetched, shown
 from .options import Progress, quiet_option
 
 VIEWS = ("sheet", "channels", "overlay", "compare", "filmstrip")
@@ -138,7 +139,7 @@ def render(sample: dict, out: Path, view: str, panels: list[str] | None, scale: 
 
 
 @click.command("inspect")
-@click.argument("paths", nargs=-1, required=True, metavar="PATH", type=click.Path(path_type=Path))
+@click.argument("paths", nargs=-1, required=True, metavar="PATH", type=PathOrURL(exists=False))
 @click.option("--stats", is_flag=True, help="Also per-channel occupancy and value ranges (decodes the samples).")
 @click.option("--max-samples", type=click.IntRange(min=1), default=None, help="--stats over at most this many samples.")
 @click.option("--render", "render_to", type=click.Path(dir_okay=False, path_type=Path),
@@ -163,10 +164,12 @@ def render(sample: dict, out: Path, view: str, panels: list[str] | None, scale: 
 @click.option("--predictions", multiple=True, type=click.Path(exists=True, path_type=Path),
               help="A model's submission file or directory (any model's): draw its prediction for the scenario.")
 @quiet_option
-def inspect(paths: tuple[Path, ...], stats: bool, max_samples: int | None, render_to: Path | None, view: str | None,
-            panels: str | None, scale: float | None, index: int | None, scenario_id: str | None, waypoint: int,
-            predictions: tuple[Path, ...]) -> None:
+def inspect(paths: tuple[Path | str, ...], stats: bool, max_samples: int | None, render_to: Path | None,
+            view: str | None, panels: str | None, scale: float | None, index: int | None, scenario_id: str | None,
+            waypoint: int, predictions: tuple[Path, ...]) -> None:
     """Summarize PATH (a dataset directory, its shards/ directory, or one shard) and optionally draw a scenario.
+
+    PATH may be a URL (s3://bucket/prefix, gs://...): its objects are copied to a temp directory first.
 
     The summary reads metadata and manifest only (of a lone shard, its first sample too); --stats decodes
     samples for per-channel statistics, --render decodes the one sample it draws.
@@ -181,34 +184,35 @@ def inspect(paths: tuple[Path, ...], stats: bool, max_samples: int | None, rende
       occflow-data inspect ds --render overlay.gif --view overlay
       occflow-data inspect ds --render film.png --view filmstrip --predictions sub/
     """
-    if len(paths) == 2 and paths[0] == Path("shard") and not paths[0].exists():
+    if len(paths) == 2 and paths[0] == Path("shard") and not Path(paths[0]).exists():
         paths = paths[1:]
     if len(paths) != 1:
         raise click.UsageError(f"give one PATH (a dataset, its shards/ directory or a shard), got {len(paths)}")
-    path = paths[0]
-    if not path.exists():
-        raise click.BadParameter(f"{path} does not exist", param_hint="PATH")
-    dataset, shard = resolve_path(path)
-    try:
-        _inspect(path, dataset, shard, stats, max_samples, render_to, view, panels, scale, index, scenario_id,
-                 waypoint, predictions)
-    except (OccflowError, click.ClickException, OSError, MemoryError):
-        raise
-    except Exception as e:
-        raise ShardError(f"cannot read: {type(e).__name__}: {e}", shard or dataset) from e
+    with fetched(paths[0]) as (path, names):  # a URL: its objects copied to a temp directory first
+        if not path.exists():
+            raise click.BadParameter(f"{path} does not exist", param_hint="PATH")
+        dataset, shard = resolve_path(path)
+        try:
+            _inspect(path, dataset, shard, stats, max_samples, render_to, view, panels, scale, index, scenario_id,
+                     waypoint, predictions, names)
+        except (OccflowError, click.ClickException, OSError, MemoryError):
+            raise
+        except Exception as e:
+            raise ShardError(f"cannot read: {type(e).__name__}: {e}", shard or dataset) from e
 
 
 def _inspect(path: Path, dataset: Path | None, shard: Path | None, stats: bool, max_samples: int | None,
              render_to: Path | None, view: str | None, panels: str | None, scale: float | None, index: int | None,
-             scenario_id: str | None, waypoint: int, predictions: tuple[Path, ...]) -> None:
+             scenario_id: str | None, waypoint: int, predictions: tuple[Path, ...],
+             names: dict[str, str] | None = None) -> None:
     from ..storage.inspect import summarize, truncation_faults
     from ..viz.sheet import check_groups, check_panels
 
     target = shard or dataset
     if target != path:
-        click.echo(f"({path} is the shards/ directory of {target}: inspecting the dataset)")
+        click.echo(shown(f"({path} is the shards/ directory of {target}: inspecting the dataset)", names or {}))
     with Progress("inspect", "sample") as bar:
-        click.echo(summarize(target, max_samples=max_samples, stats=stats, progress=bar))
+        click.echo(shown(summarize(target, max_samples=max_samples, stats=stats, progress=bar), names or {}))
     faults = truncation_faults(target)  # said in the summary too; a cut shard is no success, whatever was read
     if faults:
         more = f" (and {len(faults) - 1} more faults; occflow-data validate checks every byte)" if len(faults) > 1 \

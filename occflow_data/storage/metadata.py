@@ -74,11 +74,29 @@ def write_dataset_metadata(out_dir: Path, meta: dict) -> Path:
     return write_text_atomic(path, json.dumps(doc, indent=1, sort_keys=True, allow_nan=False))
 
 
-def read_dataset_metadata(directory: Path) -> dict:
-    """The metadata document of a dataset directory; ShardError if missing or not JSON."""
-    path = Path(directory) / METADATA_NAME
+def _metadata_path(directory: str | Path) -> Path | str:
+    """DIR/metadata.json, or PREFIX/metadata.json of a dataset in an object store (a URL stays a str)."""
+    from ..urls import is_url
+
+    if is_url(str(directory)):
+        return f"{str(directory).rstrip('/')}/{METADATA_NAME}"
+    return Path(directory) / METADATA_NAME
+
+
+def read_dataset_metadata(directory: Path | str) -> dict:
+    """The metadata document of a dataset directory (or a dataset prefix URL); ShardError if missing or not JSON."""
+    from .. import urls
+
+    path = _metadata_path(directory)
     try:
-        meta = json.loads(path.read_text())
+        if isinstance(path, str):
+            try:
+                text = urls.read_whole(path).decode("utf-8")
+            except urls.ObjectNotFoundError:
+                raise FileNotFoundError(path) from None
+        else:
+            text = path.read_text()
+        meta = json.loads(text)
     except FileNotFoundError:
         raise ShardError("dataset has no metadata.json", path) from None
     except (OSError, ValueError) as e:
@@ -111,8 +129,8 @@ def dataset_grid(directory: str | Path) -> str:
         ShardError: no readable metadata.json.
         SchemaMismatchError: another schema version, or metadata that names no grid preset.
     """
-    meta = read_dataset_metadata(Path(directory))
-    where = Path(directory) / METADATA_NAME
+    meta = read_dataset_metadata(directory)
+    where = _metadata_path(directory)
     check_schema_version(meta, where)
     grid = meta.get("grid")
     name = grid.get("name") if isinstance(grid, dict) else grid
@@ -128,8 +146,8 @@ def dataset_grid_preset(directory: str | Path) -> GridPreset:
         ShardError: no readable metadata.json.
         SchemaMismatchError: another schema version, or a grid section this code cannot read.
     """
-    meta = read_dataset_metadata(Path(directory))
-    where = Path(directory) / METADATA_NAME
+    meta = read_dataset_metadata(directory)
+    where = _metadata_path(directory)
     check_schema_version(meta, where)
     try:
         return grid_from_metadata(meta)
@@ -171,7 +189,7 @@ def require_ground_truth(directory: Path, what: str) -> None:
         directory: a dataset directory.
         what: what needs it, e.g. "occflow-data evaluate", for the message.
     """
-    path = Path(directory) / METADATA_NAME
+    path = _metadata_path(directory)
     meta = read_dataset_metadata(directory)
     if not has_ground_truth_from_metadata(meta):
         raise NoGroundTruthError(

@@ -21,6 +21,7 @@ from .objects import (
     ObjectInfo,
     create_exclusive,
     delete,
+    download,
     exists,
     expand,
     fingerprint,
@@ -40,7 +41,7 @@ from .reads import RangeReader
 __all__ = [
     "ObjectAccessError", "ObjectInfo", "ObjectNotFoundError", "ObjectStoreError", "ObjectStoreUnavailableError",
     "RangeReader", "RetryPolicy", "SecretInURLError", "ShortReadError", "basename", "check_url", "create_exclusive",
-    "delete", "exists", "expand", "filesystem", "fingerprint", "forget_filesystems", "has_magic", "is_url",
+    "delete", "download", "exists", "expand", "filesystem", "fingerprint", "forget_filesystems", "has_magic", "is_url",
     "list_prefix", "local_path", "open_read", "probe_create_exclusive", "protocol", "read_range", "read_whole",
     "redact", "replace_if_match", "stat", "supports_create_exclusive", "with_retries", "write_whole",
 ]

@@ -212,6 +212,38 @@ def read_range(url: str, offset: int, size: int, policy: RetryPolicy | None = No
     return with_retries(once, url, f"reading bytes {offset}-{offset + size - 1}", policy)
 
 
+def download(url: str, dest: Path, policy: RetryPolicy | None = None, threads: int = 16) -> int:
+    """Copy an object, or every object under a prefix, to local `dest` (a file, or a directory holding the
+    prefix's objects at their relative names); streamed (memory bounded by two read chunks per thread). Returns
+    the number of bytes; 0 objects found is ObjectNotFoundError."""
+    import shutil
+    from concurrent.futures import ThreadPoolExecutor
+
+    dest = Path(dest)
+    info = None
+    try:
+        info = stat(url, policy)
+    except ObjectNotFoundError:
+        pass
+    if info is not None and info.is_file:
+        items = [(url, dest, info.size)]
+    else:
+        base = url.rstrip("/") + "/"
+        items = [(o.url, dest / o.url[len(base):], o.size) for o in list_prefix(url, policy) if o.url.startswith(base)]
+    if not items:
+        raise ObjectNotFoundError(errno.ENOENT, "no such object or prefix", url)
+
+    def copy(item: tuple[str, Path, int]) -> int:
+        src, target, size = item
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with open_read(src, policy, size=size) as f, open(target, "wb") as out:
+            shutil.copyfileobj(f, out, 1 << 20)
+        return size
+
+    with ThreadPoolExecutor(max(1, min(threads, len(items)))) as pool:
+        return sum(pool.map(copy, items))
+
+
 def write_whole(url: str, data: bytes, policy: RetryPolicy | None = None) -> None:
     """Write a whole file / object: readers see the old bytes or the new, never a part (local: temp + rename;
     object stores: one PUT, or a multipart upload completed at once). Retried on transient faults (a PUT of the

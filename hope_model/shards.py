@@ -46,7 +46,7 @@ def check_shard_dirs(dirs: Sequence[str], columns: Sequence[str] | None = None) 
         from occflow_data.storage.encoding import member_keys
 
         for d in dirs:
-            known = {k for m in open_dataset(Path(d)).member_names for k in member_keys(m)} | {"scenario_id"}
+            known = {k for m in open_dataset(d).member_names for k in member_keys(m)} | {"scenario_id"}
             missing = sorted(set(columns) - known)
             if missing:
                 raise SchemaMismatchError(f"dataset lacks {missing}, which the model reads", path=str(d))
@@ -100,7 +100,7 @@ class MultiShardBatchStream(IterableDataset):
         if not 0.0 < fraction <= 1.0:
             raise ValueError(f"data fraction must be in (0, 1], got {fraction}")
         self.roots = [str(r) for r in roots]
-        self._stores = [LazyDataset(Path(r), columns, channels, zero_others) for r in self.roots]
+        self._stores = [LazyDataset(r, columns, channels, zero_others) for r in self.roots]
         self.packed = bool(packed)
         which, local, shard, ids = [], [], [], []
         shards_before = 0

@@ -161,7 +161,7 @@ def check_grid(directory: str | Path, expected: str, what: str) -> None:
     if grid != expected:
         raise SchemaMismatchError(
             f"dataset is at grid preset {grid!r} but {what} is at {expected!r}; use shards of the same preset",
-            Path(directory) / METADATA_NAME,
+            _metadata_path(directory),
         )
 
 
@@ -171,7 +171,7 @@ def check_waypoints(directories, expected: int, what: str = "the model") -> None
         got = dataset_grid_preset(d).num_waypoints
         if got != expected:
             raise SchemaMismatchError(f"dataset has {got} waypoints but {what} predicts {expected}; use a dataset "
-                                      "of the same timeline", Path(d) / METADATA_NAME)
+                                      "of the same timeline", _metadata_path(d))
 
 
 def has_ground_truth_from_metadata(meta: dict) -> bool:

@@ -8,12 +8,14 @@ from pathlib import Path
 
 from torch.utils.data import Dataset
 
+from ..urls import is_url
+
 
 class LazyDataset:
     """A storage dataset opened on first use in each process (a forked or spawned worker reopens it)."""
 
     def __init__(self, root: Path, columns: Sequence[str] | None, channels=None, zero_others: bool = False):
-        self.root = Path(root)
+        self.root = root if is_url(str(root)) else Path(root)  # a dataset prefix URL stays a str
         self.columns = None if columns is None else list(columns)
         self.channels = channels
         self.zero_others = zero_others
@@ -46,7 +48,7 @@ class ShardDataset(Dataset):
 
     def __init__(self, root: str | Path, columns: Sequence[str] | None = None, packed: bool = False,
                  channels=None, zero_others: bool = False):
-        self.root = Path(root)
+        self.root = root if is_url(str(root)) else Path(root)  # a dataset prefix URL stays a str
         self._store = LazyDataset(self.root, columns, channels, zero_others)
         self._len = len(self._store.get())
         self.packed = bool(packed)

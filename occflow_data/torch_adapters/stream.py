@@ -14,6 +14,7 @@ from ..storage.encoding import clear_written
 from ..storage.packed import is_raster_key
 from ..storage.reuse import OutputPool
 from ..storage.sampling import plan_epoch, shard_sizes
+from ..urls import is_url
 from .collate import collate_samples
 from .datasets import LazyDataset
 from .tensors import _zeros
@@ -51,7 +52,7 @@ class ShardBatchStream(IterableDataset):
         zero_others: bool = False,
         reuse_batches: bool = False,
     ):
-        self.root = Path(root)
+        self.root = root if is_url(str(root)) else Path(root)  # a dataset prefix URL stays a str
         self.reuse_batches = reuse_batches
         self._store = LazyDataset(self.root, columns, channels, zero_others)
         self.packed = bool(packed)

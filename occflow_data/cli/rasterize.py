@@ -31,7 +31,8 @@ GRID_HELP = _grid_help()
 
 @click.command("rasterize")
 @click.argument("inputs", nargs=-1)
-@click.option("--out", "-o", type=click.Path(file_okay=False), help="Output dataset directory (local).")
+@click.option("--out", "-o", type=click.Path(file_okay=False),
+              help="Output dataset directory, or a dataset prefix URL of an object store (s3://bucket/prefix, gs://...).")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), help="Shard format (default zarr).")
 @click.option("--grid", type=click.Choice(tuple(GRID_PRESETS)),
               help=f"Input grid preset: {GRID_HELP} (default paper; av2-paper / av2 for Argoverse 2). The "
@@ -63,7 +64,9 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
     any fsspec URL (pip install 'occflow[cloud]'), streamed record by record; credentials come from the storage
     library's own chain (AWS_* variables, ~/.aws, an instance role; GOOGLE_APPLICATION_CREDENTIALS, gcloud's
     login) and are never written or logged; a URL holding a secret (user:password@, a signed URL) is refused.
-    --out is a local directory.
+    --out is a local directory or a prefix URL of a store that can create an object only if absent (S3, GCS): each
+    shard is uploaded whole as it completes, a task's manifest part last, metadata.json last of all, under a
+    leased lock (PREFIX/.rasterize.lock) that keeps a second run out (docs/SCALE.md).
 
     Detection: a file or object is a WOMD TFRecord, its record format taken from its first intact record; a local
     directory holding a scenario_*.parquet (and its log_map_archive_*.json) is an Argoverse 2 scenario; a
@@ -80,8 +83,9 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
     all writes no dataset and exits 1.
     Test-split files (no future) give a dataset of inputs without ground truth (has_ground_truth false in
     metadata.json), for hope-predict; they cannot share a dataset with training or validation files.
-    With --address, every Ray node must see --out and local INPUT files at the same paths (a shared filesystem);
-    URL inputs each node reads from the store, with its own credentials.
+    With --address, every Ray node must see a local --out and local INPUT files at the same paths (a shared
+    filesystem); URL inputs and a URL --out each node reads and writes in the store, with its own credentials,
+    so the nodes need share no disk.
     With -q, nothing prints but errors (no progress bar, no summary line).
 
     \b
@@ -89,6 +93,8 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
       occflow-data rasterize 'womd/training.tfrecord-*' --out ds --format zarr --grid paper --workers 8
       occflow-data rasterize 'gs://waymo_open_dataset_motion_v_1_1_0/uncompressed/scenario/training/*' --out ds
       occflow-data rasterize 's3://my-bucket/womd/validation.tfrecord-*' --out val_ds
+      occflow-data rasterize 'gs://waymo_open_dataset_motion_v_1_1_0/uncompressed/scenario/validation/*' \
+          --out s3://my-bucket/datasets/womd_val --workers 8
       occflow-data rasterize a.tfrecord b.tfrecord --out ds --format webdataset --grid challenge
       occflow-data rasterize 'womd/testing.tfrecord-*' --out test_ds --grid paper --workers 8
       occflow-data rasterize 'womd/training_20s.tfrecord-*' --out ds20 --window-stride 50

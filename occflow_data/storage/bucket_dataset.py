@@ -1,18 +1,24 @@
-"""A dataset in an object store (s3://bucket/prefix, gs://..., any fsspec URL) as a Dataset: metadata.json and the
-manifest read whole, each member one ranged GET where the manifest says it is (urls.read_range: length-checked,
-retried), CRC-checked as on disk. A channel subset reads only its channel groups' bytes.
+"""A dataset in an object store (s3://bucket/prefix, gs://..., any fsspec URL) as a Dataset.
+
+metadata.json and the manifest are read whole; each sample's members where the manifest says they are, by ranged
+GETs (urls.read_range: length-checked, retried), CRC-checked as on disk. A column subset reads only its members'
+bytes. Members that lie close together in one file (a tar shard holds a sample's back to back) are one GET; members
+in different files (a zarr shard's arrays) are fetched concurrently, so a sample costs about one round trip.
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import PurePosixPath
 
 import pyarrow as pa
 
 from .. import urls
 from ..errors import ShardError
+from .blob import ShardBlobError
+from .checksums import crc32c
 from .dataset import Dataset
 from .names import MANIFEST_NAME, METADATA_NAME, PARTS_DIR
 
@@ -33,9 +39,55 @@ def _read_small(url: str, what: str) -> bytes:
         raise ShardError(f"{what}: {e.strerror}", url) from None
 
 
+_MERGE_GAP = 1 << 20  # members of one file at most this far apart are read with one GET (the gap read and dropped)
+_THREADS = 8
+
+
 class BucketDataset(Dataset):
     """Dataset over a prefix URL; see Dataset. The URL must carry no secret (credentials come from the storage
     library's own chain)."""
+
+    def __getstate__(self) -> dict:
+        state = super().__getstate__()
+        state["_fetchers"] = None  # threads do not pickle: a DataLoader worker starts its own
+        return state
+
+    def members(self, i: int) -> dict[str, bytes]:
+        """The raw member bytes of sample i that the columns need, CRC-checked (one GET per file, concurrently)."""
+        by_file: dict[int, list[tuple[int, int, int]]] = {}
+        for m in self._members:
+            by_file.setdefault(int(self._file_of[i, m]), []).append(
+                (m, int(self._offsets[i, m]), int(self._sizes[i, m])))
+
+        def fetch(item: tuple[int, list[tuple[int, int, int]]]) -> list[tuple[int, bytes]]:
+            file, parts = item
+            lo = min(off for _, off, _ in parts)
+            hi = max(off + size for _, off, size in parts)
+            if len(parts) > 1 and hi - lo <= sum(size for _, _, size in parts) + _MERGE_GAP and lo >= 0:
+                span = self._read(file, lo, hi - lo)
+                return [(m, span[off - lo:off - lo + size]) for m, off, size in parts]
+            return [(m, self._read(file, off, size)) for m, off, size in parts]
+
+        items = sorted(by_file.items())
+        if len(items) > 1:
+            if getattr(self, "_fetchers", None) is None:
+                self._fetchers = ThreadPoolExecutor(_THREADS, thread_name_prefix="occflow-members")
+            fetched = [x for got in self._fetchers.map(fetch, items) for x in got]
+        else:
+            fetched = [x for item in items for x in fetch(item)]
+        data = dict(fetched)
+        out = {}
+        for m in self._members:
+            if crc32c(data[m]) != int(self._crcs[i, m]):
+                raise ShardBlobError(f"{self._where(i)}: member {self.member_names[m]!r} fails its CRC-32C")
+            out[self.member_names[m]] = data[m]
+        return out
+
+    def close(self) -> None:
+        super().close()
+        if getattr(self, "_fetchers", None) is not None:
+            self._fetchers.shutdown(wait=False)
+            self._fetchers = None
 
     def _open(self, root) -> Callable[[], pa.Table]:
         try:

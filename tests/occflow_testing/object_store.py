@@ -6,7 +6,8 @@ Fixtures (registered for the whole suite by tests/conftest.py's pytest_plugins):
     s3           a fresh bucket, the process environment pointed at the server with dummy credentials
                  (DUMMY_SECRET, which tests grep for in what was written), the loopback guard on
     fault_proxy  a FaultProxy between the clients and the server; `s3.use_endpoint(proxy.endpoint)` routes to it
-                 (its `write_delay_s` slows every PUT / POST: a slow link, for tests that must catch a job mid-run)
+                 (`write_delay_s` slows every PUT / POST; `hold_next` stops one request until `release()`: a
+                 client caught at a known point, to kill it there or to run a second one beside it)
     gcs          a fresh bucket of a GCS emulator (gcp-storage-emulator, one per session, STORAGE_EMULATOR_HOST set):
                  gs:// URLs through gcsfs with no network. The emulator ignores ifGenerationMatch (no conditional
                  create), unlike GCS.
@@ -231,6 +232,8 @@ class FaultProxy:
         self.upstream = upstream.split("://", 1)[1]
         self.rate, self.kinds, self.deny, self.missing = rate, kinds, deny, missing
         self.write_delay_s = 0.0  # each PUT / POST waits this long before it is relayed (a slow link)
+        self._holds: list[tuple[str, str, threading.Event, bool]] = []
+        self._released = threading.Event()
         self._rng = random.Random(seed)
         self._lock = threading.Lock()
         self._forced: list[tuple[str, str, str]] = []
@@ -251,6 +254,30 @@ class FaultProxy:
         drawn one)."""
         with self._lock:
             self._forced += [(kind, method, path_part)] * times
+
+    def hold_next(self, method: str, path_part: str, relay: bool = True) -> threading.Event:
+        """Stop the next request of `method` whose path holds `path_part` until `release()`: the returned event is
+        set when it arrives (the client is then waiting at a known point, e.g. to be killed there). After the
+        release it is relayed (`relay`) or its connection reset unanswered."""
+        reached = threading.Event()
+        with self._lock:
+            self._holds.append((method, path_part, reached, relay))
+        return reached
+
+    def release(self) -> None:
+        """Let held requests go on (see hold_next)."""
+        self._released.set()
+
+    def _held(self, method: str, path: str) -> bool | None:
+        """For a request that matches a hold: wait for the release; whether to relay it. None: no hold."""
+        with self._lock:
+            match = next((h for h in self._holds if h[0] == method and h[1] in path), None)
+            if match is None:
+                return None
+            self._holds.remove(match)
+        match[2].set()
+        self._released.wait(120)
+        return match[3]
 
     def decide(self, method: str, path: str) -> str | None:
         """The fault for one request (None: relay it as it is)."""
@@ -279,6 +306,7 @@ class FaultProxy:
         return sum(self.counts[k] for k in FAULT_KINDS)
 
     def stop(self) -> None:
+        self._released.set()
         self._server.shutdown()
         self._server.server_close()
 
@@ -324,6 +352,8 @@ class _RelayHandler(BaseHTTPRequestHandler):
         body = self._body()
         if self.owner.write_delay_s and self.command in ("PUT", "POST"):
             time.sleep(self.owner.write_delay_s)
+        if self.owner._held(self.command, self.path) is False:
+            return self._reset()
         fault = self.owner.decide(self.command, self.path)
         if fault == "403":
             return self._error(403, "AccessDenied", "Access Denied")

@@ -135,6 +135,28 @@ def test_a_live_lock_is_refused_naming_its_holder_and_a_dead_one_is_taken_over(s
         run(synth_inputs.files, s3.url("ds"))
 
 
+def test_the_lease_is_renewed_and_a_lock_taken_over_stops_its_run(s3):
+    from occflow_data.jobs.remote import ObjectLock
+
+    lock = ObjectLock(s3.url("ds"), lease_s=600)
+    lock.acquire()
+    try:
+        first = json.loads(s3.get("ds/.rasterize.lock"))
+        assert first["token"] == lock.token and first["pid"] == os.getpid()
+        time.sleep(0.01)
+        assert lock.renew()
+        again = json.loads(s3.get("ds/.rasterize.lock"))
+        assert again["token"] == lock.token and again["expires_unix"] > first["expires_unix"]
+        lock.check()
+        s3.put("ds/.rasterize.lock", json.dumps({**again, "token": "another run"}).encode())  # taken over
+        assert not lock.renew()
+        with pytest.raises(JobConfigError, match="taken over by another run"):
+            lock.check()
+    finally:
+        lock.release()
+    assert json.loads(s3.get("ds/.rasterize.lock"))["token"] == "another run"  # not ours: left alone
+
+
 def test_a_task_whose_run_no_longer_holds_the_lock_writes_nothing(s3, synth_inputs):
     from occflow_data.jobs.driver import _dataset_meta
     from occflow_data.jobs.inputs import task_name
@@ -169,14 +191,14 @@ def rasterize_argv(files, out: str) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def four_files(tmp_path_factory) -> list[Path]:
+def three_files(tmp_path_factory) -> list[Path]:
     from occflow_data.synth import generate_scenarios, write_scenario_tfrecord
 
     d = tmp_path_factory.mktemp("bucket_kill_inputs")
     files = []
-    for i in range(4):
+    for i in range(3):
         f = d / f"part-{i}.tfrecord"
-        write_scenario_tfrecord(f, generate_scenarios(3, seed=200 + i))
+        write_scenario_tfrecord(f, generate_scenarios(2, seed=200 + i))
         files.append(f)
     return files
 
@@ -192,55 +214,62 @@ def wait_for(cond, proc: subprocess.Popen, timeout: float = 120.0) -> bool:
     raise TimeoutError("condition not met")
 
 
-def slow_env(s3, proxy, delay_s: float = 0.05) -> dict[str, str]:
-    """The environment of a child whose writes go through a slow link (so a test can catch it mid-run)."""
-    proxy.write_delay_s = delay_s
-    return {**s3.env, "AWS_ENDPOINT_URL": proxy.endpoint}
+def through(s3, proxy) -> dict[str, str]:
+    """The environment of a child whose requests go through the proxy (which can stop it at a chosen request)."""
+    return {**s3.env, "AWS_ENDPOINT_URL": proxy.endpoint, "AWS_MAX_ATTEMPTS": "1"}
 
 
-def test_kill_9_at_any_point_then_the_same_command_gives_the_uninterrupted_dataset(s3, fault_proxy, four_files,
+def test_kill_9_at_any_point_then_the_same_command_gives_the_uninterrupted_dataset(s3, fault_proxy, three_files,
                                                                                     tmp_path):
-    run(four_files, s3.url("ref"), format="zarr", samples_per_shard=1)
+    run(three_files, s3.url("ref"), format="zarr", samples_per_shard=1)
     want = bucket_files(s3, "ref")
-    argv = rasterize_argv(four_files, s3.url("ds"))
-    env = slow_env(s3, fault_proxy)
-    keys = lambda: [k for k in s3.keys() if k.startswith("ds/")]  # noqa: E731
-    moments = {
-        "mid-task (a shard uploaded, no part)": lambda: any(k.startswith("ds/shards/") for k in keys()),
-        "between tasks (a parquet part committed)": lambda: any(k.endswith(".parquet") for k in keys()),
-    }
-    killed = []
-    for what, cond in moments.items():
-        proc = subprocess.Popen(argv, env=env, cwd=tmp_path, stderr=subprocess.DEVNULL)
-        if wait_for(cond, proc):
+    argv = rasterize_argv(three_files, s3.url("ds"))
+    # Each child is stopped at one upload (never relayed), killed there, then the next one starts.
+    moments = [("PUT", "/ds/_parts/"),  # a worker after its task's shards, before its part files
+               ("PUT", ".zarr/input_2d"),  # a worker mid-shard (a task done before it: the lock's leftovers too)
+               ("PUT", "/ds/manifest.parquet")]  # the driver mid-merge: every task done, no metadata.json
+    for method, where in moments:
+        fault_proxy._released.clear()
+        reached = fault_proxy.hold_next(method, where, relay=False)
+        proc = subprocess.Popen(argv, env=through(s3, fault_proxy), cwd=tmp_path, stderr=subprocess.DEVNULL)
+        try:
+            assert wait_for(reached.is_set, proc), f"the job ended before {where}"
+        finally:
             os.kill(proc.pid, signal.SIGKILL)
-            killed.append(what)
-        proc.wait(timeout=60)
-        assert "ds/metadata.json" not in s3.keys() or proc.returncode == 0
-    assert killed, "the job ended before any kill"
-    assert "ds/.rasterize.lock" in s3.keys()  # the killed driver's lock: taken over (its pid is dead here)
+            proc.wait(timeout=60)
+            fault_proxy.release()
+        assert "ds/metadata.json" not in s3.keys()
+        assert "ds/.rasterize.lock" in s3.keys()  # the killed driver's: taken over (its pid is dead here)
+        if where == "/ds/_parts/":  # the killed task's shards are there, its part files not
+            assert any(k.startswith("ds/shards/") for k in s3.keys())
     proc = subprocess.run(argv, env=s3.env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert bucket_files(s3, "ds") == want
+    assert "ds/.rasterize.lock" not in s3.keys()
 
-    # What a kill leaves at the other moments, made exactly: a worker killed mid-shard (a zarr shard's objects
-    # without its group node, no parquet part) and a driver killed mid-merge (parts complete, no metadata.json).
-    shard = next(k for k in keys() if k.endswith(".zarr/zarr.json") and k.count("/") == 3)
+    # A worker killed mid-shard after an earlier run, made exactly: a zarr shard's objects without its group
+    # node and no parquet part for its task; and the merged files gone, as a kill mid-merge leaves them.
+    keys = [k for k in s3.keys() if k.startswith("ds/")]
+    shard = next(k for k in keys if k.endswith(".zarr/zarr.json") and k.count("/") == 3)
     task = shard.split("/")[2].rsplit("-", 1)[0]
     s3._client.delete_object(Bucket=s3.name, Key=shard)
     s3._client.delete_object(Bucket=s3.name, Key=f"ds/_parts/{task}.parquet")
     for final in ("metadata.json", "manifest.parquet", "checksums.json"):
         s3._client.delete_object(Bucket=s3.name, Key=f"ds/{final}")
-    res = run(four_files, s3.url("ds"), format="zarr", samples_per_shard=1)
-    assert (res.tasks_run, res.tasks_skipped) == (1, 3)
+    res = run(three_files, s3.url("ds"), format="zarr", samples_per_shard=1)
+    assert (res.tasks_run, res.tasks_skipped) == (1, 2)
     assert bucket_files(s3, "ds") == want
 
 
-def test_two_concurrent_writers_one_runs_the_other_is_refused_naming_it(s3, fault_proxy, four_files, tmp_path):
-    argv = rasterize_argv(four_files, s3.url("ds"))
-    first = subprocess.Popen(argv, env=slow_env(s3, fault_proxy, 0.2), cwd=tmp_path, stderr=subprocess.PIPE, text=True)
-    assert wait_for(lambda: "ds/.rasterize.lock" in s3.keys(), first)
-    second = subprocess.run(argv, env=s3.env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+def test_two_concurrent_writers_one_runs_the_other_is_refused_naming_it(s3, fault_proxy, three_files, tmp_path):
+    argv = rasterize_argv(three_files[:2], s3.url("ds"))
+    reached = fault_proxy.hold_next("PUT", "/ds/_parts/")  # the first, holding the lock, stopped at a commit
+    first = subprocess.Popen(argv, env=through(s3, fault_proxy), cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    try:
+        assert wait_for(reached.is_set, first)
+        second = subprocess.run(argv, env=s3.env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    finally:
+        fault_proxy.release()
     _, err = first.communicate(timeout=300)
     assert first.returncode == 0, err[-2000:]
     assert second.returncode == 1

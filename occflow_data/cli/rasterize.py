@@ -64,9 +64,9 @@ def rasterize(ctx: click.Context, inputs: tuple[str, ...], out: str | None, fmt:
     any fsspec URL (pip install 'occflow[cloud]'), streamed record by record; credentials come from the storage
     library's own chain (AWS_* variables, ~/.aws, an instance role; GOOGLE_APPLICATION_CREDENTIALS, gcloud's
     login) and are never written or logged; a URL holding a secret (user:password@, a signed URL) is refused.
-    --out is a local directory or a prefix URL of a store that can create an object only if absent (S3, GCS): each
-    shard is uploaded whole as it completes, a task's manifest part last, metadata.json last of all, under a
-    leased lock (PREFIX/.rasterize.lock) that keeps a second run out (docs/SCALE.md).
+    --out is a local directory or a prefix URL of a store that can create an object only if absent (s3://, gs://):
+    each shard is uploaded whole as it completes, a task's manifest part last, metadata.json last of all, under a
+    leased lock (.rasterize.lock under the prefix) that keeps a second run out (docs/SCALE.md).
 
     Detection: a file or object is a WOMD TFRecord, its record format taken from its first intact record; a local
     directory holding a scenario_*.parquet (and its log_map_archive_*.json) is an Argoverse 2 scenario; a

@@ -5,6 +5,7 @@ handler."""
 from . import zarr_codec  # noqa: F401  (registers the codec with zarr when occflow is imported first)
 from .checksums import write_dataset_checksums
 from .dataset import Dataset, open_dataset, resolve_channels
+from . import bucket_dataset as _bucket_dataset  # noqa: F401 - registers open_dataset's Dataset of a prefix URL
 from .dataset_writer import write_dataset
 from .layout import decode_members as decode_sample
 from .layout import encode_values

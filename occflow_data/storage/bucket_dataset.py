@@ -19,6 +19,7 @@ from .. import urls
 from ..errors import ShardError
 from .blob import ShardBlobError
 from .checksums import crc32c
+from . import dataset as _dataset
 from .dataset import Dataset
 from .names import MANIFEST_NAME, METADATA_NAME, PARTS_DIR
 
@@ -150,3 +151,6 @@ class BucketDataset(Dataset):
             raise ShardError("shard file missing", url) from None
         except urls.ObjectStoreError as e:
             raise ShardError(f"cannot read bytes [{offset}, {offset + size}): {e.strerror}", url) from None
+
+
+_dataset.URL_DATASET = BucketDataset  # open_dataset's class for URLs (storage/__init__.py imports this module)

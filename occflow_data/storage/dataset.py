@@ -267,6 +267,9 @@ class Dataset(Sequence):
         self._pool.clear()
 
 
+URL_DATASET: type[Dataset] = Dataset  # the Dataset of a prefix URL: storage/bucket_dataset.py sets it on import
+
+
 def open_dataset(root: Path | str, columns: Iterable[str] | None = None, channels: ChannelSpec | None = None,
                  zero_others: bool = False, reuse_outputs: bool = False) -> Dataset:
     """Open a dataset directory, or a dataset prefix URL in an object store (format from metadata.json).
@@ -289,8 +292,6 @@ def open_dataset(root: Path | str, columns: Iterable[str] | None = None, channel
     from ..urls import is_url
 
     if is_url(str(root)):  # a dataset prefix in an object store: s3://bucket/prefix, gs://..., any fsspec URL
-        from .bucket_dataset import BucketDataset
-
-        return BucketDataset(str(root), columns=columns, channels=channels, zero_others=zero_others,
-                             reuse_outputs=reuse_outputs)
+        return URL_DATASET(str(root), columns=columns, channels=channels, zero_others=zero_others,
+                           reuse_outputs=reuse_outputs)
     return Dataset(root, columns=columns, channels=channels, zero_others=zero_others, reuse_outputs=reuse_outputs)

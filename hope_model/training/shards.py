@@ -38,7 +38,7 @@ def check_shard_dirs(dirs: Sequence[str], columns: Sequence[str] | None = None) 
         from occflow_data.format.arrays import member_keys
 
         for d in dirs:
-            known = {k for m in open_dataset(Path(d)).member_names for k in member_keys(m)} | {"scenario_id"}
+            known = {k for m in open_dataset(d).member_names for k in member_keys(m)} | {"scenario_id"}
             missing = sorted(set(columns) - known)
             if missing:
                 raise SchemaMismatchError(f"dataset lacks {missing}, which the model reads", path=str(d))

@@ -9,6 +9,7 @@ from ..format.members import encode_values
 from ..format.wds import occflow_decoder, open_webdataset, sample_from_webdataset
 from .checksums import write_dataset_checksums
 from .dataset import Dataset, open_dataset, resolve_channels
+from . import bucket_dataset as _bucket_dataset  # noqa: F401 - registers open_dataset's Dataset of a prefix URL
 from .dataset_writer import dataset_metadata, write_dataset
 from .manifest import MANIFEST_COLUMNS, read_manifest, write_manifest
 from .metadata import dataset_info, read_dataset_metadata, write_dataset_metadata

@@ -10,9 +10,9 @@ from pathlib import Path
 
 from .._version import __version__
 from ..atomic import write_text_atomic
-from ..errors import NoGroundTruthError, SchemaMismatchError
+from ..errors import NoGroundTruthError, SchemaMismatchError, ShardError
 from ..format.arrays import encoding_metadata
-from ..format.budget import read_dataset_metadata
+from ..format.budget import read_dataset_metadata as read_local_metadata
 from ..schema import SCHEMA_VERSION, GridPreset, describe_dataset
 from ..schema.grids import grid_from_metadata
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
@@ -69,6 +69,33 @@ def dataset_info(path: str | Path) -> DatasetInfo:
     return DatasetInfo.from_metadata(read_dataset_metadata(path))
 
 
+def _metadata_path(directory: str | Path) -> Path | str:
+    """DIR/metadata.json, or PREFIX/metadata.json of a dataset in an object store (a URL stays a str)."""
+    from ..urls import is_url
+
+    if is_url(str(directory)):
+        return f"{str(directory).rstrip('/')}/{METADATA_NAME}"
+    return Path(directory) / METADATA_NAME
+
+
+def read_dataset_metadata(directory: Path | str) -> dict:
+    """The metadata document of a dataset directory (or a dataset prefix URL); ShardError if missing or not JSON."""
+    from .. import urls
+
+    path = _metadata_path(directory)
+    if not isinstance(path, str):
+        return read_local_metadata(directory)
+    try:
+        meta = json.loads(urls.read_whole(path).decode("utf-8"))
+    except urls.ObjectNotFoundError:
+        raise ShardError("dataset has no metadata.json", path) from None
+    except (OSError, ValueError) as e:
+        raise ShardError(f"unreadable metadata: {e}", path) from e
+    if not isinstance(meta, dict):
+        raise ShardError("metadata.json is not a JSON object", path)
+    return meta
+
+
 def check_schema_version(meta: dict, path: Path) -> None:
     """SchemaMismatchError unless the dataset was written with this code's schema version."""
     got = meta.get("schema_version")
@@ -85,8 +112,8 @@ def dataset_grid(directory: str | Path) -> str:
         ShardError: no readable metadata.json.
         SchemaMismatchError: another schema version, or metadata that names no grid preset.
     """
-    meta = read_dataset_metadata(Path(directory))
-    where = Path(directory) / METADATA_NAME
+    meta = read_dataset_metadata(directory)
+    where = _metadata_path(directory)
     check_schema_version(meta, where)
     grid = meta.get("grid")
     name = grid.get("name") if isinstance(grid, dict) else grid
@@ -102,8 +129,8 @@ def dataset_grid_preset(directory: str | Path) -> GridPreset:
         ShardError: no readable metadata.json.
         SchemaMismatchError: another schema version, or a grid section this code cannot read.
     """
-    meta = read_dataset_metadata(Path(directory))
-    where = Path(directory) / METADATA_NAME
+    meta = read_dataset_metadata(directory)
+    where = _metadata_path(directory)
     check_schema_version(meta, where)
     try:
         return grid_from_metadata(meta)
@@ -117,7 +144,7 @@ def check_grid(directory: str | Path, expected: str, what: str) -> None:
     if grid != expected:
         raise SchemaMismatchError(
             f"dataset is at grid preset {grid!r} but {what} is at {expected!r}; use shards of the same preset",
-            Path(directory) / METADATA_NAME,
+            _metadata_path(directory),
         )
 
 
@@ -127,7 +154,7 @@ def check_waypoints(directories, expected: int, what: str = "the model") -> None
         got = dataset_grid_preset(d).num_waypoints
         if got != expected:
             raise SchemaMismatchError(f"dataset has {got} waypoints but {what} predicts {expected}; use a dataset "
-                                      "of the same timeline", Path(d) / METADATA_NAME)
+                                      "of the same timeline", _metadata_path(d))
 
 
 def require_ground_truth(directory: Path, what: str) -> None:
@@ -137,7 +164,7 @@ def require_ground_truth(directory: Path, what: str) -> None:
         directory: a dataset directory.
         what: what needs it, e.g. "occflow-data evaluate", for the message.
     """
-    path = Path(directory) / METADATA_NAME
+    path = _metadata_path(directory)
     meta = read_dataset_metadata(directory)
     if not has_ground_truth_from_metadata(meta):
         raise NoGroundTruthError(

@@ -18,6 +18,7 @@ from torch.utils.data import IterableDataset, get_worker_info
 from ..memory import OutputPool, lazy_zeros
 from ..format.arrays import clear_written
 from ..format.packed_arrays import is_raster_key
+from ..urls import is_url
 from .collate import collate_samples
 from .datasets import LazyDataset
 from .plan import plan_epoch, select_samples
@@ -61,7 +62,8 @@ class ShardBatchStream(IterableDataset):
         fraction: float = 1.0,
         subset_seed: int = 0,
     ):
-        self.roots = [Path(r) for r in ([roots] if isinstance(roots, (str, os.PathLike)) else roots)]
+        self.roots = [r if is_url(str(r)) else Path(r)  # a dataset prefix URL stays a str
+                      for r in ([roots] if isinstance(roots, (str, os.PathLike)) else roots)]
         self.reuse_batches = reuse_batches
         self.packed = bool(packed)
         self._stores = [LazyDataset(r, columns, channels, zero_others) for r in self.roots]

@@ -166,10 +166,10 @@ def _run_task_to_bucket(task: RasterizeTask) -> TaskResult:
 def _upload_and_drop(prefix: str, stage: Path, shard: Path) -> None:
     """Upload a shard the task completed, then free its local space (local disk holds one shard at a time)."""
     from . import remote
-    from .parts import _remove
+    from occflow_data.atomic import remove_path
 
     remote.upload_shard(prefix, stage, shard)
-    _remove(shard)
+    remove_path(shard)
 
 
 class TaskRun:

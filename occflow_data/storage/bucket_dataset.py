@@ -17,7 +17,7 @@ import pyarrow as pa
 
 from .. import urls
 from ..errors import ShardError
-from .blob import ShardBlobError
+from ..format.blob import ShardBlobError
 from .checksums import crc32c
 from . import dataset as _dataset
 from .dataset import Dataset

@@ -75,7 +75,7 @@ PLAIN_ZARR = """
     g = zarr.open_group(sys.argv[1], mode="r")
     out = {k: hashlib.sha256(g[k][0].tobytes()).hexdigest() for k in sorted(g.array_keys()) if k != "channel"}
     out["input_2d[0:1, 0:22]"] = hashlib.sha256(g["input_2d"][0:1, 0:22].tobytes()).hexdigest()
-    out["codec_from_entry_point"] = "occflow_data.storage" in sys.modules
+    out["codec_from_entry_point"] = "occflow_data.format.zarr_codec" in sys.modules
     out["zarr"] = zarr.__version__
     print(json.dumps(out))
 """
@@ -85,7 +85,7 @@ PLAIN_WDS = """
     import numpy as np, webdataset as wds
     from occflow_data.storage import occflow_decoder
     out = {}
-    for s in wds.WebDataset(sys.argv[1:], shardshuffle=False).decode(occflow_decoder):
+    for s in wds.WebDataset(sys.argv[1:], shardshuffle=False).decode(occflow_decoder, pre=[], post=[]):
         for k, v in sorted(s.items()):
             if isinstance(v, np.ndarray):
                 out[f"{s['__key__']}/{k}"] = hashlib.sha256(np.ascontiguousarray(v).tobytes()).hexdigest()

@@ -250,19 +250,22 @@ def train_main(config_file, model_options, pretrained, quiet, verbose, **flags) 
 
 @click.command("predict", cls=HopeCommand, context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("--checkpoint", "checkpoints", multiple=True, required=True,
-              help="Checkpoint file (repeat for an ensemble).")
-@click.option("--shards", required=True, help="Rasterized test dataset directory.")
-@click.option("--out", required=True, help="Directory for occupancy_flow_submission.binproto-SSSSS-of-NNNNN files "
-              "(an earlier run's files of exactly such names are replaced; any other file is left alone).")
+              help="Checkpoint file, a local path (repeat for an ensemble).")
+@click.option("--shards", required=True,
+              help="Rasterized test dataset directory, or its prefix URL (s3://, gs://, any fsspec URL).")
+@click.option("--out", required=True, help="Directory or prefix URL for occupancy_flow_submission.binproto-SSSSS-of-"
+              "NNNNN files, each written whole (an earlier run's files of exactly such names are replaced; any other "
+              "file or object is left alone).")
 @click.option("--tta", is_flag=True, help="Test-time augmentation: rotate by pi, average the flow with weight 0.25.")
 @click.option("--scenario-ids", "scenario_ids_file", type=click.Path(exists=True, dir_okay=False),
-              help="testing_scenario_ids.txt (one id a line): exactly these scenarios are predicted, each once; "
-                   "a listed id missing from --shards stops the run. Needs --account-name, --authors, "
+              help="testing_scenario_ids.txt, a local file (one id a line): exactly these scenarios are predicted, "
+                   "each once; a listed id missing from --shards stops the run. Needs --account-name, --authors, "
                    "--affiliation and --method-link.")
 @click.option("--allow-missing-ids", is_flag=True,
               help="With --scenario-ids: write a partial submission when listed ids are not in --shards (debugging).")
 @click.option(
-    "--archive", help="Upload archive to write (.tar.gz of the submission files) [default: OUT/submission.tar.gz]."
+    "--archive", help="Upload archive to write (.tar.gz of the submission files), a path or a URL "
+                      "[default: OUT/submission.tar.gz]."
 )
 @click.option("--weights", help="Ensemble weights, one per checkpoint, e.g. 0.6,0.4 (normalized).")
 @click.option("--device", default="auto", show_default=True, help="auto, cpu, cuda or cuda:N.")
@@ -271,8 +274,8 @@ def train_main(config_file, model_options, pretrained, quiet, verbose, **flags) 
               help="DataLoader worker processes decoding the shards (0: in this process).")
 @click.option("--num-shards", type=int, help="Submission files to write [default: one per dataset shard].")
 @click.option("--render", "render_dir",
-              help="Also draw pictures here: truth | prediction | overlay per waypoint (PNG), a GIF of the 8, and "
-                   "the overlay filmstrip.")
+              help="Also draw pictures in this local directory: truth | prediction | overlay per waypoint (PNG), "
+                   "a GIF of the 8, and the overlay filmstrip.")
 @click.option("--render-limit", default=4, show_default=True, type=int, help="Scenarios to draw.")
 @click.option("--amp", is_flag=True, help="bf16 autocast on GPU.")
 @click.option("--account-name", help="ChallengeSubmission.account_name (registered e-mail) [default: unset].")
@@ -297,6 +300,7 @@ def predict_main(checkpoints, weights, account_name, method_name, authors, affil
           --account-name me@example.com --authors "A. Author,B. Author" --affiliation Lab \\
           --method-link https://example.com/hope
       hope-predict --checkpoint runs/a/last.pt --shards val --out sub --render pictures
+      hope-predict --checkpoint runs/a/last.pt --shards s3://my-bucket/womd/test --out s3://my-bucket/sub
       occflow-data evaluate --shards val --predictions sub/ --json
     """
     require_model_extra("hope-predict")

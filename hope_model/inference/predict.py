@@ -15,6 +15,7 @@ stops it, and so do method fields the challenge needs but that were not given (`
 
 from __future__ import annotations
 
+import errno
 import logging
 import re
 from dataclasses import dataclass, field
@@ -27,6 +28,7 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader, Subset
 
+from occflow_data import urls
 from occflow_data.errors import SchemaMismatchError, ShardError
 from occflow_data.schema import gt_key
 from occflow_data.schema.ids import id_for_log
@@ -47,16 +49,16 @@ class PredictConfig:
 
     Fields:
         checkpoints: one or more checkpoint files (several: an ensemble).
-        shards: rasterized test dataset directory.
-        out: directory for the submission files.
+        shards: rasterized test dataset directory, or a dataset prefix URL (s3://, gs://, any fsspec URL).
+        out: directory for the submission files, or a prefix URL (each file written whole there).
         tta: test-time augmentation for every model (also on where a checkpoint's config has tta=True).
         scenario_ids_file: text file of scenario ids (one per line) to predict and submit; None = all.
         weights: ensemble weights, one per checkpoint (normalized); None = equal.
         num_shards: submission files to write; None = one per dataset shard.
-        render_dir: also draw pictures (occflow_data.viz.save_prediction_pictures: a PNG per waypoint, a GIF,
-            an overlay filmstrip) of the first `render_limit` scenarios.
+        render_dir: a local directory: also draw pictures there (occflow_data.viz.save_prediction_pictures: a PNG
+            per waypoint, a GIF, an overlay filmstrip) of the first `render_limit` scenarios.
         submission: fields of SubmissionInfo (account_name, unique_method_name, authors, ...).
-        archive: the upload archive to write; None = OUT/submission.tar.gz.
+        archive: the upload archive to write (a path or a URL); None = OUT/submission.tar.gz.
         allow_missing_ids: with scenario_ids_file, go on when listed ids are not in the dataset (a partial
             submission, for debugging) instead of stopping.
     """
@@ -112,8 +114,8 @@ class PredictResult:
     """What hope-predict wrote.
 
     Fields:
-        files: the submission files, in shard order.
-        archive: the upload archive (a .tar.gz of `files`).
+        files: the submission files, in shard order (paths, or URLs where OUT is one).
+        archive: the upload archive (a .tar.gz of `files`; a path or a URL).
         archive_bytes: its size.
         num_scenarios: scenarios predicted (each in exactly one file).
         missing_ids: listed ids not in the dataset (only with allow_missing_ids; else the run stops).
@@ -123,22 +125,22 @@ class PredictResult:
             user's backup, notes): left alone.
     """
 
-    files: tuple[Path, ...]
-    archive: Path
+    files: tuple[Path | str, ...]
+    archive: Path | str
     archive_bytes: int
     num_scenarios: int
     missing_ids: tuple[str, ...]
     info: object
-    replaced: tuple[Path, ...] = ()
-    kept: tuple[Path, ...] = ()
+    replaced: tuple[Path | str, ...] = ()
+    kept: tuple[Path | str, ...] = ()
 
     def summary(self) -> str:
         """Readable lines: the archive (path, size, scenario count), the files, the method, what is missing."""
-        first, last = self.files[0].name, self.files[-1].name
+        first, last = _name(self.files[0]), _name(self.files[-1])
         lines = [
-            f"upload archive: {self.archive} ({self.archive_bytes / 1e6:.2f} MB, {self.archive_bytes} bytes), "
+            f"upload archive: {_shown(self.archive)} ({self.archive_bytes / 1e6:.2f} MB, {self.archive_bytes} bytes), "
             f"{self.num_scenarios} scenarios in {len(self.files)} files ({first}"
-            + (f" ... {last}" if len(self.files) > 1 else "") + f") in {self.files[0].parent}",
+            + (f" ... {last}" if len(self.files) > 1 else "") + f") in {_parent(self.files[0])}",
             f"method: {self.info.unique_method_name!r} by {', '.join(self.info.authors)} ({self.info.affiliation}), "
             f"account {self.info.account_name}, {self.info.num_model_parameters} parameters",
         ]
@@ -157,8 +159,30 @@ class PredictResult:
         return "\n".join(lines)
 
 
-def _names(paths: tuple[Path, ...]) -> str:
-    return ", ".join(p.name for p in paths[:3]) + (f" and {len(paths) - 3} more" if len(paths) > 3 else "")
+def _name(p: Path | str) -> str:
+    return urls.basename(p) if urls.is_url(p) else Path(p).name
+
+
+def _parent(p: Path | str) -> str:
+    return urls.redact(str(p).rsplit("/", 1)[0]) if urls.is_url(p) else str(Path(p).parent)
+
+
+def _shown(p: Path | str) -> str:
+    return urls.redact(p) if urls.is_url(p) else str(p)
+
+
+def _names(paths: tuple[Path | str, ...]) -> str:
+    return ", ".join(_name(p) for p in paths[:3]) + (f" and {len(paths) - 3} more" if len(paths) > 3 else "")
+
+
+def _join(root: str | Path, name: str) -> str | Path:
+    """`name` under a dataset or output directory, or under a prefix URL."""
+    return f"{str(root).rstrip('/')}/{name}" if urls.is_url(root) else Path(root) / name
+
+
+def _where(root: str | Path, name: str) -> str:
+    """`name` under `root`, as error messages show it (a URL redacted)."""
+    return _shown(_join(root, name))
 
 
 # The names hope-predict writes in OUT (occflow_data.metrics.submission.submission_file_name), and the temporaries
@@ -234,9 +258,10 @@ def load_model(path: str | Path, device: torch.device | str = "cpu") -> LoadedMo
 
 
 def _manifest_ids(shards: str | Path) -> list[str]:
-    from occflow_data.storage import read_manifest
+    from occflow_data.storage import open_dataset, read_manifest
 
-    return [str(s) for s in read_manifest(Path(shards)).column("scenario_id").to_pylist()]
+    manifest = open_dataset(shards).manifest if urls.is_url(shards) else read_manifest(Path(shards))
+    return [str(s) for s in manifest.column("scenario_id").to_pylist()]
 
 
 def select_rows(cfg: PredictConfig) -> tuple[list[int], list[str]]:
@@ -257,7 +282,7 @@ def select_rows(cfg: PredictConfig) -> tuple[list[int], list[str]]:
         missing = [sid for sid in listed if sid not in have]
         if missing and not cfg.allow_missing_ids:
             raise ScenarioIdsError(
-                f"{len(missing)} of the {len(listed)} listed scenario ids are not in the dataset {cfg.shards} "
+                f"{len(missing)} of the {len(listed)} listed scenario ids are not in the dataset {_shown(cfg.shards)} "
                 f"(first: {', '.join(id_for_log(m) for m in missing[:5])}); rasterize the files that hold them, "
                 "or pass --allow-missing-ids for a partial submission", path=cfg.scenario_ids_file)
         wanted = set(listed)
@@ -269,7 +294,7 @@ def select_rows(cfg: PredictConfig) -> tuple[list[int], list[str]]:
         first = [i for i, sid in enumerate(ids) if sid == twice[0]][:2]
         raise ShardError(f"{len(twice)} scenario id(s) held by more than one sample (first: {id_for_log(twice[0])} in "
                          f"manifest rows {first[0]} and {first[1]}): a dataset must hold each scenario once "
-                         "(re-rasterize it)", path=str(Path(cfg.shards) / "manifest.parquet"))
+                         "(re-rasterize it)", path=_where(cfg.shards, "manifest.parquet"))
     return rows, missing
 
 
@@ -305,7 +330,7 @@ def iter_predictions(
     if any(m.hope_cfg.use_3d for m in models):
         columns += ["input_3d_coords", "input_3d_feats"]
     truth_keys = ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")
-    with_truth = bool(cfg.render_dir) and has_ground_truth_from_metadata(read_dataset_metadata(Path(cfg.shards)))
+    with_truth = bool(cfg.render_dir) and has_ground_truth_from_metadata(read_dataset_metadata(cfg.shards))
     if with_truth:
         columns += [gt_key("vehicles", f) for f in truth_keys]
     from ..training.loaders import model_channels, worker_init
@@ -353,7 +378,7 @@ def context_reader(shards: str | Path) -> Callable[[int], dict[int, np.ndarray]]
         from occflow_data.storage import open_dataset
         from occflow_data.viz import CONTEXT_CHANNELS
 
-        return CONTEXT_CHANNELS, open_dataset(Path(shards), columns=["input_2d"], channels=list(CONTEXT_CHANNELS))
+        return CONTEXT_CHANNELS, open_dataset(shards, columns=["input_2d"], channels=list(CONTEXT_CHANNELS))
 
     def read(row: int) -> dict[int, np.ndarray]:
         channels, ds = dataset()
@@ -395,13 +420,17 @@ def predict(cfg: PredictConfig) -> PredictResult:
     grid = dataset_grid(cfg.shards)
     rows, missing = select_rows(cfg)  # before any model is loaded: a bad id list fails at once
     if missing:
-        log.warning("%d listed scenario ids are not in %s: writing a partial submission", len(missing), cfg.shards)
+        log.warning("%d listed scenario ids are not in %s: writing a partial submission", len(missing),
+                    _shown(cfg.shards))
+    for where in (cfg.out, cfg.archive):
+        if urls.is_url(where):
+            check_out_url(where)  # a missing bucket fails now, not after the predictions
     models = [load_model(p, device) for p in cfg.checkpoints]
     for m in models:
         if m.model_args["grid"] != grid:
             raise SchemaMismatchError(
                 f"checkpoint {m.path} is a model for grid preset {m.model_args['grid']!r}, the dataset is at {grid!r}",
-                path=str(Path(cfg.shards) / "metadata.json"),
+                path=_where(cfg.shards, "metadata.json"),
             )
         check_waypoints(cfg.shards, m.hope_cfg.num_waypoints, f"checkpoint {m.path}")
     cfg = PredictConfig(**{**cfg.__dict__, "weights": None if weights is None else tuple(weights)})
@@ -426,6 +455,8 @@ def predict(cfg: PredictConfig) -> PredictResult:
             )
 
     info = SubmissionInfo(**_submission_defaults(cfg, models))
+    if urls.is_url(cfg.out):
+        return _predict_to_url(cfg, arrays(), info, num_shards, missing, lambda: count)
     out = Path(cfg.out)
     files = write_submission_files(out, arrays(), info, num_shards)
     replaced, kept = earlier_outputs(out, files)
@@ -434,9 +465,87 @@ def predict(cfg: PredictConfig) -> PredictResult:
         stale.unlink(missing_ok=True)
     for other in kept:
         log.warning("leaving %s alone: not a file hope-predict writes", other)
-    archive = write_submission_archive(files, Path(cfg.archive) if cfg.archive else out / ARCHIVE_NAME)
-    return PredictResult(tuple(files), archive, archive.stat().st_size, count, tuple(missing), info,
+    archive = cfg.archive or out / ARCHIVE_NAME
+    if urls.is_url(archive):
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="hope-predict-") as tmp:
+            archive = _upload_archive(files, archive, Path(tmp) / ARCHIVE_NAME)
+    else:
+        archive = write_submission_archive(files, Path(archive))
+    return PredictResult(tuple(files), archive, _size(archive), count, tuple(missing), info,
                          tuple(p for p in replaced if not p.name.startswith(".")), tuple(kept))
+
+
+def check_out_url(out: str) -> None:
+    """Fail before any model runs when the bucket of an --out URL is not there (or cannot be listed).
+
+    Raises:
+        urls.ObjectNotFoundError: no such bucket (a prefix that does not exist yet is fine: writing makes it).
+        urls.ObjectAccessError: no permission or no usable credentials.
+    """
+    proto, _, rest = out.rsplit("::", 1)[-1].partition("://")
+    bucket = f"{proto}://{rest.split('/', 1)[0]}"
+    if proto in ("s3", "s3a", "gs", "gcs") and not urls.exists(bucket):
+        raise urls.ObjectNotFoundError(errno.ENOENT, f"no such bucket {urls.redact(bucket)} to write to", out)
+
+
+def earlier_objects(out: str, written: list[str]) -> tuple[list[str], list[str]]:
+    """(what to delete, what to leave) of the objects under prefix `out` named like submission files: deleted,
+    the objects directly under it of exactly the names hope-predict writes that this run did not write (an earlier
+    run's other -of-NNNNN count); left, everything else (`...-00000-of-00001.bak`, objects under a deeper prefix)."""
+    from occflow_data.metrics.submission import FILE_PREFIX
+
+    mine = {urls.basename(u) for u in written}
+    base = out.rstrip("/") + "/"
+    remove, keep = [], []
+    for obj in urls.list_prefix(out, name_prefix=FILE_PREFIX):
+        rel = obj.url.split(base, 1)[-1] if obj.url.startswith(base) else urls.basename(obj.url)
+        if rel in mine:
+            continue
+        (remove if _SUBMISSION_NAME.fullmatch(rel) else keep).append(obj.url)
+    return remove, keep
+
+
+def _predict_to_url(cfg: PredictConfig, arrays: Iterator, info: object, num_shards: int, missing: list[str],
+                    count: Callable[[], int]) -> PredictResult:
+    """The submission files written to prefix URL `cfg.out`: made in a local temp directory (they grow scenario by
+    scenario), then each uploaded whole (`urls.write_whole`: an object appears whole or not at all, one file in
+    memory at a time); then the earlier run's other -of-NNNNN objects deleted, and the archive uploaded last."""
+    import tempfile
+
+    from occflow_data.metrics.submission import ARCHIVE_NAME, write_submission_archive, write_submission_files
+
+    with tempfile.TemporaryDirectory(prefix="hope-predict-") as tmp:
+        local = write_submission_files(Path(tmp) / "files", arrays, info, num_shards)
+        files = [_join(cfg.out, p.name) for p in local]
+        for path, url in zip(local, files):
+            urls.write_whole(url, path.read_bytes())
+        replaced, kept = earlier_objects(cfg.out, files)
+        for stale in replaced:
+            log.info("removing %s, a submission file of an earlier run", urls.redact(stale))
+        urls.delete(replaced)
+        for other in kept:
+            log.warning("leaving %s alone: not a file hope-predict writes", urls.redact(other))
+        archive = cfg.archive or _join(cfg.out, ARCHIVE_NAME)
+        if urls.is_url(archive):
+            archive = _upload_archive(local, archive, Path(tmp) / ARCHIVE_NAME)
+        else:
+            archive = write_submission_archive(local, Path(archive))
+        return PredictResult(tuple(files), archive, _size(archive), count(), tuple(missing), info, tuple(replaced),
+                             tuple(kept))
+
+
+def _upload_archive(files: list[Path], url: str, local: Path) -> str:
+    """The upload archive of local `files`, made at `local` and written whole to `url`."""
+    from occflow_data.metrics.submission import write_submission_archive
+
+    urls.write_whole(url, write_submission_archive(files, local).read_bytes())
+    return url
+
+
+def _size(archive: Path | str) -> int:
+    return urls.stat(archive).size if urls.is_url(archive) else Path(archive).stat().st_size
 
 
 def _submission_defaults(cfg: PredictConfig, models: list[LoadedModel]) -> dict:

@@ -1,7 +1,8 @@
 """README's "Data in a bucket" commands, run as written (scaled down as the docs' test scales its commands) against
 the loopback S3 server: Waymo's bucket stands in as a prefix holding small synthetic files of the same names, and
 my-bucket as the test's bucket. Its hope-train line runs in tests/hope_model/test_train_from_bucket.py (which
-compares the losses with training from disk)."""
+compares the losses with training from disk); the hope-predict line runs here on a tiny untrained checkpoint of the
+same model in its place, and the evaluate line scores what it wrote to the bucket."""
 
 from __future__ import annotations
 
@@ -26,8 +27,6 @@ def readme_bucket_commands() -> list[str]:
 
 
 def test_the_readme_bucket_commands_run_against_a_loopback_server(s3, tmp_path):
-    from occflow_data.metrics import GT_COLUMNS, ScenarioPredictionArrays, SubmissionInfo, write_submission_files
-    from occflow_data.storage import open_dataset
     from occflow_data.synth import generate_scenario, write_scenario_tfrecord
 
     waymo = s3.url("waymo/")
@@ -42,28 +41,38 @@ def test_the_readme_bucket_commands_run_against_a_loopback_server(s3, tmp_path):
     cmds = readme_bucket_commands()
     assert [c.split()[:2] for c in cmds] == [["occflow-data", "rasterize"]] * 2 + [
         ["occflow-data", "validate"], ["occflow-data", "inspect"], ["hope-train", "--shards"],
-        ["occflow-data", "evaluate"]]
+        ["hope-predict", "--checkpoint"], ["occflow-data", "evaluate"]]
     bindir = Path(sys.executable).parent
     for cmd in cmds:
         line = scale_down(cmd).replace(WAYMO, waymo).replace("s3://my-bucket/", s3.url(""))
-        if line.startswith("occflow-data evaluate"):  # a submission of the validation split, in the bucket
-            truth = list(open_dataset(s3.url("womd/val"), columns=list(GT_COLUMNS)))
-            preds = [ScenarioPredictionArrays(t["scenario_id"], t["gt_vehicles_observed_occupancy"] * 0.9,
-                                              t["gt_vehicles_occluded_occupancy"] * 0.5, t["gt_vehicles_flow"])
-                     for t in truth]
-            info = SubmissionInfo("me@example.com", "occflow-test", ("A. Author",), "occflow", "test",
-                                  "https://example.com", False, False, False, "1M")
-            for p in write_submission_files(tmp_path / "sub", preds, info, num_shards=1):
-                s3.upload(p, f"submissions/val_run1/{p.name}")
         argv = shlex.split(line)
         if argv[0] == "hope-train":  # tests/hope_model/test_train_from_bucket.py runs it (and checks its losses)
             assert argv[1:3] == ["--shards", s3.url("womd/train")] and "--preset" in argv
+            _tiny_checkpoint(tmp_path / "runs" / "bucket" / "last.pt", argv)  # what it writes, untrained
             continue
         proc = subprocess.run([str(bindir / argv[0]), *argv[1:]], env=s3.env, cwd=tmp_path, capture_output=True,
                               text=True, timeout=600)
         assert proc.returncode == 0, f"{line}\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
         if argv[1] == "validate":
             assert "2 samples in 1 shards, 2 checked, 0 faults" in proc.stdout
+        if argv[0] == "hope-predict":
+            assert f"2 scenarios in 1 files (occupancy_flow_submission.binproto-00000-of-00001) in " \
+                   f"{s3.url('submissions/val_run1')}" in proc.stdout, proc.stdout
+            assert {"submissions/val_run1/occupancy_flow_submission.binproto-00000-of-00001",
+                    "submissions/val_run1/submission.tar.gz"} <= set(s3.keys())
         if argv[1] == "evaluate":
             assert "scored scenarios: 2" in proc.stdout, proc.stdout
     assert "womd/train/metadata.json" in s3.keys() and "womd/val/metadata.json" in s3.keys()
+
+
+def _tiny_checkpoint(path: Path, train_argv: list[str]) -> None:
+    """A checkpoint of the model the (scaled-down) hope-train line builds, with its initial weights."""
+    import torch
+
+    from hope_model import create_model
+    from hope_model.checkpoint import save_checkpoint
+
+    torch.manual_seed(0)
+    args = dict(variant="swin", preset=train_argv[train_argv.index("--preset") + 1], grid="challenge")
+    path.parent.mkdir(parents=True)
+    save_checkpoint(path, {"model": create_model(**args).state_dict(), "model_args": args})

@@ -388,7 +388,8 @@ def context_reader(shards: str | Path) -> Callable[[int], dict[int, np.ndarray]]
 
 
 def predict(cfg: PredictConfig) -> PredictResult:
-    """Write the submission files of `cfg.checkpoints` on `cfg.shards` into `cfg.out`, and the upload archive.
+    """Write the submission files of `cfg.checkpoints` on `cfg.shards` into `cfg.out`, and the upload archive
+    (`cfg.shards`, `cfg.out` and `cfg.archive` may be URLs: see `_predict_to_url`).
 
     Submission files of an earlier run left in `cfg.out` (other -of-NNNNN counts: exactly the names this tool
     writes) are removed, so the directory and the archive hold this submission only; any other file is left alone
@@ -397,7 +398,9 @@ def predict(cfg: PredictConfig) -> PredictResult:
     Raises:
         SchemaMismatchError: a checkpoint's grid preset differs from the dataset's (or the schema version does).
         ScenarioIdsError: the id list is unreadable or names ids the dataset lacks (see `select_rows`).
-        ShardError: a scenario id held twice by the dataset.
+        ShardError: a scenario id held twice by the dataset, or no dataset at `cfg.shards`.
+        urls.SecretInURLError: a URL given carries a secret (a signed URL, user:password@).
+        urls.ObjectStoreError: the bucket of a URL `cfg.out` / `cfg.archive` is not there, or a store's fault.
         ValueError: bad weights, or (with an id list) method fields the challenge needs that were not given.
     """
     from occflow_data.metrics.submission import (
@@ -414,6 +417,9 @@ def predict(cfg: PredictConfig) -> PredictResult:
     if cfg.scenario_ids_file and (missing_fields := missing_upload_fields(cfg.submission)):
         raise ValueError(f"a leaderboard submission (--scenario-ids) needs {', '.join(missing_fields)}: the "
                          "challenge reads them from every submission file")
+    for where in (cfg.shards, cfg.out, cfg.archive):
+        if urls.is_url(where):
+            urls.check_url(where)  # a secret in a URL would be printed in every summary and message
     weights = ens.normalized_weights(cfg.weights, len(cfg.checkpoints)) if cfg.weights is not None else None
     device = torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
                           ("cpu" if cfg.device == "auto" else cfg.device))

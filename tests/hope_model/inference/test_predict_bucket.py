@@ -1,6 +1,6 @@
 """hope-predict --shards s3://… --out s3://… (the loopback S3 server): the files and the upload archive a local run
 of the same checkpoint on the local copy writes, byte for byte; an earlier run's files replaced, a user's objects
-left alone; a missing bucket or dataset prefix one error line naming the URL."""
+left alone; a missing bucket or dataset prefix, or a URL with a secret, one error line naming the (redacted) URL."""
 
 from __future__ import annotations
 
@@ -103,3 +103,9 @@ def test_a_missing_bucket_or_dataset_prefix_is_one_line_naming_the_url(s3, local
     res = _predict(ckpt, "s3://occflow-test-no-such-bucket/ds", str(tmp_path / "sub"))  # as a missing directory
     assert res.exit_code == 1, res.output
     assert len(res.output.strip().splitlines()) == 1 and "occflow-test-no-such-bucket" in res.output
+
+    signed = s3.url("sub") + "?X-Amz-Signature=s3cr3tsignature"  # refused before anything is read or written
+    res = _predict(ckpt, str(shards), str(tmp_path / "sub"), "--archive", signed)
+    assert res.exit_code == 1, res.output
+    assert "s3cr3tsignature" not in res.output and "X-Amz-Signature=***" in res.output, res.output
+    assert len(res.output.strip().splitlines()) == 1 and not (tmp_path / "sub").exists()

@@ -30,6 +30,7 @@ from torch.utils.data import DataLoader, Subset
 
 from occflow_data import urls
 from occflow_data.errors import SchemaMismatchError, ShardError
+from occflow_data.parallel.lifetime import pid_alive
 from occflow_data.schema import gt_key
 from occflow_data.schema.ids import id_for_log
 from occflow_data.schema.grids import get_grid
@@ -209,23 +210,12 @@ def earlier_outputs(out: Path, written: list[Path]) -> tuple[list[Path], list[Pa
         is_file = entry.is_symlink() or entry.is_file()
         if is_file and _SUBMISSION_NAME.fullmatch(name):
             remove.append(entry)
-        elif is_file and (m := _SUBMISSION_TEMP.fullmatch(name)) and not _process_alive(int(m.group(2))):
+        elif is_file and (m := _SUBMISSION_TEMP.fullmatch(name)) and not pid_alive(int(m.group(2))):
             remove.append(entry)
         elif not name.startswith("."):
             keep.append(entry)
     return remove, keep
 
-
-def _process_alive(pid: int) -> bool:
-    import os
-
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 @dataclass

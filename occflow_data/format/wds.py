@@ -7,7 +7,7 @@ Members of an occflow tar sample: `<key>.scenario_id.json`, `<key>.sdc_pose.npy`
 `.json` with json and `.npy` with allow_pickle=False, and refuses any other member with a BlobError.
 
 Hostile tars (docs/BAD_INPUT.md): webdataset's default pre-handler gunzips every `*.gz` member fully in memory
-before any handler sees it, and its default post-handlers unpickle pickled (`pyd`, `pickle`) members. So the handler runs
+before any handler sees it, and its default post-handlers unpickle `pyd` and `pickle` members. So the handler runs
 without either (`pre=[], post=[]`) and refuses to run inside a decoder that still has the gunzip step, and a `.gz`
 member is refused like any member an occflow shard never holds. open_webdataset goes further: member names are
 checked before their bytes are read, and a shard that is not a plain tar (tarfile would inflate a compressed

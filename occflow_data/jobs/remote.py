@@ -47,6 +47,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from .. import urls
+from ..parallel.lifetime import pid_alive
 from ..storage.names import LOCK_NAME, METADATA_NAME, PARTS_DIR, SHARDS_DIR
 from .config import JobConfigError
 
@@ -68,15 +69,6 @@ def join(prefix: str, rel: str) -> str:
     """The URL of `rel` (a '/' path) under a dataset prefix."""
     return f"{prefix.rstrip('/')}/{rel}"
 
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 class ObjectLock:
@@ -217,7 +209,7 @@ def _stale(holder: dict) -> bool:
     if expires < time.time():
         return True
     pid = holder.get("pid")
-    return holder.get("host") == socket.gethostname() and isinstance(pid, int) and not _pid_alive(pid)
+    return holder.get("host") == socket.gethostname() and isinstance(pid, int) and not pid_alive(pid)
 
 
 def check_token(prefix: str, token: str | None) -> None:

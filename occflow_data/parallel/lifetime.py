@@ -172,7 +172,7 @@ def end_with_parent(pid: int, grace: float = GRACE_S) -> None:
         with contextlib.suppress(OSError, AttributeError):
             libc = ctypes.CDLL(None, use_errno=True)
             libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
-    if os.getppid() != pid and not _alive(pid):  # it ended before the watch started
+    if os.getppid() != pid and not pid_alive(pid):  # it ended before the watch started
         os._exit(128 + signal.SIGTERM)
     threading.Thread(target=_watch, args=(pid, grace), name=f"end-with-{pid}", daemon=True).start()
 
@@ -183,7 +183,8 @@ def end_with_parent_worker(pid: int, worker_id: int) -> None:
     end_with_parent(pid)
 
 
-def _alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process of this pid exists (one of another user's counts as alive)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

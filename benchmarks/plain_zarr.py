@@ -14,7 +14,9 @@ samples (one shard per record format). Then, CPU time of this process (all its t
 - the diagnosis: the occflow codec's decode of the chunk bytes alone (`decode_chunk`, what zarr calls), zarr's
   work around it (a copy of the decoded chunk into the output array it allocated), and what touching every page
   of occflow's lazily zeroed result costs (a fair comparison for a user who then reads all of it), plus a cProfile
-  of plain zarr's `x[i]` (top functions by own time) with --profile.
+  of plain zarr's `x[i]` (top functions by own time) with --profile;
+- the floor of any dense read through zarr's API (an output array it allocates and one copy into it), and the
+  layout alternative measured on the same blobs: input_2d as one zarr chunk file per sample, no sharding.
 
     .venv/bin/python -m benchmarks.plain_zarr [--copies 8] [--repeats 3] [--profile] [--json F]
     # the same under the newest zarr: a Python 3.12+ venv with occflow, xarray and dask installed
@@ -81,8 +83,30 @@ def _fused_pipeline():
     return zarr.config.set({"codec_pipeline.path": "zarr.core.codec_pipeline.FusedCodecPipeline"})
 
 
-def measure(ds: Path, shards: list[Path], copies: int, repeats: int) -> dict:
+def unsharded_copy(shard: Path, out: Path, n: int):
+    """input_2d of `shard` rewritten as one zarr chunk file per sample (the same blobs), opened with plain zarr."""
     import zarr
+
+    raw = (shard / "input_2d" / "c" / "0" / "0" / "0" / "0").read_bytes()
+    index = np.frombuffer(raw[-(16 * n + 4):-4], "<u8").reshape(n, 2)
+    doc = json.loads((shard / "input_2d" / "zarr.json").read_text())
+    doc["codecs"] = doc["codecs"][0]["configuration"]["codecs"]  # the occflow codec alone
+    doc["chunk_grid"]["configuration"]["chunk_shape"] = [1, *doc["shape"][1:]]
+    group = out / shard.name
+    (group / "input_2d").mkdir(parents=True)
+    (group / "zarr.json").write_text(json.dumps({"zarr_format": 3, "node_type": "group", "attributes": {}}))
+    (group / "input_2d" / "zarr.json").write_text(json.dumps(doc))
+    for i, (off, nbytes) in enumerate(index):
+        chunk = group / "input_2d" / "c" / str(i) / "0" / "0" / "0"
+        chunk.parent.mkdir(parents=True)
+        chunk.write_bytes(raw[int(off):int(off) + int(nbytes)])
+    return zarr.open_group(str(group), mode="r")["input_2d"]
+
+
+def measure(ds: Path, shards: list[Path], copies: int, repeats: int, work: Path) -> dict:
+    import zarr
+
+    from occflow_data.memory import lazy_zeros
 
     from occflow_data.storage import open_dataset
     from occflow_data.format.zarr_codec import decode_chunk
@@ -155,8 +179,21 @@ def measure(ds: Path, shards: list[Path], copies: int, repeats: int) -> dict:
         return out
 
     res["  + np.empty output + copy of the chunk into it (zarr's part)"] = per_sample(zarr_like, n, 1, repeats)
-    res["np.empty(98x768x768 f32) + fill from a dense array (one 231 MB copy)"] = per_sample(
-        lambda k: np.copyto(np.empty(shape[1:], dtype), np.ones(shape[1:], dtype)), 2, 1, repeats)
+    zero_source = lazy_zeros(shape[1:], dtype)  # what a decoded sample mostly is: the kernel's zero page
+    res["the floor: np.empty(98x768x768 f32) + one copy of a lazily zeroed sample into it"] = per_sample(
+        lambda k: np.copyto(np.empty(shape[1:], dtype), zero_source), 2, 1, repeats)
+    res["the same output in float16 (half the bytes), for scale"] = per_sample(
+        lambda k: np.copyto(np.empty(shape[1:], np.float16), lazy_zeros(shape[1:], np.float16)), 2, 1, repeats)
+    # The layout alternative, measured rather than estimated: the same blobs as one zarr chunk file per sample
+    # (no sharding_indexed around the occflow codec), so zarr makes one output and one copy instead of two.
+    unsharded = [unsharded_copy(s, work / "unsharded", n) for s in shards]
+    upairs = [(u, i) for u in unsharded for i in range(n)]
+    res["unsharded per-sample chunks (the same blobs): plain zarr x[i]"] = per_sample(
+        lambda k: upairs[k][0][upairs[k][1]], len(upairs), 1, repeats)
+    res["unsharded per-sample chunks: plain zarr x[j:j+4], per sample"] = per_sample(
+        lambda k: unsharded[k // (n // 4)][(k % (n // 4)) * 4:(k % (n // 4)) * 4 + 4], len(unsharded) * (n // 4),
+        4, repeats)
+    assert np.array_equal(unsharded[0][0], arrays[0][0]), "the unsharded copy must hold the same sample"
     nnz = [int(np.count_nonzero(only[k]["input_2d"])) for k in range(total)]
     res["input_2d non-zero share"] = float(np.mean(nnz)) / float(np.prod(a.shape[1:]))
     return res
@@ -189,7 +226,7 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix="plain_zarr_"))
     try:
         ds, shards = build(work, args.copies)
-        res = measure(ds, shards, args.copies, args.repeats)
+        res = measure(ds, shards, args.copies, args.repeats, work)
         info = {"zarr": zarr.__version__, "numpy": np.__version__, "python": sys.version.split()[0],
                 "loadavg": os.getloadavg(), "samples": 2 * args.copies}
         print(json.dumps(info))

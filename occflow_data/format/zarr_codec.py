@@ -16,7 +16,6 @@ from zarr.abc.codec import ArrayBytesCodec, ArrayBytesCodecPartialDecodeMixin
 from zarr.core.common import parse_named_configuration
 from zarr.registry import register_codec
 
-from ..memory import lazy_zeros
 from .blob import BlobError, blob_errors, unpack_blob
 from .arrays import decode_raster, decode_raw, encode_raster, encode_raw, raster_meta, voxel_codes
 
@@ -50,8 +49,9 @@ def _decode_chunk(data, shape: tuple[int, ...], dtype: np.dtype, channels) -> np
             raise BlobError(f"chunk holds {stored}{list(got)}, the array's chunk is {dtype}{list(inner)}")
         if header.get("channel_axis") != 0:
             channels = None  # channel groups are along axis 1 of the array only for channels-first blobs
-        out = lazy_zeros(inner, stored)
-        decode_raster(header, parts, out=out, channels=channels, expect_shape=inner, zero_others=channels is not None)
+        # np.zeros, not lazy_zeros: zarr copies the whole chunk into its own output, so every page is read, and a
+        # huge-page zeroed array costs a few hundred faults there instead of 56 k (docs/BENCHMARKS.md, plain zarr).
+        out = decode_raster(header, parts, channels=channels, expect_shape=inner, zero_others=channels is not None)
         return out.reshape(shape)
     if kind == "voxel_planes":
         if dtype != np.uint8:

@@ -94,7 +94,8 @@ def inner_parts(repeats: int) -> dict[str, float]:
     from occflow_data.memory import reuse_freed_memory
     from occflow_data.readers.womd import read_scenarios
     from occflow_data.schema import PAPER
-    from occflow_data.storage import dataset_metadata, write_shard
+    from occflow_data.storage import write_shard
+    from occflow_data.dataset import dataset_metadata
     from occflow_data.format.members import encode_values
 
     reuse_freed_memory()

@@ -62,7 +62,7 @@ from hope_model.training.losses import hope_loss  # noqa: E402
 from occflow_data.raster.config import RasterConfig  # noqa: E402
 from occflow_data.raster.sample import rasterize_sample  # noqa: E402
 from occflow_data.schema.grids import get_grid  # noqa: E402
-from occflow_data.storage import write_dataset  # noqa: E402
+from occflow_data.dataset import write_dataset  # noqa: E402
 from occflow_data.synth import generate_scenarios  # noqa: E402
 from occflow_data.torch_adapters import collate_samples  # noqa: E402
 

@@ -35,7 +35,7 @@ from hope_model.training.train_config import config_from_dict
 from occflow_data.raster.config import RasterConfig
 from occflow_data.raster.sample import rasterize_sample
 from occflow_data.schema.grids import CHALLENGE
-from occflow_data.storage import write_dataset
+from occflow_data.dataset import write_dataset
 from occflow_data.synth import generate_scenarios
 
 WOMD_DIR = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "womd"

@@ -40,7 +40,8 @@ CHILD = textwrap.dedent("""
     from occflow_data.format.members import decode_member
     from occflow_data.format.read_plan import ReadPlan
     from occflow_data.format.zarr_codec import decode_chunk
-    from occflow_data.storage import occflow_decoder, open_webdataset, validate_dataset
+    from occflow_data.storage import occflow_decoder, open_webdataset
+    from occflow_data.dataset import validate_dataset
     import webdataset as wds  # (imports torch when it is installed: before the baseline, like the rest)
     door, path, arg = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
     def usage():

@@ -34,7 +34,7 @@ from torch.utils.data import DataLoader
 from occflow_data.raster.config import RasterConfig
 from occflow_data.raster.compact import rasterize_compact
 from occflow_data.schema import get_grid
-from occflow_data.storage import write_dataset
+from occflow_data.dataset import write_dataset
 from occflow_data.synth import generate_scenarios
 from occflow_data.torch_adapters import ShardBatchStream
 
@@ -84,7 +84,7 @@ def time_loader(root: Path, workers: int, batch_size: int, epochs: int, packed: 
 
 def time_densify(root: Path, batch_size: int) -> float:
     """ms per sample of making a packed batch dense on the CPU (`to_device(batch, "cpu")`)."""
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
     from occflow_data.torch_adapters import read_batch, to_device
 
     ds = open_dataset(root)
@@ -99,7 +99,7 @@ def time_densify(root: Path, batch_size: int) -> float:
 
 def time_decode_only(root: Path) -> float:
     """samples/s of storage random access alone (numpy arrays, no tensors, no collate)."""
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
 
     ds = open_dataset(root)
     ds[0]

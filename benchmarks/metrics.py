@@ -31,7 +31,8 @@ from occflow_data.metrics.score_jobs import score_scenario
 from occflow_data.metrics.submission import ScenarioPredictionArrays, SubmissionInfo, read_submission, \
     write_submission_files
 from occflow_data.schema.grids import CHALLENGE
-from occflow_data.storage import dataset_metadata, write_dataset_metadata, write_manifest, write_shard
+from occflow_data.storage import write_shard
+from occflow_data.dataset import dataset_metadata, write_dataset_metadata, write_manifest
 
 SIZE, WAYPOINTS = 256, 8
 

@@ -84,7 +84,7 @@ def _fused_pipeline():
 def measure(ds: Path, shards: list[Path], copies: int, repeats: int) -> dict:
     import zarr
 
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
     from occflow_data.format.zarr_codec import decode_chunk
 
     n = copies

@@ -49,7 +49,7 @@ def time_epoch(root: str) -> tuple[float, float, int]:
 def bytes_per_sample(url: str, n: int, **kw) -> tuple[float, float]:
     """(bytes, GETs) per sample read through urls.read_range by open_dataset(url, **kw)[i], i < n."""
     from occflow_data import urls
-    from occflow_data.storage import bucket_dataset, open_dataset
+    from occflow_data.dataset import bucket_reader, open_dataset
 
     got = []
     real = urls.read_range
@@ -58,13 +58,13 @@ def bytes_per_sample(url: str, n: int, **kw) -> tuple[float, float]:
         got.append(size)
         return real(u, offset, size, policy)
 
-    bucket_dataset.urls.read_range = counting
+    bucket_reader.urls.read_range = counting
     try:
         ds = open_dataset(url, **kw)
         for i in range(n):
             ds[i]
     finally:
-        bucket_dataset.urls.read_range = real
+        bucket_reader.urls.read_range = real
     return sum(got) / n, len(got) / n
 
 

@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from occflow_data.schema import get_grid
-from occflow_data.storage import FORMATS, open_dataset, write_dataset
+from occflow_data.storage import FORMATS
+from occflow_data.dataset import open_dataset, write_dataset
 from occflow_data.format.members import decode_members, encode_values, tar_members
 
 ROOT = Path(__file__).resolve().parents[1]

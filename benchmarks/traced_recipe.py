@@ -80,7 +80,7 @@ def run_config(split: dict, run: Path, form: str, seed: int, args) -> dict:
 
 def _batches(shards: str, size: int) -> list[dict]:
     """The dataset's samples in order, collated `size` at a time (tensors only: what the model and the loss read)."""
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
     from occflow_data.torch_adapters import collate_samples
 
     ds = open_dataset(Path(shards))

@@ -4,9 +4,9 @@ The two entry points a user starts from are forwarded, not re-declared, so they 
 they name (and `import occflow_data` stays light: a zarr reader loading the codec pays for nothing else):
 
 - `open_dataset(path, columns=None, channels=None, zero_others=False, reuse_outputs=False)`: a rasterized dataset
-  directory (zarr or webdataset, detected) as a sequence of samples (occflow_data.storage.open_dataset).
+  directory (zarr or webdataset, detected) as a sequence of samples (occflow_data.dataset.open_dataset).
 - `dataset_info(path)`: its grid, input_2d channel names and ground-truth classes (occflow_data.schema.DatasetInfo;
-  occflow_data.storage.dataset_info).
+  occflow_data.dataset.dataset_info).
 """
 
 from importlib import import_module
@@ -15,7 +15,7 @@ from ._version import __version__
 
 __all__ = ["__version__", "dataset_info", "open_dataset"]
 
-_FORWARDED = {"open_dataset": "occflow_data.storage.dataset", "dataset_info": "occflow_data.storage.metadata"}
+_FORWARDED = {"open_dataset": "occflow_data.dataset.reader", "dataset_info": "occflow_data.dataset.metadata"}
 
 
 def __getattr__(name: str):

@@ -104,7 +104,7 @@ def _fresh(label: str, code: str, *args: str) -> dict:
 def _self_score(dataset: Path) -> float:
     """The metrics of the truth against itself (cv2's warp and the AUC path): observed AUC of the first scene."""
     from occflow_data.metrics import compute_occupancy_flow_metrics
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
 
     s = open_dataset(dataset)[0]
     truth = {k: v[None] for k, v in s.items() if k.startswith("gt_vehicles_")}

@@ -43,7 +43,7 @@ def _write_predictions(dataset: Path, out: Path) -> None:
     """Imperfect predictions from the dataset's truth (fixed noise), as challenge submission files."""
     from occflow_data.metrics.evaluate import GT_COLUMNS
     from occflow_data.metrics.submission import ScenarioPredictionArrays, SubmissionInfo, write_submission_files
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
 
     rng = np.random.default_rng(7)
     preds = []

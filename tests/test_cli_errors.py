@@ -56,7 +56,7 @@ class Files:
 
 
 def _with_manifest(src: Path, dst: Path, change) -> Path:
-    from occflow_data.storage import read_manifest, write_manifest
+    from occflow_data.dataset import read_manifest, write_manifest
 
     shutil.copytree(src, dst)
     rows = read_manifest(dst).to_pylist()
@@ -334,7 +334,7 @@ def test_error_paths_give_one_line_and_an_exit_code(command, case, files: Files)
 def _write_submission(files: Files) -> None:
     from occflow_data.metrics.evaluate import GT_COLUMNS
     from occflow_data.metrics.submission import ScenarioPredictionArrays, SubmissionInfo, write_submission_files
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
 
     info = SubmissionInfo("me@example.com", "t", ("A",), "a", "d", "https://example.com", False, False, False, "1M")
     gt = list(open_dataset(files.dataset, columns=list(GT_COLUMNS)))

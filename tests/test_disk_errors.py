@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from occflow_data.storage import validate_dataset
+from occflow_data.dataset import validate_dataset
 
 CLI = [sys.executable, "-c", "from occflow_data.cli.main import cli; cli()"]
 

@@ -2,7 +2,7 @@
 including the ones inside functions): no import from a lower layer to a higher one, no import circle between
 modules, torch in occflow_data only in its torch adapters, hope_model never reading WOMD files.
 
-A unit is a package or top-level module of occflow_data (occflow_data.storage, occflow_data.errors, ...),
+A unit is a package or top-level module of occflow_data (occflow_data.dataset, occflow_data.errors, ...),
 hope_model, or scripts (the demo, maintenance scripts). A unit may import its own modules and units of lower
 layers only; units of one layer are independent of each other.
 """
@@ -17,8 +17,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("occflow_data", "hope_model", "scripts")
 
-# Lowest first. The data flows up: WOMD files -> readers -> Scenario -> raster -> storage -> torch -> the model; the
-# format of a stored sample sits below them all, so a plain zarr or webdataset reader loads only the format.
+# Lowest first. The data flows up: WOMD files -> readers -> Scenario -> raster -> dataset -> torch -> the model; the
+# format of a stored sample and the shard containers of encoded samples sit below them all, so a plain zarr or
+# webdataset reader loads only the format, and a container never sees a raster type.
 LAYERS: tuple[tuple[str, ...], ...] = (
     # mechanisms with no knowledge of the data
     ("occflow_data._version", "occflow_data.errors", "occflow_data.atomic", "occflow_data.dataclass_dicts",
@@ -26,11 +27,13 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("occflow_data.urls",),  # local paths and URLs (fsspec) behind one set of file operations, retried
     ("occflow_data.schema",),  # grid presets, channel tables, the sample schema, WOMD type ids
     ("occflow_data.format",),  # the .ofb format: blobs, codecs, members, the zarr codec, the webdataset handler
+    ("occflow_data.storage",),  # shard containers (zarr groups, tars) of encoded samples and the readers of shards
     ("occflow_data.scenario",),  # the canonical scene
     # WOMD records -> scenes; scenes -> samples (pure functions) and their compact encoders (on the format)
     ("occflow_data.readers", "occflow_data.raster"),
     ("occflow_data.synth",),  # synthetic scenes written as WOMD records
-    ("occflow_data.storage",),  # shard containers, the dataset directory (manifest, metadata), reading back
+    # the dataset directory above the shards: names, metadata, manifest, checksums, Dataset, writer, validate, inspect
+    ("occflow_data.dataset",),
     ("occflow_data.metrics", "occflow_data.torch_adapters", "occflow_data.jobs"),  # users of the stored samples
     ("occflow_data.viz",),  # pictures of samples and predictions
     ("occflow_data.cli",),  # occflow-data: thin commands over everything below
@@ -192,6 +195,15 @@ def test_the_format_imports_only_schema_and_mechanisms(graph):
     assert not bad, bad
 
 
+def test_shard_containers_import_only_the_format_and_mechanisms(graph):
+    """The containers take encoded samples: no raster type, no scene, no dataset directory (it sits above them)."""
+    allowed = ("occflow_data.storage", "occflow_data.format", "occflow_data.schema", "occflow_data.errors",
+               "occflow_data.atomic", "occflow_data.memory")
+    bad = [f"{m} imports {t}" for m, ts in graph.items() if m.startswith("occflow_data.storage")
+           for t in ts if not t.startswith(allowed)]
+    assert not bad, bad
+
+
 def test_zarr_codec_entry_point_loads_neither_the_rasterizer_nor_opencv_nor_pyarrow():
     """What zarr imports to read an occflow array (the `zarr.codecs` entry point), in a fresh interpreter."""
     import json
@@ -202,7 +214,7 @@ def test_zarr_codec_entry_point_loads_neither_the_rasterizer_nor_opencv_nor_pyar
             "(ep,) = [e for e in entry_points(group='zarr.codecs') if e.name == 'occflow']; cls = ep.load(); "
             "print(json.dumps([ep.value, cls.__module__, sorted(m for m in sys.modules if m in "
             "('cv2', 'pyarrow', 'torch') or m.startswith(('occflow_data.raster', 'occflow_data.storage', "
-            "'occflow_data.readers')))]))")
+            "'occflow_data.readers', 'occflow_data.dataset')))]))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd="/")
     assert proc.returncode == 0, proc.stderr
     value, module, loaded = json.loads(proc.stdout.strip().splitlines()[-1])

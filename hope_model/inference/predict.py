@@ -34,7 +34,7 @@ from occflow_data.parallel.lifetime import pid_alive
 from occflow_data.schema import gt_key
 from occflow_data.schema.ids import id_for_log
 from occflow_data.schema.grids import get_grid
-from occflow_data.storage.metadata import check_waypoints, dataset_grid
+from occflow_data.dataset.metadata import check_waypoints, dataset_grid
 from occflow_data.torch_adapters import ShardDataset, collate_samples, to_device
 
 from . import ensemble as ens
@@ -248,7 +248,7 @@ def load_model(path: str | Path, device: torch.device | str = "cpu") -> LoadedMo
 
 
 def _manifest_ids(shards: str | Path) -> list[str]:
-    from occflow_data.storage import open_dataset, read_manifest
+    from occflow_data.dataset import open_dataset, read_manifest
 
     manifest = open_dataset(shards).manifest if urls.is_url(shards) else read_manifest(Path(shards))
     return [str(s) for s in manifest.column("scenario_id").to_pylist()]
@@ -312,8 +312,8 @@ def iter_predictions(
     """
     from tqdm import tqdm
 
-    from occflow_data.storage import read_dataset_metadata
-    from occflow_data.storage.metadata import has_ground_truth_from_metadata
+    from occflow_data.dataset import read_dataset_metadata
+    from occflow_data.dataset.metadata import has_ground_truth_from_metadata
 
     grid = get_grid(models[0].model_args["grid"])
     columns = ["scenario_id", "input_2d"]
@@ -365,7 +365,7 @@ def context_reader(shards: str | Path) -> Callable[[int], dict[int, np.ndarray]]
     """
     @cache
     def dataset():
-        from occflow_data.storage import open_dataset
+        from occflow_data.dataset import open_dataset
         from occflow_data.viz import CONTEXT_CHANNELS
 
         return CONTEXT_CHANNELS, open_dataset(shards, columns=["input_2d"], channels=list(CONTEXT_CHANNELS))
@@ -400,7 +400,7 @@ def predict(cfg: PredictConfig) -> PredictResult:
         write_submission_archive,
         write_submission_files,
     )
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
 
     if not cfg.checkpoints:
         raise ValueError("hope-predict needs at least one --checkpoint")

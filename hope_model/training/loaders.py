@@ -18,7 +18,7 @@ from torch.utils.data import DataLoader, Subset
 
 from occflow_data.parallel.lifetime import end_with_parent_worker
 from occflow_data.schema import gt_key
-from occflow_data.storage import open_dataset
+from occflow_data.dataset import open_dataset
 from occflow_data.torch_adapters import ShardBatchStream, ShardDataset, collate_samples, plan_epoch, select_samples
 
 from .shards import shard_dirs

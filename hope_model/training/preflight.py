@@ -153,7 +153,7 @@ def check_run_dir(out: str | Path, resume: bool) -> None:
 
 def preflight_train(cfg) -> None:
     """Everything `hope_model.training.train.train(cfg)` would refuse late, refused now (see the module docstring)."""
-    from occflow_data.storage.metadata import dataset_grid
+    from occflow_data.dataset.metadata import dataset_grid
 
     from ..model.registry import model_config
     from .shards import shard_dirs

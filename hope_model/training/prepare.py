@@ -21,7 +21,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from occflow_data.storage.metadata import check_grid, check_waypoints, dataset_grid_preset, require_ground_truth
+from occflow_data.dataset.metadata import check_grid, check_waypoints, dataset_grid_preset, require_ground_truth
 
 from ..checkpoint import load_checkpoint, restore_rng
 from ..model.config import HopeConfig

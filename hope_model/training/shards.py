@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from occflow_data.errors import SchemaMismatchError
-from occflow_data.storage.metadata import dataset_grid
+from occflow_data.dataset.metadata import dataset_grid
 
 
 def shard_dirs(value: str | Sequence[str]) -> list[str]:
@@ -24,7 +24,7 @@ def shard_dirs(value: str | Sequence[str]) -> list[str]:
 
 def check_shard_dirs(dirs: Sequence[str], columns: Sequence[str] | None = None) -> str:
     """The common grid preset of `dirs`; SchemaMismatchError naming the directory that differs or lacks a column."""
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
 
     if not dirs:
         raise ValueError("no training dataset directory given (--shards)")

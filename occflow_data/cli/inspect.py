@@ -13,7 +13,7 @@ from pathlib import Path
 import click
 
 from ..errors import OccflowError, ShardError
-from ..storage.names import SHARD_SUFFIXES as _SHARD_SUFFIXES
+from ..storage.formats import SHARD_SUFFIXES as _SHARD_SUFFIXES
 from .errors import ToolError
 from .url_args import PathOrURL, fetched, shown
 from .options import Progress, quiet_option
@@ -24,7 +24,7 @@ VIEWS = ("sheet", "channels", "overlay", "compare", "filmstrip")
 def resolve_path(path: Path) -> tuple[Path | None, Path | None]:
     """(dataset directory, shard) that PATH names: a dataset directory, its shards/ directory, or one shard
     (then also its dataset, when it lies in one's shards/); UsageError saying what to give otherwise."""
-    from ..storage.inspect import is_dataset_dir
+    from ..dataset.inspect import is_dataset_dir
 
     if is_dataset_dir(path):
         return path, None
@@ -70,7 +70,7 @@ def _columns(view: str, panels: list[str] | None) -> list[str] | None:
 def _pick_sample(dataset: Path | None, shard: Path | None, index: int | None, scenario_id: str | None,
                  columns: list[str] | None) -> tuple[int, dict]:
     """(index, sample) of the scenario to draw, decoding only `columns` of that one sample."""
-    from ..storage import open_dataset
+    from ..dataset import open_dataset
     from ..storage.shard import iter_shard
 
     if shard is None:
@@ -205,7 +205,7 @@ def _inspect(path: Path, dataset: Path | None, shard: Path | None, stats: bool, 
              render_to: Path | None, view: str | None, panels: str | None, scale: float | None, index: int | None,
              scenario_id: str | None, waypoint: int, predictions: tuple[Path, ...],
              names: dict[str, str] | None = None) -> None:
-    from ..storage.inspect import summarize, truncation_faults
+    from ..dataset.inspect import summarize, truncation_faults
     from ..viz.sheet import check_groups, check_panels
 
     target = shard or dataset
@@ -241,7 +241,7 @@ def _inspect(path: Path, dataset: Path | None, shard: Path | None, stats: bool, 
     if names is not None and view not in ("sheet", "channels"):
         raise click.UsageError("--panels chooses the panels of the sheet view or the groups of the channels view")
     from ..schema.info import DatasetInfo
-    from ..storage.metadata import read_dataset_metadata
+    from ..dataset.metadata import read_dataset_metadata
 
     grid = DatasetInfo.from_metadata(read_dataset_metadata(dataset)).grid if dataset is not None else None
     index, sample = _pick_sample(dataset if shard is None else None, shard, index, scenario_id, _columns(view, names))

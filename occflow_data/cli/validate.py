@@ -32,7 +32,7 @@ def validate(directory: Path, as_json: bool) -> None:
       occflow-data validate ds --json > report.json
       occflow-data validate s3://my-bucket/datasets/womd_val
     """
-    from ..storage import open_dataset, validate_dataset
+    from ..dataset import open_dataset, validate_dataset
 
     open_dataset(directory).close()  # not a dataset at all (no metadata, another schema): one line, exit 1
     with fetched(directory) as (local, names), Progress("validate", "sample") as bar:

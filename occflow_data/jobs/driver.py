@@ -48,14 +48,14 @@ from typing import TYPE_CHECKING
 from .. import errors
 from ..atomic import remove_path, write_bytes_atomic
 from ..schema.ids import id_for_log
-from ..storage.names import CHECKSUMS_NAME as CHECKSUMS
+from ..dataset.names import CHECKSUMS_NAME as CHECKSUMS
 from ..urls import SecretInURLError, check_url, is_url, redact
-from ..storage.names import LOCK_NAME as LOCK
-from ..storage.names import MANIFEST_NAME as MANIFEST
-from ..storage.names import METADATA_NAME as METADATA
-from ..storage.names import PARTS_DIR
-from ..storage.names import REJECTS_NAME as REJECTS
-from ..storage.names import RESOLVED_CONFIG_NAME as RESOLVED_CONFIG
+from ..dataset.names import LOCK_NAME as LOCK
+from ..dataset.names import MANIFEST_NAME as MANIFEST
+from ..dataset.names import METADATA_NAME as METADATA
+from ..dataset.names import PARTS_DIR
+from ..dataset.names import REJECTS_NAME as REJECTS
+from ..dataset.names import RESOLVED_CONFIG_NAME as RESOLVED_CONFIG
 from .config import JobConfigError, RasterizeJobConfig, read_json_file
 from .executors import make_executor
 from .lock import DirectoryLock
@@ -174,7 +174,7 @@ def _write_resolved_config(out_dir: Path, config: RasterizeJobConfig, inputs: li
 def _dataset_meta(config: RasterizeJobConfig, ground_truth: bool = True) -> dict:
     """The dataset metadata without counts (shards record it, so it must not depend on what else is in DIR)."""
     from occflow_data.schema import get_grid
-    from occflow_data.storage import dataset_metadata
+    from occflow_data.dataset import dataset_metadata
 
     meta = dataset_metadata(config.format, get_grid(config.grid), config.raster, has_ground_truth=ground_truth)
     meta.pop("counts", None)
@@ -186,7 +186,7 @@ def _merge(out_dir: Path, names: list[str], dataset_meta: dict) -> tuple[int, in
     only what changed."""
     import pyarrow.parquet as pq
 
-    from occflow_data.storage import read_dataset_metadata, read_manifest, write_dataset_checksums, write_manifest
+    from occflow_data.dataset import read_dataset_metadata, read_manifest, write_dataset_checksums, write_manifest
 
     rows: list[dict] = []
     rejects: list[dict] = []
@@ -251,11 +251,11 @@ def _write_if_changed(path: Path, data: bytes) -> None:
 
 
 def _metadata_files(meta: dict) -> dict[str, bytes]:
-    """The files storage.write_dataset_metadata writes for `meta` (metadata.json and, for zarr, the group nodes),
+    """The files dataset.write_dataset_metadata writes for `meta` (metadata.json and, for zarr, the group nodes),
     by relative path: rendered in a private temp directory, so the merge can write metadata.json last."""
     import tempfile
 
-    from occflow_data.storage import write_dataset_metadata
+    from occflow_data.dataset import write_dataset_metadata
 
     with tempfile.TemporaryDirectory(prefix="occflow-meta-") as d:
         write_dataset_metadata(Path(d), meta)

@@ -21,7 +21,7 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
-from ..storage.names import LOCK_NAME
+from ..dataset.names import LOCK_NAME
 from .config import JobConfigError
 
 

@@ -16,7 +16,8 @@ import re
 from pathlib import Path
 
 from ..atomic import remove_path
-from ..storage.names import PARTS_DIR, SHARD_SUFFIXES, SHARDS_DIR
+from ..dataset.names import PARTS_DIR, SHARDS_DIR
+from ..storage.formats import SHARD_SUFFIXES
 from .config import JobConfigError
 
 log = logging.getLogger(__name__)

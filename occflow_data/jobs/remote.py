@@ -48,7 +48,7 @@ from pathlib import Path
 
 from .. import urls
 from ..parallel.lifetime import pid_alive
-from ..storage.names import LOCK_NAME, METADATA_NAME, PARTS_DIR, SHARDS_DIR
+from ..dataset.names import LOCK_NAME, METADATA_NAME, PARTS_DIR, SHARDS_DIR
 from .config import JobConfigError
 
 log = logging.getLogger(__name__)

@@ -236,7 +236,7 @@ class TaskRun:
                 self.on_shard(shards_dir / name)
 
     def _write_parts(self, parts_dir: Path, fingerprint: dict | None) -> None:
-        from occflow_data.storage import write_manifest
+        from occflow_data.dataset import write_manifest
 
         task = self.task
         record = {"input": task.input_path, "fingerprint": fingerprint, "candidates": sorted(self.candidates),

@@ -126,7 +126,7 @@ def evaluate_submissions(
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    from ..storage.dataset import Dataset  # not at import time: `occflow_data.metrics` stays light
+    from ..dataset.reader import Dataset  # not at import time: `occflow_data.metrics` stays light
 
     allowed = None if scenario_ids is None else set(scenario_ids)
     parallel = workers > 1
@@ -195,8 +195,8 @@ def evaluate_dataset(
     Raises:
         NoGroundTruthError: the dataset has no ground truth (rasterized from test-split records).
     """
-    from ..storage import open_dataset
-    from ..storage.metadata import dataset_grid_preset, require_ground_truth
+    from ..dataset import open_dataset
+    from ..dataset.metadata import dataset_grid_preset, require_ground_truth
     from .submission import read_submission
 
     require_ground_truth(shards_dir, "occflow-data evaluate")

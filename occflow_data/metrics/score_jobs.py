@@ -24,7 +24,7 @@ from .occupancy_flow import PRED_KEYS, TRUE_KEYS, compute_per_scenario_metrics
 from .submission import EncodedPrediction, empty_prediction
 
 if TYPE_CHECKING:
-    from ..storage.dataset import Dataset
+    from ..dataset.reader import Dataset
 
 
 def score_scenario(truth: Mapping, prediction: Mapping) -> dict[str, float]:
@@ -92,7 +92,7 @@ def _init_worker(dataset_root: str | None, columns: list[str] | None) -> None:
 
     cv2.setNumThreads(1)  # the processes are the parallelism
     if dataset_root is not None:  # opened here: a small start message does not wait on the worker's imports
-        from ..storage.dataset import open_dataset
+        from ..dataset.reader import open_dataset
 
         _worker_dataset = open_dataset(Path(dataset_root), columns=columns)
 

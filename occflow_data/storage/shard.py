@@ -14,11 +14,11 @@ from ..format.arrays import encoding_metadata
 from ..format.budget import schema_shapes
 from ..format.members import decode_members, encode_sample
 from ..format.read_plan import ReadPlan
-from .checksums import crc32c_concat, shard_files
-from .names import FORMAT_SUFFIXES, FORMATS, SHARD_SUFFIXES
+from .crc32c import crc32c_concat, shard_files
+from .formats import FORMAT_SUFFIXES, FORMATS, SHARD_SUFFIXES
 from .tar_shard import TarShardWriter, iter_tar_members
 from .zarr_shard import ATTRS_KEY as ZARR_ATTRS_KEY
-from .zarr_shard import ZarrShardWriter, iter_zarr_members
+from .zarr_shard import ZarrShardWriter, chunk_file, iter_zarr_members
 
 WRITERS = {"zarr": ZarrShardWriter, "webdataset": TarShardWriter}
 MANIFEST_SOURCE_DEFAULTS = {"source_file": "", "source_record": -1, "source_offset": -1}
@@ -154,6 +154,19 @@ def write_shard(
     for row in rows:
         row["shard_files"] = files
     return rows
+
+
+def layout_member_files(fmt: str, names: list[str], recorded: list[str]) -> list[str]:
+    """The file of each member as the format lays a shard out, relative to the shard ("" = the shard file itself):
+    a tar holds every member itself, a zarr group one chunk file per array (its axes counted in `recorded`, the
+    files a manifest row names)."""
+    if fmt != "zarr":
+        return [""] * len(names)
+    out = []
+    for name, f in zip(names, recorded):
+        ndim = f.rsplit("/c/", 1)[-1].count("/") + 1 if "/c/" in f else 0
+        out.append(chunk_file(name.partition(".")[0], ndim))
+    return out
 
 
 def iter_shard_members(path: Path) -> Iterator[tuple[int, dict[str, memoryview], dict[str, int]]]:

@@ -29,7 +29,7 @@ from ..schema import channels as ch
 from ..format.blob import read_header
 from ..format.members import ZARR_POSE_EXT, ZARR_STRING_EXT, zarr_members
 from ..format.zarr_codec import CODEC_NAME
-from .checksums import crc32c
+from .crc32c import crc32c
 from .container import ShardWriter
 from .file_reads import read_window
 

@@ -1,9 +1,10 @@
 """Torch views of rasterized datasets: a map-style dataset, a rank- and worker-split batch stream, and the collate.
 
 Reading goes in stages: a plan (`plan`: which samples of one or several datasets, a fraction of them, cut over epochs,
-ranks and batches; torch-free) -> a DataLoader worker's share of its batches -> read and decode (storage) -> batch.
+ranks and batches; torch-free) -> a DataLoader worker's share of its batches -> read (occflow_data.dataset: member
+bytes) -> decode (occflow_data.format, as the dataset's ReadPlan says) -> batch.
 
-The only occflow_data module that imports torch. Both views read through `occflow_data.storage` (zarr or
+The only occflow_data module that imports torch. Both views read through `occflow_data.dataset` (zarr or
 webdataset shards, random access through the manifest's member offsets) and open the dataset lazily inside each
 process, so they can be handed to DataLoader workers (they pickle as a path plus options).
 

@@ -12,7 +12,7 @@ from ..urls import is_url
 
 
 class LazyDataset:
-    """A storage dataset opened on first use in each process (a forked or spawned worker reopens it)."""
+    """An occflow_data.dataset Dataset opened on first use in each process (a forked or spawned worker reopens it)."""
 
     def __init__(self, root: Path, columns: Sequence[str] | None, channels=None, zero_others: bool = False):
         self.root = root if is_url(str(root)) else Path(root)  # a dataset prefix URL stays a str
@@ -24,7 +24,7 @@ class LazyDataset:
 
     def get(self):
         if self._ds is None or self._pid != os.getpid():
-            from ..storage import open_dataset
+            from ..dataset import open_dataset
 
             self._ds = open_dataset(self.root, columns=self.columns, channels=self.channels,
                                     zero_others=self.zero_others)
@@ -41,8 +41,8 @@ class ShardDataset(Dataset):
 
     Works with `DistributedSampler` (its length is the manifest's row count, known without reading a sample) and
     with `collate_samples` as the DataLoader's collate_fn. `packed`: the raster keys come as `PackedRaster`s and
-    the 3D input as `PackedVoxels` (storage.Dataset.get).
-    `channels` / `zero_others`: the input_2d channels to read, as storage.open_dataset takes them (only their
+    the 3D input as `PackedVoxels` (dataset.Dataset.get).
+    `channels` / `zero_others`: the input_2d channels to read, as dataset.open_dataset takes them (only their
     channel groups are read and decoded).
     """
 

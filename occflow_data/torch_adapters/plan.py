@@ -115,7 +115,7 @@ class SampleSet:
 
 def select_samples(roots: Sequence[str], manifests: Sequence, fraction: float = 1.0,
                    subset_seed: int = 0) -> SampleSet:
-    """The SampleSet of datasets `roots` (their manifests in sample order, as storage.Dataset.manifest holds them).
+    """The SampleSet of datasets `roots` (their manifests in sample order, as dataset.Dataset.manifest holds them).
 
     Several directories (e.g. WOMD training and validation, as the HOPE report trains its final models) are read as
     one dataset, in the order given. `fraction` < 1 keeps a deterministic subset (the report's "1/10 of the training

@@ -37,7 +37,7 @@ class ShardBatchStream(IterableDataset):
     plan in order for any k, so resuming at `start_batch` reproduces the uninterrupted order exactly.
     Use with `DataLoader(stream, batch_size=None, num_workers=k)`. With `packed`, the raster keys come as
     `PackedBatch`es and the 3D input as a `PackedVoxelBatch`, made dense by `to_device`. `channels` /
-    `zero_others` select input_2d channels as storage.open_dataset does (only those channel groups are read and
+    `zero_others` select input_2d channels as dataset.open_dataset does (only those channel groups are read and
     decoded); `reuse_batches`: read_batch's `reuse` (for a consumer that never edits a batch in place).
     """
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from occflow_data.metrics import GT_COLUMNS, PRED_KEYS, TRUE_KEYS, read_submission
 from occflow_data.schema.sample import gt_key
-from occflow_data.storage import open_dataset
+from occflow_data.dataset import open_dataset
 
 
 def export(shards: Path, predictions: Path, out: Path, max_scenarios: int | None) -> int:

@@ -82,7 +82,7 @@ def test_predict_removes_only_the_names_it_writes(setup):
     assert any(line.startswith("left alone 5 file(s) not written by hope-predict: ") for line in lines), lines
     # ... and a directory of predictions is read as the tool's files only (evaluate --predictions DIR): none of those
     from occflow_data.metrics.submission import read_submission
-    from occflow_data.storage import read_manifest
+    from occflow_data.dataset import read_manifest
 
     assert sorted(read_submission(out)) == sorted(read_manifest(shards).column("scenario_id").to_pylist())
 

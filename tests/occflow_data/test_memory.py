@@ -1,5 +1,5 @@
 """occflow_data.memory: reused work buffers, the malloc setting that keeps freed memory for reuse, and lazily zeroed
-arrays (the pooled outputs: tests/occflow_data/storage/test_reuse.py)."""
+arrays (the pooled outputs: tests/occflow_data/dataset/test_reuse.py)."""
 
 from __future__ import annotations
 

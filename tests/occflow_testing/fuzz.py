@@ -54,7 +54,7 @@ class Outcome:
 
 
 def _exact_shapes() -> dict[str, tuple]:
-    from occflow_data.storage import dataset_metadata
+    from occflow_data.dataset import dataset_metadata
 
     return schema_shapes(dataset_metadata("webdataset", CHALLENGE, {"gt_classes": ["vehicles"]}))
 

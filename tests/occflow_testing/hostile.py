@@ -54,8 +54,8 @@ def rewrite_dataset(root: Path, replace: dict[tuple[int, str], bytes]) -> Path:
     """Rewrite the dataset at `root` with member bytes replaced ((manifest row, member name) -> bytes), keeping
     manifest, checksums and zarr metadata consistent with the new bytes: what an attacker who crafts a dataset
     does. zarr arrays keep their shapes (those of the original members)."""
-    from occflow_data.storage import read_manifest, write_dataset_checksums, write_manifest
-    from occflow_data.storage.checksums import crc32c_concat, shard_files
+    from occflow_data.dataset import read_manifest, write_dataset_checksums, write_manifest
+    from occflow_data.storage.crc32c import crc32c_concat, shard_files
     from occflow_data.storage.shard import iter_shard_members, shard_format
     from occflow_data.storage.tar_shard import TarShardWriter
     from occflow_data.storage.zarr_shard import ATTRS_KEY, ZarrShardWriter
@@ -164,7 +164,7 @@ def trusted_planes_dataset(root: Path, grid=CHALLENGE, n: int = 3, header_bytes:
     """A webdataset dataset of `n` synthetic scenes whose input_2d blobs are trusted_planes_blob's, with manifest
     and checksums to match (so only decoding can tell)."""
     from occflow_data.raster.compact import rasterize_compact
-    from occflow_data.storage import read_manifest
+    from occflow_data.dataset import read_manifest
     from occflow_data.storage.shard import iter_shard_members
     from occflow_data.synth import generate_scenario
 

@@ -200,7 +200,7 @@ def write_dataset(root, fmt: str, samples: list[dict], per_shard: int = 2, grid:
     from pathlib import Path
 
     from occflow_data.schema import CHALLENGE
-    from occflow_data.storage import write_dataset as _write_dataset
+    from occflow_data.dataset import write_dataset as _write_dataset
 
     sources = [
         {"source_file": "synthetic.tfrecord", "source_record": i, "source_offset": 100 * i} for i in range(len(samples))

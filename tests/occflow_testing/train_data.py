@@ -11,7 +11,7 @@ from pathlib import Path
 from occflow_data.raster.config import RasterConfig
 from occflow_data.raster.sample import rasterize_sample
 from occflow_data.schema import get_grid
-from occflow_data.storage import write_dataset as _write_dataset
+from occflow_data.dataset import write_dataset as _write_dataset
 from occflow_data.synth import generate_scenarios
 
 

@@ -18,7 +18,7 @@ from hope_model.inference.tta import predict as predict_one
 from occflow_data.cli.main import cli as occflow_cli
 from occflow_data.errors import SchemaMismatchError
 from occflow_data.metrics.submission import read_submission
-from occflow_data.storage import open_dataset
+from occflow_data.dataset import open_dataset
 from occflow_data.torch_adapters import collate_samples
 from occflow_data.viz import style as viz_style
 from occflow_testing import train_data

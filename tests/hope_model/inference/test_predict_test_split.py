@@ -15,7 +15,7 @@ from hope_model.cli import predict_main
 from occflow_data.cli.main import cli as occflow_cli
 from occflow_data.metrics.submission import archive_members, read_submission
 from occflow_data.readers.protos import occupancy_flow_submission_pb2 as pb
-from occflow_data.storage import read_manifest
+from occflow_data.dataset import read_manifest
 from occflow_data.synth import write_test_split_tfrecord
 from occflow_data.jobs import RasterizeJobConfig, rasterize_dataset
 

@@ -9,7 +9,7 @@ import pytest
 
 from hope_model.training.shards import check_shard_dirs, shard_dirs
 from occflow_data.errors import SchemaMismatchError
-from occflow_data.storage import read_dataset_metadata, write_dataset_metadata
+from occflow_data.dataset import read_dataset_metadata, write_dataset_metadata
 from occflow_testing import train_data
 
 COLUMNS = ["scenario_id", "gt_vehicles_observed_occupancy"]

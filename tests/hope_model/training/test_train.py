@@ -15,7 +15,7 @@ from hope_model.training.distributed import weights_sha256
 from hope_model.training.train import train
 from hope_model.training.train_config import TrainConfig, config_from_dict
 from occflow_data.errors import SchemaMismatchError
-from occflow_data.storage import read_dataset_metadata, write_dataset_metadata
+from occflow_data.dataset import read_dataset_metadata, write_dataset_metadata
 from occflow_testing import train_data
 
 
@@ -159,7 +159,7 @@ def test_epochs_over_several_directories_log_interval_means(data, tmp_path):
     for r in b.values():
         assert r["samples_per_s"] == pytest.approx(r["steps_per_s"]) and r["steps_per_s"] > 0
         assert r["memory_measure"] == "cpu_peak_rss" and r["peak_memory_mb"] > 100
-    from occflow_data.storage import read_manifest
+    from occflow_data.dataset import read_manifest
 
     seen = {s for x in (tmp_path / "every" / "samples-rank0.jsonl").read_text().splitlines()
             for s in json.loads(x)["scenario_id"]}

@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from occflow_data.cli.main import cli
 from occflow_data.jobs import RasterizeJobConfig, rasterize_dataset
-from occflow_data.storage import open_dataset, read_manifest
+from occflow_data.dataset import open_dataset, read_manifest
 
 
 @pytest.fixture

@@ -25,7 +25,7 @@ def invoke(*args):
 
 def test_summary_reads_metadata_and_manifest_only(dataset, monkeypatch):
     ds, samples = dataset
-    import occflow_data.storage.dataset as dsmod
+    import occflow_data.dataset.reader as dsmod
 
     def no_decoding(*a, **k):
         raise AssertionError("the summary decoded a sample")

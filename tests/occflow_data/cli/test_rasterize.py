@@ -48,7 +48,7 @@ def test_config_file_with_flags_overriding_it(synth_tfrecord: Path, tmp_path: Pa
     assert resolved["raster"]["line_width_m"] == 0.4
     assert resolved["raster"]["gt_classes"] == ["vehicles", "pedestrians"]
     assert resolved["progress"] is False
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
 
     sample = open_dataset(out)[0]
     assert sample["input_2d"].shape == (98, 256, 256)

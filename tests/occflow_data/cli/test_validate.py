@@ -25,7 +25,7 @@ def test_validate_clean_exits_zero(dataset):
 
 
 def test_validate_flipped_byte_exits_nonzero_naming_shard_and_sample(dataset):
-    from occflow_data.storage import read_manifest
+    from occflow_data.dataset import read_manifest
 
     row = read_manifest(dataset).to_pylist()[1]
     target = dataset / row["member_files"][3]  # the tar, or the zarr shard file of input_3d

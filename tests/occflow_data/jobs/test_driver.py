@@ -15,7 +15,7 @@ from occflow_data.raster.config import RasterConfig
 from occflow_data.raster.sample import rasterize_sample
 from occflow_data.readers.womd import read_scenarios
 from occflow_data.schema import get_grid
-from occflow_data.storage import open_dataset, read_dataset_metadata, read_manifest, validate_dataset
+from occflow_data.dataset import open_dataset, read_dataset_metadata, read_manifest, validate_dataset
 from occflow_data.jobs import JobConfigError, RasterizeJobConfig, rasterize_dataset
 from occflow_data.jobs.inputs import task_name
 
@@ -231,7 +231,7 @@ def test_missing_inputs_are_an_error(tmp_path: Path):
 
 @pytest.mark.parametrize("ground_truth", [True, False])
 def test_write_dataset_and_rasterize_write_the_same_metadata(synth_inputs, tmp_path: Path, ground_truth: bool):
-    from occflow_data.storage import write_dataset
+    from occflow_data.dataset import write_dataset
     from occflow_data.synth import write_test_split_tfrecord
 
     raster = RasterConfig(gt_classes=("vehicles", "cyclists"))

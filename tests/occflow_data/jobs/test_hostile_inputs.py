@@ -15,7 +15,7 @@ from occflow_data.errors import DuplicateScenarioError
 from occflow_data.readers.protos import example_pb2
 from occflow_data.readers.scenario_proto import scenario_to_proto
 from occflow_data.readers.tfrecord import TFRecordWriter, iter_records
-from occflow_data.storage import read_dataset_metadata, read_manifest, validate_dataset
+from occflow_data.dataset import read_dataset_metadata, read_manifest, validate_dataset
 from occflow_data.synth import generate_scenarios, write_example_tfrecord, write_scenario_tfrecord
 from occflow_data.jobs import EmptyDatasetError, JobConfigError, RasterizeJobConfig, rasterize_dataset
 from occflow_data.jobs.inputs import task_name
@@ -317,7 +317,7 @@ def test_ids_as_long_as_allowed_are_stored_in_both_formats(tmp_path: Path, fmt: 
     import tarfile
 
     from occflow_data.jobs.config import raster_config_from_dict
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
 
     path = tmp_path / "in.tfrecord"
     write_scenario_tfrecord(path, _renamed(generate_scenarios(len(LONG_IDS), seed=57), *LONG_IDS))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from occflow_data.storage import open_dataset, read_manifest, validate_dataset
+from occflow_data.dataset import open_dataset, read_manifest, validate_dataset
 from occflow_data.jobs import RasterizeJobConfig, rasterize_dataset
 
 

@@ -14,7 +14,7 @@ import pytest
 
 from occflow_data.jobs import JobConfigError, RasterizeJobConfig, rasterize_dataset
 from occflow_data.jobs.inputs import task_name
-from occflow_data.storage import open_dataset, read_manifest, validate_dataset
+from occflow_data.dataset import open_dataset, read_manifest, validate_dataset
 from occflow_testing.object_store import DUMMY_KEY_ID, DUMMY_SECRET, DUMMY_TOKEN
 
 ROOT = Path(__file__).resolve().parents[3]

@@ -97,7 +97,7 @@ def test_ray_executor_gives_the_local_dataset(ray_head: str, ray_env, synth_inpu
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert f"connecting to Ray at {ray_head}" in proc.stderr
     assert dataset_digest(tmp_path / "ray") == dataset_digest(tmp_path / "local")
-    from occflow_data.storage import validate_dataset
+    from occflow_data.dataset import validate_dataset
 
     assert validate_dataset(tmp_path / "ray").ok
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from occflow_data.storage import validate_dataset
+from occflow_data.dataset import validate_dataset
 from occflow_testing.processes import command, kill_group, start, survivors, tree, wait_for
 
 GRACEFUL = {signal.SIGTERM: 143, signal.SIGINT: 130, signal.SIGHUP: 129}

@@ -15,7 +15,7 @@ from occflow_data.cli.main import cli
 from occflow_data.readers import iter_records
 from occflow_data.readers.scenario_proto import scenario_to_proto
 from occflow_data.readers.tfrecord import TFRecordWriter
-from occflow_data.storage import open_dataset, read_dataset_metadata, read_manifest, validate_dataset
+from occflow_data.dataset import open_dataset, read_dataset_metadata, read_manifest, validate_dataset
 from occflow_data.synth import (
     generate_long_scenario, write_test_split_tfrecord,
 )

@@ -246,7 +246,7 @@ def _with_manifest_ids(src: Path, dst: Path, change) -> Path:
     """A copy of dataset `src` whose manifest's scenario_id column is changed by `change(ids) -> ids`."""
     import shutil
 
-    from occflow_data.storage import read_manifest, write_manifest
+    from occflow_data.dataset import read_manifest, write_manifest
 
     shutil.copytree(src, dst)
     rows = read_manifest(dst).to_pylist()

@@ -4,7 +4,7 @@ import pytest
 
 from occflow_data.schema import CHALLENGE, GROUND_TRUTH, MANIFEST_FIELDS, PAPER, describe_dataset, sample_field
 from occflow_data.schema.grids import CURRENT_STEP, OUTPUT_PIXELS_PER_METER, SDC_COL, SDC_ROW
-from occflow_data.storage.manifest import MANIFEST_COLUMNS
+from occflow_data.dataset.manifest import MANIFEST_COLUMNS
 
 
 @pytest.mark.parametrize("grid", [PAPER, CHALLENGE])

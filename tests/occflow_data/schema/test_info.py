@@ -3,7 +3,7 @@
 import pytest
 
 from occflow_data.schema import CHALLENGE, INPUT_2D_CHANNELS, PAPER, DatasetInfo
-from occflow_data.storage import dataset_metadata
+from occflow_data.dataset import dataset_metadata
 
 
 def test_from_metadata_and_channels_by_name_or_glob():
@@ -22,7 +22,7 @@ def test_from_metadata_and_channels_by_name_or_glob():
 
 def test_dataset_info_reads_a_dataset_directory(tmp_path):
     import occflow_data
-    from occflow_data.storage import write_dataset_metadata
+    from occflow_data.dataset import write_dataset_metadata
 
     write_dataset_metadata(tmp_path, dataset_metadata("webdataset", CHALLENGE))
     info = occflow_data.dataset_info(tmp_path)

@@ -7,7 +7,7 @@ import os
 import pytest
 
 from occflow_data.errors import ShardError
-from occflow_data.storage import open_dataset
+from occflow_data.dataset import open_dataset
 from occflow_data.storage.file_reads import read_window
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from occflow_data.storage import open_dataset, read_manifest
+from occflow_data.dataset import open_dataset, read_manifest
 from occflow_data.torch_adapters import ShardBatchStream, plan_epoch, select_samples, shard_sizes
 from occflow_testing import train_data
 

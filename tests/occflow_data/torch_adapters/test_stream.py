@@ -10,7 +10,7 @@ import pytest
 import torch
 from torch.utils.data import DataLoader, DistributedSampler
 
-from occflow_data.storage import open_dataset
+from occflow_data.dataset import open_dataset
 from occflow_data.torch_adapters import ShardBatchStream, ShardDataset, collate_samples
 from occflow_testing import train_data
 

@@ -5,8 +5,8 @@ import shutil
 import pytest
 
 from occflow_data.errors import SchemaMismatchError, ShardError
-from occflow_data.storage import read_dataset_metadata, write_dataset_metadata
-from occflow_data.storage.metadata import check_grid, dataset_grid
+from occflow_data.dataset import read_dataset_metadata, write_dataset_metadata
+from occflow_data.dataset.metadata import check_grid, dataset_grid
 
 
 def test_dataset_grid_and_check_grid(dataset_dir, tmp_path):
@@ -31,7 +31,7 @@ def test_dataset_grid_and_check_grid(dataset_dir, tmp_path):
 
 def test_a_preset_named_with_other_numbers_is_refused():
     """Hostile metadata: a grid called "challenge" with a margin that makes every expected array 9 GB."""
-    from occflow_data.storage.metadata import grid_from_metadata
+    from occflow_data.dataset.metadata import grid_from_metadata
 
     meta = {"grid": {"name": "challenge", "supersample": 1, "margin": 2000}}
     with pytest.raises(ValueError, match="the preset has 1 and 0"):

@@ -6,7 +6,8 @@ import pytest
 
 from occflow_data import open_dataset as open_dataset_top
 from occflow_data.errors import SchemaMismatchError, ShardError
-from occflow_data.storage import iter_shard, open_dataset, read_dataset_metadata, read_manifest, write_shard
+from occflow_data.storage import iter_shard, write_shard
+from occflow_data.dataset import open_dataset, read_dataset_metadata, read_manifest
 
 
 def test_roundtrip_every_key_exactly(dataset_dir, builders, challenge_samples, fmt):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from occflow_data.storage import open_dataset
+from occflow_data.dataset import open_dataset
 from occflow_data.format.blob import compress, decompress, unpack_blob
 from occflow_data.format.arrays import encode_raster, pack_raster
 from occflow_data.format.members import decode_members as decode_sample

@@ -18,11 +18,12 @@ from ..format.members import decode_members
 from ..format.packed_arrays import is_raster_key
 from ..format.read_plan import ReadPlan
 from ..memory import OutputPool
-from .checksums import crc32c
-from .file_reads import as_shard_error, read_window
+from ..storage.crc32c import crc32c
+from ..storage.file_reads import as_shard_error, read_window
+from ..storage.formats import FORMATS
 from .manifest import read_manifest
 from .metadata import check_schema_version, read_dataset_metadata
-from .names import FORMATS, MANIFEST_NAME, METADATA_NAME
+from .names import MANIFEST_NAME, METADATA_NAME
 
 ChannelSpec = str | int | slice | Iterable
 
@@ -124,7 +125,7 @@ class Dataset(Sequence):
 
     def _open(self, root) -> Callable[[], pa.Table]:
         """Set root and metadata; the manifest's reader (the points where a dataset in an object store differs:
-        storage/bucket_dataset.py)."""
+        dataset/bucket_reader.py)."""
         self.root = Path(root)
         if not self.root.is_dir():
             raise ShardError("not a dataset directory" if self.root.exists() else "no such dataset directory",
@@ -268,7 +269,7 @@ class Dataset(Sequence):
         self._pool.clear()
 
 
-URL_DATASET: type[Dataset] = Dataset  # the Dataset of a prefix URL: storage/bucket_dataset.py sets it on import
+URL_DATASET: type[Dataset] = Dataset  # the Dataset of a prefix URL: dataset/bucket_reader.py sets it on import
 
 
 def open_dataset(root: Path | str, columns: Iterable[str] | None = None, channels: ChannelSpec | None = None,

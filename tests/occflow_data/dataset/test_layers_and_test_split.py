@@ -10,8 +10,8 @@ import numpy as np
 
 
 def test_the_data_toolkit_imports_without_torch():
-    code = ("import sys, occflow_data, occflow_data.storage, occflow_data.raster, occflow_data.metrics, "
-            "occflow_data.readers, occflow_data.cli.main, occflow_data.jobs; "
+    code = ("import sys, occflow_data, occflow_data.storage, occflow_data.dataset, occflow_data.raster, "
+            "occflow_data.metrics, occflow_data.readers, occflow_data.cli.main, occflow_data.jobs; "
             "print(sorted(m for m in ('torch', 'torchvision', 'timm') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert out.stdout.strip() == "[]"
@@ -20,7 +20,7 @@ def test_the_data_toolkit_imports_without_torch():
 def test_samples_without_ground_truth_store_and_read_no_gt_keys(tmp_path, builders, challenge_samples, fmt):
     import zarr
 
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
 
     no_gt = [{k: v for k, v in s.items() if not k.startswith("gt_")} for s in challenge_samples[:3]]
     root = builders.write_dataset(tmp_path / "ds", fmt, no_gt, per_shard=2)

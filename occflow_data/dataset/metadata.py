@@ -1,6 +1,6 @@
 """metadata.json: what a dataset directory holds (schema version, grid numbers, channels, encoding, counts).
 
-The rasterizer's part of it (raster.raster_metadata) is passed in: storage.dataset_metadata joins the two."""
+The rasterizer's part of it (raster.raster_metadata) is passed in: dataset.writer.dataset_metadata joins the two."""
 
 from __future__ import annotations
 
@@ -17,7 +17,8 @@ from ..schema import SCHEMA_VERSION, GridPreset, describe_dataset
 from ..schema.grids import grid_from_metadata
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_3D_FEATURES
 from ..schema.info import DatasetInfo, has_ground_truth_from_metadata
-from .names import FORMATS, METADATA_NAME, SHARDS_DIR
+from ..storage.formats import FORMATS
+from .names import METADATA_NAME, SHARDS_DIR
 
 
 
@@ -25,7 +26,7 @@ def metadata_document(fmt: str, grid: GridPreset, raster_meta: Mapping, counts: 
                       **extra) -> dict:
     """The full metadata document of a dataset of `fmt` shards at `grid` whose samples the rasterizer described
     with `raster_meta` (raster.raster_metadata: versions, grid, raster config, keys, conventions), assembled here
-    and only here (storage.dataset_metadata, so rasterize, write_dataset and the benchmarks say the same).
+    and only here (dataset.writer.dataset_metadata, so rasterize, write_dataset and the benchmarks say the same).
 
     Args:
         counts: the counts section (samples, shards, ...).
@@ -55,7 +56,7 @@ def write_dataset_metadata(out_dir: Path, meta: dict) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if doc["format"] == "zarr":  # the directory and shards/ as zarr groups: zarr.open_group(out_dir) lists the shards
-        from .zarr_shard import write_group_json
+        from ..storage.zarr_shard import write_group_json
 
         write_group_json(out_dir, {"occflow_dataset": {"schema_version": doc["schema_version"], "doc": METADATA_NAME}})
         write_group_json(out_dir / SHARDS_DIR)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from occflow_data.schema import INPUT_2D_CHANNELS
-from occflow_data.storage import open_dataset, resolve_channels
+from occflow_data.dataset import open_dataset, resolve_channels
 
 
 def test_resolve_channels_takes_names_groups_indices_and_slices():

@@ -18,9 +18,9 @@ import pyarrow as pa
 from .. import urls
 from ..errors import ShardError
 from ..format.blob import ShardBlobError
-from .checksums import crc32c
-from . import dataset as _dataset
-from .dataset import Dataset
+from ..storage.crc32c import crc32c
+from . import reader as _reader
+from .reader import Dataset
 from .names import MANIFEST_NAME, METADATA_NAME, PARTS_DIR
 
 
@@ -153,4 +153,4 @@ class BucketDataset(Dataset):
             raise ShardError(f"cannot read bytes [{offset}, {offset + size}): {e.strerror}", url) from None
 
 
-_dataset.URL_DATASET = BucketDataset  # open_dataset's class for URLs (storage/__init__.py imports this module)
+_reader.URL_DATASET = BucketDataset  # open_dataset's class for URLs (dataset/__init__.py imports this module)

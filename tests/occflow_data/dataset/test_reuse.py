@@ -12,7 +12,7 @@ import pytest
 
 from occflow_data.format.arrays import clear_written
 from occflow_data.memory import OutputPool
-from occflow_data.storage import open_dataset
+from occflow_data.dataset import open_dataset
 
 
 def _same(got: dict, expected: dict) -> None:

@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-from occflow_data.storage import read_manifest, validate_dataset, write_manifest
+from occflow_data.dataset import read_manifest, validate_dataset, write_manifest
 
 
 def _flip(path, offset):

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 
 from ..schema.channels import INPUT_2D_CHANNELS, INPUT_2D_UNITS, INPUT_3D_FEATURES
-from .dataset import open_dataset
 from ..schema.info import has_ground_truth_from_metadata
+from ..storage.shard import iter_shard, iter_shard_members, shard_format
 from .names import METADATA_NAME
-from .shard import iter_shard, iter_shard_members, shard_format
+from .reader import open_dataset
 
 
 def is_dataset_dir(path: Path) -> bool:

@@ -16,8 +16,8 @@ from ..schema.grids import GridPreset
 from .checksums import write_dataset_checksums
 from .manifest import write_manifest
 from .metadata import metadata_document, write_dataset_metadata
+from ..storage.shard import shard_suffix, write_shards
 from .names import SHARDS_DIR
-from .shard import shard_suffix, write_shards
 
 
 def dataset_metadata(fmt: str, grid: GridPreset, raster_config: RasterConfig | Mapping | None = None,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from occflow_data.errors import ShardError
-from occflow_data.storage import open_dataset, read_manifest, validate_dataset, write_manifest
+from occflow_data.dataset import open_dataset, read_manifest, validate_dataset, write_manifest
 from occflow_data.format.blob import BlobError, compress, decompress, frame_content_size, pack_blob, unpack_blob
 from occflow_data.format.arrays import decode_raster, encode_raster
 from occflow_data.format.members import decode_member

@@ -77,8 +77,9 @@ def _shard_doors(root, fmt):
     """Door name -> a function reading the whole dataset at `root` that way."""
     import glob
 
-    from occflow_data.storage import open_dataset, open_webdataset, validate_dataset
-    from occflow_data.storage.inspect import summarize
+    from occflow_data.storage import open_webdataset
+    from occflow_data.dataset import open_dataset, validate_dataset
+    from occflow_data.dataset.inspect import summarize
 
     def dataset(packed=False):
         ds = open_dataset(root)
@@ -129,7 +130,7 @@ def test_shards_with_mutated_members_are_refused_at_every_door(small_datasets, t
     the blob doors' test above: the same decoders.)"""
     import time
 
-    from occflow_data.storage import read_manifest
+    from occflow_data.dataset import read_manifest
     from occflow_data.format.blob import BlobError
     from occflow_data.storage.shard import iter_shard_members
 
@@ -168,7 +169,8 @@ def test_plain_webdataset_wraps_a_blob_error(small_datasets, tmp_path):
 
     import webdataset as wds
 
-    from occflow_data.storage import occflow_decoder, read_manifest
+    from occflow_data.storage import occflow_decoder
+    from occflow_data.dataset import read_manifest
     from occflow_data.format.blob import BlobError
 
     root = tmp_path / "ds"

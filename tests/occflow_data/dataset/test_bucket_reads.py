@@ -14,7 +14,7 @@ import pytest
 
 from occflow_data.errors import ShardError
 from occflow_data.jobs import RasterizeJobConfig, rasterize_dataset
-from occflow_data.storage import open_dataset
+from occflow_data.dataset import open_dataset
 
 
 def rasterize(inputs, out, fmt: str):

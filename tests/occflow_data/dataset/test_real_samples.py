@@ -20,7 +20,7 @@ def real_scenes(womd_dir):
 @pytest.mark.parametrize("source", ["compact", "dense"])
 def test_real_samples_roundtrip_and_validate(tmp_path, real_scenes, builders, fmt, source):
     from occflow_data.raster.compact import rasterize_compact
-    from occflow_data.storage import open_dataset, read_manifest, validate_dataset
+    from occflow_data.dataset import open_dataset, read_manifest, validate_dataset
 
     compact = [rasterize_compact(s, PAPER) for s in real_scenes]
     dense = [c.to_dense() for c in compact]
@@ -41,7 +41,7 @@ def test_real_samples_roundtrip_and_validate(tmp_path, real_scenes, builders, fm
 
 def test_occupancy_only_read_of_a_real_sample(tmp_path, real_scenes, builders, fmt):
     from occflow_data.raster.compact import rasterize_compact
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
 
     compact = rasterize_compact(real_scenes[1], PAPER)
     root = builders.write_dataset(tmp_path / "ds", fmt, [compact], per_shard=1, grid=PAPER)

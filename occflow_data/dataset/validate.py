@@ -14,10 +14,12 @@ from ..errors import OccflowError
 from ..schema import check_sample
 from ..schema.grids import grid_from_metadata
 from ..schema.info import gt_classes_from_metadata, has_ground_truth_from_metadata
-from .checksums import check_dataset_checksums, crc32c_concat, shard_files
-from .dataset import Dataset, confined
-from .names import SHARD_SUFFIXES, SHARDS_DIR
-from .shard import iter_shard_members
+from ..storage.crc32c import crc32c_concat, shard_files
+from ..storage.formats import SHARD_SUFFIXES
+from ..storage.shard import iter_shard_members, layout_member_files
+from .checksums import check_dataset_checksums
+from .names import SHARDS_DIR
+from .reader import Dataset, confined
 
 _REQUIRED = ("scenario_id", "shard", "index_in_shard", "checksum", "member_names", "member_files", "member_offsets",
              "member_sizes", "member_checksums", "shard_files")
@@ -151,20 +153,6 @@ def _check_structure(root: Path, shard: str, rows: dict[int, dict], report: Vali
         report.faults.append(Fault(f"shard holds {seen} samples, the manifest lists {len(rows)}", shard))
 
 
-def _member_files(fmt: str, row: dict) -> list[str]:
-    """The file of each member of a manifest row as the format lays it out (relative to the shard)."""
-    if fmt != "zarr":
-        return [""] * len(row["member_names"])
-    from .zarr_shard import chunk_file
-
-    out = []
-    for name, f in zip(row["member_names"], row["member_files"]):
-        key = name.partition(".")[0]
-        ndim = f.rsplit("/c/", 1)[-1].count("/") + 1 if "/c/" in f else 0
-        out.append(chunk_file(key, ndim))
-    return out
-
-
 def validate_dataset(root: Path, progress: Callable[[int, int], None] | None = None) -> ValidationReport:
     """Re-read every sample: metadata, manifest agreement, whole-file and per-sample checksums, schema.
 
@@ -228,7 +216,8 @@ def validate_dataset(root: Path, progress: Callable[[int, int], None] | None = N
             report.faults.append(
                 Fault(f"scenario_id {sample['scenario_id']!r} != manifest {row['scenario_id']!r}", *where)
             )
-        expected = [f"{row['shard']}/{f}" if f else row["shard"] for f in _member_files(ds.format, row)]
+        expected = [f"{row['shard']}/{f}" if f else row["shard"]
+                    for f in layout_member_files(ds.format, row["member_names"], row["member_files"])]
         if row["member_files"] != expected:
             report.faults.append(Fault("member files differ from the shard's layout", *where))
         coords = sample.get("input_3d_coords")

@@ -1,7 +1,8 @@
 """The names of a dataset directory's entries, defined once (docs/ENCODING.md, "Dataset directory").
 
     DIR/metadata.json, DIR/manifest.parquet, DIR/checksums.json   the dataset's description, index and checksums
-    DIR/shards/                                                    the shards (zarr groups or tar files)
+    DIR/shards/                                                    the shards (zarr groups or tar files: the
+                                                                   formats and their suffixes are storage.formats)
     DIR/resolved_config.json, DIR/rejects.jsonl, DIR/_parts/       what `occflow-data rasterize` keeps beside them
 """
 
@@ -13,6 +14,3 @@ PARTS_DIR = "_parts"
 REJECTS_NAME = "rejects.jsonl"
 RESOLVED_CONFIG_NAME = "resolved_config.json"
 LOCK_NAME = ".rasterize.lock"
-FORMAT_SUFFIXES = {"zarr": ".zarr", "webdataset": ".tar"}  # shards/<name>.zarr (a zarr group), <name>.tar
-FORMATS = tuple(FORMAT_SUFFIXES)
-SHARD_SUFFIXES = tuple(FORMAT_SUFFIXES.values())

@@ -41,6 +41,18 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("hope_model",),
     ("scripts",),  # the demo and maintenance scripts: run the command-line tools
 )
+# hope_model's rooms, lowest first, as LAYERS: a room imports its own modules and rooms below it only. What both
+# hope-train and hope-predict need sits below them (the device option, DataLoader workers, checkpoints, the model's
+# inputs in model/), so inference never imports training; training validates as hope-predict predicts (its
+# test-time augmentation).
+HOPE_ROOMS: tuple[tuple[str, ...], ...] = (
+    ("hope_model.runtime", "hope_model.checkpoint", "hope_model.config_files"),
+    ("hope_model.model",),  # the network, its registry and config, what it reads of a sample
+    ("hope_model.inference",),  # hope-predict: checkpoints and ensembles on a dataset, test-time augmentation
+    ("hope_model.training",),  # hope-train
+    ("hope_model.cli",),
+    ("hope_model",),  # the package's façade
+)
 TORCH_MODULES = ("torch", "torchvision", "timm")
 TORCH_ALLOWED = ("occflow_data.torch_adapters",)  # within occflow_data; hope_model and scripts sit above it
 
@@ -184,6 +196,26 @@ def test_occflow_data_imports_torch_only_in_its_torch_adapters():
 def test_the_model_never_reads_womd_files(graph):
     bad = [f"{m} imports {t}" for m, ts in graph.items() if m.startswith("hope_model")
            for t in ts if _unit(t) == "occflow_data.readers"]
+    assert not bad, bad
+
+
+def _hope_room(module: str) -> str:
+    parts = module.split(".")
+    return ".".join(parts[:2]) if len(parts) > 1 else parts[0]
+
+
+def test_hope_model_rooms_import_only_rooms_below_them(graph):
+    room = {unit: i for i, layer in enumerate(HOPE_ROOMS) for unit in layer}
+    mods = [m for m in graph if m.startswith("hope_model")]
+    assert sorted({_hope_room(m) for m in mods} - set(room)) == [], "hope_model modules without a room in HOPE_ROOMS"
+    bad = [f"{m} imports {t}" for m in mods for t in graph[m] if t.startswith("hope_model")
+           and _hope_room(t) != _hope_room(m) and room[_hope_room(t)] >= room[_hope_room(m)]]
+    assert not bad, "imports against hope_model's rooms:\n" + "\n".join(sorted(bad))
+
+
+def test_inference_never_imports_training(graph):
+    bad = [f"{m} imports {t}" for m, ts in graph.items() if m.startswith("hope_model.inference")
+           for t in ts if t.startswith("hope_model.training")]
     assert not bad, bad
 
 

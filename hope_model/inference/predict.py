@@ -85,13 +85,12 @@ class PredictConfig:
     def __post_init__(self) -> None:
         from occflow_data.dataclass_dicts import Range, check_values
 
-        from ..training.train_config import DEVICE_PATTERN
+        from ..runtime import check_device
 
         check_values(self, "hope-predict ", {"batch_size": Range(1, 65536), "num_workers": Range(0, 256),
                                              "num_shards": Range(1, 99999), "render_limit": Range(0, 10**6),
                                              "weights": Range(0.0)})
-        if not DEVICE_PATTERN.fullmatch(self.device):
-            raise ValueError(f"hope-predict device: {self.device!r} is not auto, cpu, cuda or cuda:N")
+        check_device(self.device, "hope-predict")
 
 
 # SubmissionInfo fields the challenge needs from the user (the others have defaults from the models), and their
@@ -315,16 +314,14 @@ def iter_predictions(
     from occflow_data.dataset import read_dataset_metadata
     from occflow_data.dataset.metadata import has_ground_truth_from_metadata
 
+    from ..model.inputs import TRUTH_FIELDS, input_columns, model_channels, truth_columns
+    from ..runtime import worker_init
+
     grid = get_grid(models[0].model_args["grid"])
-    columns = ["scenario_id", "input_2d"]
-    if any(m.hope_cfg.use_3d for m in models):
-        columns += ["input_3d_coords", "input_3d_feats"]
-    truth_keys = ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")
+    columns = list(dict.fromkeys(c for m in models for c in input_columns(m.hope_cfg)))  # what any model reads
     with_truth = bool(cfg.render_dir) and has_ground_truth_from_metadata(read_dataset_metadata(cfg.shards))
     if with_truth:
-        columns += [gt_key("vehicles", f) for f in truth_keys]
-    from ..training.loaders import model_channels, worker_init
-
+        columns += truth_columns()
     wanted = [model_channels(m.hope_cfg) for m in models]
     channels = None if any(w is None for w in wanted) else sorted({c for w in wanted for c in w})
     ds = ShardDataset(cfg.shards, columns=columns, packed=True, channels=channels, zero_others=True)  # see to_device
@@ -346,7 +343,7 @@ def iter_predictions(
             pred = {k: v.float().cpu().numpy() for k, v in pred.items()}
             truth = None
             if with_truth:
-                truth = {f: batch[gt_key("vehicles", f)].cpu().numpy() for f in truth_keys}
+                truth = {f: batch[gt_key("vehicles", f)].cpu().numpy() for f in TRUTH_FIELDS}
             for b, sid in enumerate(batch["scenario_id"]):
                 yield (sid, {k: v[b] for k, v in pred.items()},
                        None if truth is None else {k: v[b] for k, v in truth.items()},

@@ -1,57 +1,28 @@
-"""What a HOPE model reads from the shards, and the training and validation loaders of hope-train.
+"""The training and validation loaders of hope-train.
 
-`model_columns` / `model_channels` name the sample keys and input_2d channels a HopeConfig reads (the loaders decode
-nothing else); `train_stream` is one rank's epoch of training batches over the `data.shards` directories (a
-`ShardBatchStream`: plan -> read -> decode -> batch, resumable at a batch index), `epoch_length` the batches of an
-epoch, learnt from the same plan without reading a sample; `make_train_loader` wraps a stream in a DataLoader, and
-`make_eval_loader` gives each rank its share of the validation set, unpadded.
+They read the sample keys and input_2d channels a HopeConfig reads (model.inputs) and nothing else. `train_stream`
+is one rank's epoch of training batches over the `data.shards` directories (a `ShardBatchStream`: plan -> read ->
+decode -> batch, resumable at a batch index), `epoch_length` the batches of an epoch, learnt from the same plan
+without reading a sample; `make_train_loader` wraps a stream in a DataLoader, and `make_eval_loader` gives each rank
+its share of the validation set, unpadded.
 """
 
 from __future__ import annotations
 
-import functools
-import os
 from typing import TYPE_CHECKING
 
 import torch
 from torch.utils.data import DataLoader, Subset
 
-from occflow_data.parallel.lifetime import end_with_parent_worker
-from occflow_data.schema import gt_key
 from occflow_data.dataset import open_dataset
 from occflow_data.torch_adapters import ShardBatchStream, ShardDataset, collate_samples, plan_epoch, select_samples
 
+from ..runtime import worker_init
 from .shards import shard_dirs
 
 if TYPE_CHECKING:
     from .distributed import DistInfo
     from .train_config import DataConfig
-
-
-def model_columns(hope_cfg) -> list[str]:
-    """Sample keys the model and its loss read (the sparse 3D input only for models with the 3D encoder)."""
-    cols = ["scenario_id", "input_2d"]
-    if hope_cfg.use_3d:
-        cols += ["input_3d_coords", "input_3d_feats"]
-    return cols + [
-        gt_key("vehicles", f) for f in ("observed_occupancy", "occluded_occupancy", "flow_origin_occupancy", "flow")
-    ]
-
-
-def model_channels(hope_cfg) -> list[int] | None:
-    """input_2d channels the model reads (None: all 98); without enriched inputs only occupancy and road_all,
-    so the loaders read and decode only those channel groups (the others stay +0.0)."""
-    if getattr(hope_cfg, "enriched_inputs", True):
-        return None
-    from ..model.hope import basic_input_mask
-
-    return [int(c) for c in torch.nonzero(basic_input_mask()).flatten().tolist()]
-
-
-def worker_init(num_workers: int):
-    """The DataLoader `worker_init_fn`: its workers end with this process, even when it is killed outright
-    (occflow_data.parallel.lifetime)."""
-    return functools.partial(end_with_parent_worker, os.getpid()) if num_workers else None
 
 
 def make_eval_loader(data: DataConfig, seed: int, dist: DistInfo, columns: list[str],

@@ -29,7 +29,8 @@ from ..model.pretrained import warn_if_not_pretrained
 from ..model.registry import create_model, model_config, without_pretrained
 from .distributed import DistInfo, barrier, setup_distributed
 from .interval import IntervalMeans
-from .loaders import epoch_length, make_eval_loader, make_train_loader, model_channels, model_columns, train_stream
+from ..model.inputs import model_channels, model_columns
+from .loaders import epoch_length, make_eval_loader, make_train_loader, train_stream
 from .optim import build_optimizer
 from .run_log import JsonlLog, write_json
 from .run_state import RunState, check_resumable

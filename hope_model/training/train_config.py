@@ -3,17 +3,17 @@
 from __future__ import annotations
 
 import dataclasses
-import re
 from dataclasses import dataclass, field
 
 from occflow_data.dataclass_dicts import Range, check_known_keys, check_values, dataclass_from_dict
+
+from ..runtime import check_device
 
 PRIMARY_METRIC = "vehicles_flow_warped_occupancy_auc"
 DEFAULT_MAX_STEPS = 1000
 # The metrics a run can keep its best checkpoint by (higher is better; the flow EPE is not one of them).
 BEST_METRICS = ("vehicles_observed_auc", "vehicles_observed_iou", "vehicles_occluded_auc", "vehicles_occluded_iou",
                 PRIMARY_METRIC, "vehicles_flow_warped_occupancy_iou")
-DEVICE_PATTERN = re.compile(r"auto|cpu|cuda(:\d{1,3})?")
 
 # The range of every number of a config (docs/BAD_INPUT.md, "Values checked before any work"), far beyond the
 # recipes' values; a value outside, of another type (a string for a number, true for a count) or not finite is
@@ -145,8 +145,7 @@ class TrainConfig:
         check_values(self, "config ", TRAIN_RANGES)
         if self.max_steps is not None and self.epochs is not None:
             raise ValueError(f"give max_steps ({self.max_steps}) or epochs ({self.epochs}), not both")
-        if not DEVICE_PATTERN.fullmatch(self.device):
-            raise ValueError(f"config device: {self.device!r} is not auto, cpu, cuda or cuda:N")
+        check_device(self.device, "config")
         if self.best_metric not in BEST_METRICS:
             raise ValueError(f"config best_metric: {self.best_metric!r} is not one of {list(BEST_METRICS)}")
 

@@ -152,7 +152,7 @@ def test_pictures_draw_the_road_a_model_does_not_read(setup, tmp_path):
     draw the dataset's road: pixel for pixel the picture of its prediction over the full-channel input."""
     from PIL import Image
 
-    from hope_model.training.loaders import model_channels
+    from hope_model.model.inputs import model_channels
     from hope_model.inference.predict import PredictConfig, iter_predictions, load_model, predict
     from occflow_data.schema.grids import get_grid
     from occflow_data.viz import Scene, context_planes, save_prediction_pictures

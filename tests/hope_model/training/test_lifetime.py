@@ -1,4 +1,4 @@
-"""DataLoader workers of hope-train and hope-predict (hope_model.training.loaders.worker_init) end with their process: a
+"""DataLoader workers of hope-train and hope-predict (hope_model.runtime.worker_init) end with their process: a
 process iterating a real loader over real shards is stopped by SIGTERM (exit 143, the loader shut down as the stop
 unwinds), and none of its workers survives it. Killed outright (SIGKILL), idle workers end by torch's own means
 too (their queue's pipe closes), so a test of that could not tell worker_init's PR_SET_PDEATHSIG and pid watch

@@ -191,7 +191,7 @@ def test_resume_and_predict_never_read_the_pretrained_file(data, tmp_path):
 def test_without_enriched_inputs_the_loaders_read_only_occupancy_and_road_all():
     from hope_model.model.config import HopeConfig
     from hope_model.model.hope import basic_input_mask
-    from hope_model.training.loaders import model_channels
+    from hope_model.model.inputs import model_channels
 
     assert model_channels(HopeConfig()) is None  # all 98 channels
     basic = model_channels(HopeConfig(enriched_inputs=False))

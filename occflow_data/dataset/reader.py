@@ -1,4 +1,11 @@
-"""open_dataset: a rasterized dataset directory of either shard format as a sequence of samples."""
+"""open_dataset: a rasterized dataset directory of either shard format as a sequence of samples.
+
+Reading a sample is two stages, as in webdataset's pipelines: `Dataset.read(i)` gives its member bytes (the columns'
+members, CRC-checked, grouped as webdataset groups a tar sample: member name -> bytes, "__url__" the shard, "__key__"
+the sample's index there), `Dataset.decode(raw)` decodes them as the dataset's ReadPlan says
+(format.members.decode_members, the decode stage of every reader). `dataset[i]` is the two in a row; the torch
+stream runs them into the rows of a batch (torch_adapters.stream.read_batch).
+"""
 
 from __future__ import annotations
 
@@ -202,7 +209,7 @@ class Dataset(Sequence):
         return f"{self.root / self.shards[self._shard_of[i]]}: sample {self._index_in_shard[i]}"
 
     def members(self, i: int) -> dict[str, bytes]:
-        """The raw member bytes of sample i that the columns need, CRC-checked."""
+        """The raw member bytes of sample i (0 <= i < len) that the columns need, CRC-checked."""
         out = {}
         for m in self._members:
             data = self._read(int(self._file_of[i, m]), int(self._offsets[i, m]), int(self._sizes[i, m]))
@@ -216,9 +223,26 @@ class Dataset(Sequence):
             return [self[j] for j in range(*i.indices(len(self)))]
         return self.get(i)
 
+    def read(self, i: int) -> dict:
+        """The read stage: sample i's member bytes that the columns need, CRC-checked, as webdataset groups a sample
+        (member name -> bytes; "__url__" its shard and "__key__" its index there, which name it in errors)."""
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(f"sample index {i} out of range for a dataset of {n}")
+        i = i % n
+        return {"__url__": self.root / self.shards[self._shard_of[i]], "__key__": int(self._index_in_shard[i]),
+                **self.members(i)}
+
     def get(self, i: int, out: Mapping[str, np.ndarray] | None = None, packed: bool = False,
             written: Mapping[str, list] | None = None) -> dict:
-        """Sample i, as self[i]; `out` maps raster keys (input_2d, gt_*) to all-zero arrays to decode into.
+        """Sample i, as self[i]: read(i), then decode it (see decode for `out`, `packed` and `written`)."""
+        _check_packed(packed)
+        return self.decode(self.read(i), out=out, packed=packed, written=written)
+
+    def decode(self, raw: Mapping[str, bytes], out: Mapping[str, np.ndarray] | None = None, packed: bool = False,
+               written: Mapping[str, list] | None = None) -> dict:
+        """The decode stage: a sample as read() gives it, decoded as the dataset's plan says; `out` maps raster keys
+        (input_2d, gt_*) to all-zero arrays to decode into.
 
         Decoding into rows of one zeroed [B, ...] buffer per key gives a batch without the copy of a stack.
         With `packed` the raster keys come as `PackedRaster`s (their stored entries) and the 3D input as
@@ -230,14 +254,8 @@ class Dataset(Sequence):
         decode stored values, so that a caller who reuses its buffers can zero just those
         (format.arrays.clear_written).
         """
-        if not isinstance(packed, bool):  # a key list (the old form) would read as True and pack every raster
-            raise TypeError(f"packed is True or False, got {packed!r}")
-        n = len(self)
-        if not -n <= i < n:
-            raise IndexError(f"sample index {i} out of range for a dataset of {n}")
-        i = i % n
+        _check_packed(packed)
         plan = self.plan.with_packed(packed)
-        members = self.members(i)
         given = {} if out is None else dict(out)
         record = {} if written is None else dict(written)
         pooled = []
@@ -248,7 +266,7 @@ class Dataset(Sequence):
                     given[key], record[key] = got
                     pooled.append(key)
         try:
-            sample = decode_members(members, plan, where=self._where(i), out=given, written=record)
+            sample = decode_members(raw, plan, out=given, written=record)
         except BaseException:
             for key in pooled:
                 self._pool.discard(key, given[key])
@@ -267,6 +285,11 @@ class Dataset(Sequence):
             os.close(f)
         self._handles = {}
         self._pool.clear()
+
+
+def _check_packed(packed: object) -> None:
+    if not isinstance(packed, bool):  # a key list (the old form) would read as True and pack every raster
+        raise TypeError(f"packed is True or False, got {packed!r}")
 
 
 URL_DATASET: type[Dataset] = Dataset  # the Dataset of a prefix URL: dataset/bucket_reader.py sets it on import

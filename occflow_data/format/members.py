@@ -231,8 +231,17 @@ def decode_member(name: str, data: bytes | memoryview, plan: ReadPlan = ALL,
 
 def decode_members(members: Mapping[str, bytes | memoryview], plan: ReadPlan = ALL, where: str = "",
                    out: Mapping[str, np.ndarray] | None = None, written: Mapping[str, list] | None = None) -> dict:
-    """A sample dict from its members as `plan` reads them (only its columns); ShardBlobError (a ShardError and a
-    BlobError) naming `where` on bad bytes. See decode_member for `out` and `written`."""
+    """The decode stage of every reader: a sample dict from its members as `plan` reads them (only its columns);
+    ShardBlobError (a ShardError and a BlobError) naming `where` on bad bytes. See decode_member for `out` and
+    `written`.
+
+    `members` is a sample as its read stage groups it, member name -> bytes; as webdataset groups a tar sample it may
+    also hold "__url__" (the shard) and "__key__" (the sample there), which name it when `where` is not given
+    (a stored key never starts with '_')."""
+    if any(name.startswith("__") for name in members):
+        if not where:
+            where = f"{members.get('__url__')}: sample {members.get('__key__')!r}"
+        members = {name: data for name, data in members.items() if not name.startswith("__")}
     cols = None if plan.columns is None else set(plan.columns)
     sample: dict = {}
     for name in members_for(members, cols):

@@ -1,5 +1,5 @@
-"""webdataset: the handler `occflow_decoder` for `wds.WebDataset(urls).decode(occflow_decoder, pre=[], post=[])`, and
-open_webdataset(urls), which yields SPEC §5 dicts.
+"""webdataset: the handler `occflow_decoder` for `wds.WebDataset(urls).decode(occflow_decoder, pre=[], post=[])`
+(the reader that opens tar shards with webdataset, open_webdataset, is occflow_data.storage.webdataset_reader).
 
 Members of an occflow tar sample: `<key>.scenario_id.json`, `<key>.sdc_pose.npy`, `<key>.input_2d.ofb`,
 `<key>.input_3d.ofb`, `<key>.gt_*.ofb` (key = the scenario id made safe for file names). The handler decodes
@@ -9,25 +9,22 @@ Members of an occflow tar sample: `<key>.scenario_id.json`, `<key>.sdc_pose.npy`
 Hostile tars (docs/BAD_INPUT.md): webdataset's default pre-handler gunzips every `*.gz` member fully in memory
 before any handler sees it, and its default post-handlers unpickle `pyd` and `pickle` members. So the handler runs
 without either (`pre=[], post=[]`) and refuses to run inside a decoder that still has the gunzip step, and a `.gz`
-member is refused like any member an occflow shard never holds. open_webdataset goes further: member names are
-checked before their bytes are read, and a shard that is not a plain tar (tarfile would inflate a compressed
-stream) is refused at its first block.
+member is refused like any member an occflow shard never holds (`occflow_members`: what open_webdataset checks
+before a member's bytes are read).
 """
 
 from __future__ import annotations
 
 import sys
-import tarfile
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 
-from .blob import BlobError, ShardBlobError
+from .blob import BlobError
 from .budget import INPUT_3D, metadata_shapes
 from .members import decode_member, decode_members
 from .read_plan import ReadPlan
 
 MEMBER_TYPES = ("ofb", "json", "npy")  # what an occflow tar sample holds
-TAR_BLOCK = 512
 
 
 def _refuse_inflating_decoder(caller) -> None:
@@ -61,11 +58,9 @@ class OccflowDecoder:
         return values if field == INPUT_3D else values[field]
 
     def sample(self, sample: dict) -> dict:
-        """A grouped webdataset sample (member name -> bytes, "__key__", "__url__") as a SPEC §5 dict; ShardBlobError
-        naming the shard and key for bad bytes."""
-        members = {k: v for k, v in sample.items() if not k.startswith("__")}
-        where = f"{sample.get('__url__')}: sample {sample.get('__key__')!r}"
-        return decode_members(members, self.plan, where=where)
+        """The decode stage of a webdataset pipeline: a grouped sample (member name -> bytes, "__key__", "__url__")
+        as a SPEC §5 dict; ShardBlobError naming the shard and key for bad bytes."""
+        return decode_members(sample, self.plan)
 
 
 occflow_decoder = OccflowDecoder()
@@ -92,80 +87,3 @@ def occflow_members(fname: str) -> bool:
     if not key or "/" in fname or rest.rpartition(".")[2] not in MEMBER_TYPES or "." in rest.rpartition(".")[0]:
         raise BlobError(f"tar member {fname[:100]!r} is not a member an occflow shard holds; refusing to read it")
     return True
-
-
-class _PlainTar:
-    """A shard stream that must be a plain tar: its first block must be a ustar header (or the end-of-archive
-    zeros), so tarfile never meets a compressed stream, which it would inflate member by member into memory."""
-
-    def __init__(self, raw, url: str):
-        self._raw, self._url, self._head = raw, url, None
-
-    def read(self, n: int = -1) -> bytes:
-        if self._head is None:
-            head = b""
-            while len(head) < TAR_BLOCK:
-                got = self._raw.read(TAR_BLOCK - len(head))
-                if not got:
-                    break
-                head += got
-            if head and not (len(head) == TAR_BLOCK and (head[257:262] == b"ustar" or not any(head))):
-                raise ShardBlobError("not a plain (ustar, uncompressed) tar: occflow shards are never compressed",
-                                     self._url)
-            self._head = head
-        if self._head:
-            out = self._head if n is None or n < 0 else self._head[:n]
-            self._head = self._head[len(out):]
-            if n is None or n < 0:
-                return out + self._raw.read()
-            return out + (self._raw.read(n - len(out)) if len(out) < n else b"")
-        return self._raw.read(n)
-
-    def close(self) -> None:
-        self._raw.close()
-
-    def __getattr__(self, name: str):
-        return getattr(self._raw, name)
-
-
-def _plain_tars(opener: Callable) -> Callable:
-    def stage(urls):
-        for source in opener(urls):
-            source["stream"] = _PlainTar(source["stream"], source.get("url"))
-            yield source
-
-    return stage
-
-
-def open_webdataset(urls, metadata: Mapping | str | Path | None = None, **kwargs):
-    """`webdataset.WebDataset(urls, **kwargs)` yielding SPEC §5 dicts (webdataset's map keeps "__key__" too);
-    webdataset's own shard shuffling and node/worker splitting apply (pass nodesplitter=webdataset.split_by_node
-    for DDP). With the dataset's `metadata` (a dict, its metadata.json or its directory) every array must have
-    its exact shape, else the schema's envelope applies. Bad bytes raise ShardBlobError (a ShardError and a
-    BlobError) naming the shard and sample; a member an occflow shard never holds (a `.gz`, a pickle) is refused
-    before it is read, and a compressed tar at its first block."""
-    import webdataset
-
-    kwargs.setdefault("shardshuffle", False)
-    theirs = kwargs.pop("select_files", None)
-    select = occflow_members if theirs is None else (lambda f: occflow_members(f) and theirs(f))
-    ds = webdataset.WebDataset(urls, select_files=select, **kwargs)
-    openers = (webdataset.cache.StreamingOpen, webdataset.cache.FileCache)
-    at = [i for i, stage in enumerate(ds.pipeline) if isinstance(stage, openers)]
-    if len(at) != 1:
-        raise RuntimeError(f"webdataset {webdataset.__version__}: cannot find the stage that opens shards")
-    ds.pipeline[at[0]] = _plain_tars(ds.pipeline[at[0]])
-    return ds.map(OccflowDecoder(metadata).sample).compose(_tar_errors_as_blob_errors)
-
-
-def _tar_errors_as_blob_errors(source):
-    """The samples of `source`; a malformed tar (tarfile's errors, a tar cut short) as a ShardBlobError."""
-    it = iter(source)
-    while True:
-        try:
-            sample = next(it)
-        except StopIteration:
-            return
-        except (tarfile.TarError, EOFError) as e:  # (webdataset appends the shard's url to the message)
-            raise ShardBlobError(f"malformed tar: {' '.join(map(str, e.args))[:300]}") from e
-        yield sample

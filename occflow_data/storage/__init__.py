@@ -7,9 +7,10 @@ directory around the shards (manifest, metadata, Dataset) is occflow_data.datase
 from ..format import zarr_codec  # noqa: F401  (registers the codec with zarr when occflow is imported first)
 from ..format.members import decode_members as decode_sample
 from ..format.members import encode_values
-from ..format.wds import occflow_decoder, open_webdataset, sample_from_webdataset
+from ..format.wds import occflow_decoder, sample_from_webdataset
 from .formats import FORMATS
 from .shard import iter_shard, shard_suffix, write_shard, write_shards
+from .webdataset_reader import open_webdataset
 
 __all__ = [
     "FORMATS",

@@ -2,7 +2,8 @@
 
 Reading in stages, as webdataset pipes them: plan (`plan.select_samples` over one or several dataset directories, a
 fraction of them; `plan.plan_epoch` over epochs and ranks) -> split over DataLoader workers (`worker_batches`) ->
-read and decode (storage.Dataset.get, into the batch's own rows: `read_batch`) -> batch (`collate_samples`).
+read (dataset.Dataset.read: a sample's member bytes) -> decode (dataset.Dataset.decode, into the batch's own rows:
+`read_batch`) -> batch (`collate_samples`).
 """
 
 from __future__ import annotations
@@ -100,8 +101,8 @@ class ShardBatchStream(IterableDataset):
         if (which == which[0]).all():
             return read_batch(self._stores[int(which[0])].get(), local.tolist(), packed=self.packed,
                               reuse=self.reuse_batches)
-        return collate_samples([self._stores[int(d)].get().get(int(i), packed=self.packed)
-                                for d, i in zip(which, local)])
+        stores = [self._stores[int(d)].get() for d in which]
+        return collate_samples([ds.decode(ds.read(int(i)), packed=self.packed) for ds, i in zip(stores, local)])
 
     def __iter__(self) -> Iterator[dict]:
         for b in worker_batches(self.start_batch, self.plan.num_batches):
@@ -118,7 +119,9 @@ def worker_batches(start: int, stop: int) -> range:
 
 
 def read_batch(dataset, indices: Sequence[int], packed: bool = False, reuse: bool = False) -> dict:
-    """collate_samples of dataset samples `indices`, the raster keys (input_2d, gt_*) decoded straight into the batch.
+    """collate_samples of dataset samples `indices`, the raster keys (input_2d, gt_*) decoded straight into the batch:
+    the batch's buffers (`batch_buffers`), then each sample read (`dataset.read`) and decoded into its rows
+    (`dataset.decode`), then the rest collated.
 
     Each raster key gets one zero-filled [B, ...] tensor (in shared memory inside a DataLoader worker, so handing
     the batch to the main process copies nothing) and every sample decodes into its row: no stacking copy.
@@ -127,6 +130,27 @@ def read_batch(dataset, indices: Sequence[int], packed: bool = False, reuse: boo
     earlier batch the caller has dropped (memory.OutputPool), saving the zeroing of fresh pages; the caller must not
     edit a batch's tensors in place then.
     """
+    tensors, written, pooled = batch_buffers(dataset, len(indices), packed, reuse)
+    rows = {k: t.numpy() for k, t in tensors.items()}
+    try:
+        samples = [dataset.decode(raw, out={k: r[j] for k, r in rows.items()}, packed=packed,
+                                  **({"written": {k: w[j] for k, w in written.items()}} if written else {}))
+                   for j, raw in enumerate(map(dataset.read, indices))]
+    except BaseException:
+        for key, array in pooled.items():
+            _BATCH_POOL.discard(key, array)
+        raise
+    batch = collate_samples([{k: v for k, v in s.items() if k not in tensors} for s in samples])
+    batch.update(tensors)
+    return batch
+
+
+def batch_buffers(dataset, size: int, packed: bool = False,
+                  reuse: bool = False) -> tuple[dict[str, torch.Tensor], dict[str, list], dict[str, np.ndarray]]:
+    """The all-zero [size, ...] tensor of each dense raster key the dataset decodes (none with `packed`), for its
+    samples to decode into row by row; with `reuse`, from the pool where it has one (see read_batch). Returns
+    (key -> tensor, key -> per-row lists of where each row's decode writes (pooled tensors only), key -> the pooled
+    arrays, to hand back on a failure)."""
     from ..schema.sample import sample_keys
     from ..schema.info import grid_from_metadata, gt_classes_from_metadata
 
@@ -143,27 +167,16 @@ def read_batch(dataset, indices: Sequence[int], packed: bool = False, reuse: boo
             channels = getattr(dataset, "channels", None)
             if key == "input_2d" and channels is not None and not getattr(dataset, "zero_others", False):
                 shape = (len(channels), *shape[1:])
-            batch_shape, dtype = (len(indices), *shape), np.dtype(spec.dtype)
+            batch_shape, dtype = (size, *shape), np.dtype(spec.dtype)
             reused = None if in_worker or not reuse else _BATCH_POOL.take(key, batch_shape, dtype, _clear_rows,
                                                                             lazy_zeros)
             if reused is None:
                 tensors[key] = _zeros(batch_shape, dtype, shared=in_worker)
             else:
                 tensors[key], written[key] = torch.from_numpy(reused[0]), reused[1]
-                written[key].extend([] for _ in indices)
+                written[key].extend([] for _ in range(size))
                 pooled[key] = reused[0]
-    rows = {k: t.numpy() for k, t in tensors.items()}
-    try:
-        samples = [dataset.get(i, out={k: r[j] for k, r in rows.items()}, packed=packed,
-                               **({"written": {k: w[j] for k, w in written.items()}} if written else {}))
-                   for j, i in enumerate(indices)]
-    except BaseException:
-        for key, array in pooled.items():
-            _BATCH_POOL.discard(key, array)
-        raise
-    batch = collate_samples([{k: v for k, v in s.items() if k not in tensors} for s in samples])
-    batch.update(tensors)
-    return batch
+    return tensors, written, pooled
 
 
 def _clear_rows(batch: np.ndarray, written: list) -> None:

@@ -129,3 +129,32 @@ def test_get_decodes_into_rows_of_a_batch(dataset_dir, builders, challenge_sampl
         assert np.shares_memory(got["input_2d"], batch)
         builders.assert_same_sample(challenge_samples[i], got)
         np.testing.assert_array_equal(batch[row], challenge_samples[i]["input_2d"])
+
+
+def test_read_and_decode_are_stages_of_one_sample(dataset_dir, builders, challenge_samples, fmt):
+    """read(i) gives member bytes grouped as webdataset groups a tar sample; decode of them is ds[i]; the same
+    decode stage (format.members.decode_members) takes a tar sample as webdataset itself groups it."""
+    from occflow_data.format.members import decode_members
+    from occflow_data.storage.shard import iter_shard_members
+
+    ds = open_dataset(dataset_dir, columns=["scenario_id", "input_2d"])
+    raw = ds.read(-2)  # sample 3 = shards/t-1, index 1
+    assert raw["__url__"] == dataset_dir / "shards" / f"t-1{'.zarr' if fmt == 'zarr' else '.tar'}"
+    assert raw["__key__"] == 1
+    members = {k: v for k, v in raw.items() if not k.startswith("__")}
+    assert list(members) == [f"scenario_id.{'vlen' if fmt == 'zarr' else 'json'}", "input_2d.ofb"]
+    _, whole, _ = list(iter_shard_members(raw["__url__"]))[1]
+    assert all(bytes(whole[k]) == bytes(v) for k, v in members.items())
+    got = ds.decode(raw)
+    assert sorted(got) == ["input_2d", "scenario_id"]
+    np.testing.assert_array_equal(got["input_2d"], challenge_samples[3]["input_2d"])
+    builders.assert_same_sample(ds[3], got)
+    with pytest.raises(IndexError):
+        ds.read(5)
+    bad = {**raw, "input_2d.ofb": raw["input_2d.ofb"][:-3]}
+    with pytest.raises(ShardError, match=r"t-1\.(zarr|tar): sample 1: cannot decode member 'input_2d.ofb'"):
+        ds.decode(bad)
+    as_webdataset_groups_it = {"__key__": "k", "__url__": "x.tar", **members}
+    builders.assert_same_sample(got, decode_members(as_webdataset_groups_it, ds.plan))
+    with pytest.raises(ShardError, match=r"x\.tar: sample 'k': cannot decode member 'input_2d.ofb'"):
+        decode_members({**as_webdataset_groups_it, "input_2d.ofb": b"OFB2"}, ds.plan)

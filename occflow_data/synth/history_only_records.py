@@ -1,4 +1,5 @@
-"""Test-split records from full ones: what WOMD's `testing` split holds, made from any training/validation file.
+"""History-only records cut from full ones: what WOMD's `testing` split holds (input-only scenes, no future), made
+from any training/validation file.
 
 WOMD's test split (the leaderboard's input) ships Scenario protos of only the 11 history + current steps
 (current_time_index 10) and tf.Examples that keep the 91-step layout with every future field -1 and valid 0.

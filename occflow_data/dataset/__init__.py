@@ -1,7 +1,9 @@
 """The dataset directory above the shard containers: its entry names, metadata.json (the rasterizer's part passed
 in), the manifest, checksums.json, reading it back (`Dataset` / `open_dataset`, local or a prefix URL), writing
 samples already in memory as one (`write_dataset`), validation and inspection.
-The shards themselves are occflow_data.storage."""
+Reading is two stages, as webdataset pipes them: `Dataset.read(i)` gives a sample's member bytes (CRC-checked,
+grouped as webdataset groups a tar sample), `Dataset.decode` decodes them as the dataset's ReadPlan says
+(occflow_data.format); `dataset[i]` is the two in a row. The shards themselves are occflow_data.storage."""
 
 from .checksums import write_dataset_checksums
 from .reader import Dataset, open_dataset, resolve_channels

@@ -18,7 +18,7 @@ from .crc32c import crc32c_concat, shard_files
 from .formats import FORMAT_SUFFIXES, FORMATS, SHARD_SUFFIXES
 from .tar_shard import TarShardWriter, iter_tar_members
 from .zarr_shard import ATTRS_KEY as ZARR_ATTRS_KEY
-from .zarr_shard import ZarrShardWriter, chunk_file, iter_zarr_members
+from .zarr_shard import ZarrShardWriter, iter_zarr_members, member_files
 
 WRITERS = {"zarr": ZarrShardWriter, "webdataset": TarShardWriter}
 MANIFEST_SOURCE_DEFAULTS = {"source_file": "", "source_record": -1, "source_offset": -1}
@@ -158,15 +158,9 @@ def write_shard(
 
 def layout_member_files(fmt: str, names: list[str], recorded: list[str]) -> list[str]:
     """The file of each member as the format lays a shard out, relative to the shard ("" = the shard file itself):
-    a tar holds every member itself, a zarr group one chunk file per array (its axes counted in `recorded`, the
-    files a manifest row names)."""
-    if fmt != "zarr":
-        return [""] * len(names)
-    out = []
-    for name, f in zip(names, recorded):
-        ndim = f.rsplit("/c/", 1)[-1].count("/") + 1 if "/c/" in f else 0
-        out.append(chunk_file(name.partition(".")[0], ndim))
-    return out
+    a tar holds every member itself, a zarr group one file per array (zarr_shard.member_files; `recorded`: the files
+    a manifest row names)."""
+    return member_files(names, recorded) if fmt == "zarr" else [""] * len(names)
 
 
 def iter_shard_members(path: Path) -> Iterator[tuple[int, dict[str, memoryview], dict[str, int]]]:

@@ -46,6 +46,16 @@ def chunk_file(key: str, ndim: int) -> str:
     return "/".join([key, "c", *["0"] * ndim])
 
 
+def member_files(names: list[str], recorded: list[str]) -> list[str]:
+    """The shard file of each member as this layout writes it, relative to the group; an array's number of axes is
+    taken from its file in `recorded` (the member files a manifest row names, "<shard>/<key>/c/0/...")."""
+    out = []
+    for name, f in zip(names, recorded):
+        ndim = f.rsplit("/c/", 1)[-1].count("/") + 1 if "/c/" in f else 0
+        out.append(chunk_file(name.partition(".")[0], ndim))
+    return out
+
+
 def _dims(key: str, ndim: int) -> list[str]:
     if key == "scenario_id":
         return ["sample"]

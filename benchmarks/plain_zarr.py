@@ -106,10 +106,9 @@ def unsharded_copy(shard: Path, out: Path, n: int):
 def measure(ds: Path, shards: list[Path], copies: int, repeats: int, work: Path) -> dict:
     import zarr
 
-    from occflow_data.memory import lazy_zeros
-
-    from occflow_data.storage import open_dataset
+    from occflow_data.dataset import open_dataset
     from occflow_data.format.zarr_codec import decode_chunk
+    from occflow_data.memory import lazy_zeros
 
     n = copies
     res: dict = {}

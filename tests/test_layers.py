@@ -2,7 +2,7 @@
 including the ones inside functions): no import from a lower layer to a higher one, no import circle between
 modules, torch in occflow_data only in its torch adapters, hope_model never reading WOMD files.
 
-A unit is a package or top-level module of occflow_data (occflow_data.storage, occflow_data.errors, ...),
+A unit is a package or top-level module of occflow_data (occflow_data.dataset, occflow_data.errors, ...),
 hope_model, or scripts (the demo, maintenance scripts). A unit may import its own modules and units of lower
 layers only; units of one layer are independent of each other.
 """
@@ -17,8 +17,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("occflow_data", "hope_model", "scripts")
 
-# Lowest first. The data flows up: WOMD files -> readers -> Scenario -> raster -> storage -> torch -> the model; the
-# format of a stored sample sits below them all, so a plain zarr or webdataset reader loads only the format.
+# Lowest first. The data flows up: WOMD files -> readers -> Scenario -> raster -> dataset -> torch -> the model; the
+# format of a stored sample and the shard containers of encoded samples sit below them all, so a plain zarr or
+# webdataset reader loads only the format, and a container never sees a raster type.
 LAYERS: tuple[tuple[str, ...], ...] = (
     # mechanisms with no knowledge of the data
     ("occflow_data._version", "occflow_data.errors", "occflow_data.atomic", "occflow_data.dataclass_dicts",
@@ -26,17 +27,31 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("occflow_data.urls",),  # local paths and URLs (fsspec) behind one set of file operations, retried
     ("occflow_data.schema",),  # grid presets, channel tables, the sample schema, WOMD type ids
     ("occflow_data.format",),  # the .ofb format: blobs, codecs, members, the zarr codec, the webdataset handler
+    ("occflow_data.storage",),  # shard containers (zarr groups, tars) of encoded samples and the readers of shards
     ("occflow_data.scenario",),  # the canonical scene
     # WOMD records -> scenes; scenes -> samples (pure functions) and their compact encoders (on the format)
     ("occflow_data.readers", "occflow_data.raster"),
     ("occflow_data.synth",),  # synthetic scenes written as WOMD records
-    ("occflow_data.storage",),  # shard containers, the dataset directory (manifest, metadata), reading back
+    # the dataset directory above the shards: names, metadata, manifest, checksums, Dataset, writer, validate, inspect
+    ("occflow_data.dataset",),
     ("occflow_data.metrics", "occflow_data.torch_adapters", "occflow_data.jobs"),  # users of the stored samples
     ("occflow_data.viz",),  # pictures of samples and predictions
     ("occflow_data.cli",),  # occflow-data: thin commands over everything below
     ("occflow_data",),  # the package's own façade (occflow_data/__init__.py)
     ("hope_model",),
     ("scripts",),  # the demo and maintenance scripts: run the command-line tools
+)
+# hope_model's rooms, lowest first, as LAYERS: a room imports its own modules and rooms below it only. What both
+# hope-train and hope-predict need sits below them (the device option, DataLoader workers, checkpoints, the model's
+# inputs in model/), so inference never imports training; training validates as hope-predict predicts (its
+# test-time augmentation).
+HOPE_ROOMS: tuple[tuple[str, ...], ...] = (
+    ("hope_model.runtime", "hope_model.checkpoint", "hope_model.config_files"),
+    ("hope_model.model",),  # the network, its registry and config, what it reads of a sample
+    ("hope_model.inference",),  # hope-predict: checkpoints and ensembles on a dataset, test-time augmentation
+    ("hope_model.training",),  # hope-train
+    ("hope_model.cli",),
+    ("hope_model",),  # the package's façade
 )
 TORCH_MODULES = ("torch", "torchvision", "timm")
 TORCH_ALLOWED = ("occflow_data.torch_adapters",)  # within occflow_data; hope_model and scripts sit above it
@@ -184,10 +199,39 @@ def test_the_model_never_reads_womd_files(graph):
     assert not bad, bad
 
 
+def _hope_room(module: str) -> str:
+    parts = module.split(".")
+    return ".".join(parts[:2]) if len(parts) > 1 else parts[0]
+
+
+def test_hope_model_rooms_import_only_rooms_below_them(graph):
+    room = {unit: i for i, layer in enumerate(HOPE_ROOMS) for unit in layer}
+    mods = [m for m in graph if m.startswith("hope_model")]
+    assert sorted({_hope_room(m) for m in mods} - set(room)) == [], "hope_model modules without a room in HOPE_ROOMS"
+    bad = [f"{m} imports {t}" for m in mods for t in graph[m] if t.startswith("hope_model")
+           and _hope_room(t) != _hope_room(m) and room[_hope_room(t)] >= room[_hope_room(m)]]
+    assert not bad, "imports against hope_model's rooms:\n" + "\n".join(sorted(bad))
+
+
+def test_inference_never_imports_training(graph):
+    bad = [f"{m} imports {t}" for m, ts in graph.items() if m.startswith("hope_model.inference")
+           for t in ts if t.startswith("hope_model.training")]
+    assert not bad, bad
+
+
 def test_the_format_imports_only_schema_and_mechanisms(graph):
     """The .ofb format sits just above the schema: the zarr codec and the webdataset handler need nothing else."""
     allowed = ("occflow_data.format", "occflow_data.schema", "occflow_data.errors", "occflow_data.memory")
     bad = [f"{m} imports {t}" for m, ts in graph.items() if m.startswith("occflow_data.format")
+           for t in ts if not t.startswith(allowed)]
+    assert not bad, bad
+
+
+def test_shard_containers_import_only_the_format_and_mechanisms(graph):
+    """The containers take encoded samples: no raster type, no scene, no dataset directory (it sits above them)."""
+    allowed = ("occflow_data.storage", "occflow_data.format", "occflow_data.schema", "occflow_data.errors",
+               "occflow_data.atomic", "occflow_data.memory")
+    bad = [f"{m} imports {t}" for m, ts in graph.items() if m.startswith("occflow_data.storage")
            for t in ts if not t.startswith(allowed)]
     assert not bad, bad
 
@@ -202,7 +246,7 @@ def test_zarr_codec_entry_point_loads_neither_the_rasterizer_nor_opencv_nor_pyar
             "(ep,) = [e for e in entry_points(group='zarr.codecs') if e.name == 'occflow']; cls = ep.load(); "
             "print(json.dumps([ep.value, cls.__module__, sorted(m for m in sys.modules if m in "
             "('cv2', 'pyarrow', 'torch') or m.startswith(('occflow_data.raster', 'occflow_data.storage', "
-            "'occflow_data.readers')))]))")
+            "'occflow_data.readers', 'occflow_data.dataset')))]))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd="/")
     assert proc.returncode == 0, proc.stderr
     value, module, loaded = json.loads(proc.stdout.strip().splitlines()[-1])

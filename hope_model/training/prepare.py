@@ -21,7 +21,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from occflow_data.storage.metadata import check_grid, check_waypoints, dataset_grid_preset, require_ground_truth
+from occflow_data.dataset.metadata import check_grid, check_waypoints, dataset_grid_preset, require_ground_truth
 
 from ..checkpoint import load_checkpoint, restore_rng
 from ..model.config import HopeConfig
@@ -29,7 +29,8 @@ from ..model.pretrained import warn_if_not_pretrained
 from ..model.registry import create_model, model_config, without_pretrained
 from .distributed import DistInfo, barrier, setup_distributed
 from .interval import IntervalMeans
-from .loaders import epoch_length, make_eval_loader, make_train_loader, model_channels, model_columns, train_stream
+from ..model.inputs import model_channels, model_columns
+from .loaders import epoch_length, make_eval_loader, make_train_loader, train_stream
 from .optim import build_optimizer
 from .run_log import JsonlLog, write_json
 from .run_state import RunState, check_resumable

@@ -29,7 +29,7 @@ from ..schema import channels as ch
 from ..format.blob import read_header
 from ..format.members import ZARR_POSE_EXT, ZARR_STRING_EXT, zarr_members
 from ..format.zarr_codec import CODEC_NAME
-from .checksums import crc32c
+from .crc32c import crc32c
 from .container import ShardWriter
 from .file_reads import read_window
 
@@ -44,6 +44,16 @@ _GT_DIMS = {
 def chunk_file(key: str, ndim: int) -> str:
     """The shard file of array `key` of `ndim` dimensions, relative to the group (all of its samples)."""
     return "/".join([key, "c", *["0"] * ndim])
+
+
+def member_files(names: list[str], recorded: list[str]) -> list[str]:
+    """The shard file of each member as this layout writes it, relative to the group; an array's number of axes is
+    taken from its file in `recorded` (the member files a manifest row names, "<shard>/<key>/c/0/...")."""
+    out = []
+    for name, f in zip(names, recorded):
+        ndim = f.rsplit("/c/", 1)[-1].count("/") + 1 if "/c/" in f else 0
+        out.append(chunk_file(name.partition(".")[0], ndim))
+    return out
 
 
 def _dims(key: str, ndim: int) -> list[str]:

@@ -18,7 +18,7 @@ from hope_model.inference.tta import predict as predict_one
 from occflow_data.cli.main import cli as occflow_cli
 from occflow_data.errors import SchemaMismatchError
 from occflow_data.metrics.submission import read_submission
-from occflow_data.storage import open_dataset
+from occflow_data.dataset import open_dataset
 from occflow_data.torch_adapters import collate_samples
 from occflow_data.viz import style as viz_style
 from occflow_testing import train_data
@@ -152,7 +152,7 @@ def test_pictures_draw_the_road_a_model_does_not_read(setup, tmp_path):
     draw the dataset's road: pixel for pixel the picture of its prediction over the full-channel input."""
     from PIL import Image
 
-    from hope_model.training.loaders import model_channels
+    from hope_model.model.inputs import model_channels
     from hope_model.inference.predict import PredictConfig, iter_predictions, load_model, predict
     from occflow_data.schema.grids import get_grid
     from occflow_data.viz import Scene, context_planes, save_prediction_pictures

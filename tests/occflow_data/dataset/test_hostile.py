@@ -187,7 +187,8 @@ def test_a_wide_raster_without_groups_builds_no_python_lists():
     # what a zarr array of that shape declares is what zarr allocates: the decoder adds no list of 2**27 ints
     got, peak, _ = _peak_and_cpu(lambda: decode_chunk(blob, (1, 1 << 27, 1), np.dtype(np.float32)))
     assert isinstance(got, np.ndarray) and got.shape == (1, 1 << 27, 1)
-    assert peak < 16 << 20, peak  # (its 512 MB of zeros are an untouched mapping)
+    # beyond the 512 MB output itself (np.zeros: calloc'd, untouched pages), no more than 16 MB of anything
+    assert peak - got.nbytes < 16 << 20, peak
 
 
 def test_a_voxel_chunk_decodes_in_bounded_windows():

@@ -16,7 +16,7 @@ samples (one shard per record format). Then, CPU time of this process (all its t
   of occflow's lazily zeroed result costs (a fair comparison for a user who then reads all of it), plus a cProfile
   of plain zarr's `x[i]` (top functions by own time) with --profile;
 - the floor of any dense read through zarr's API (an output array it allocates and one copy into it), and the
-  layout alternative measured on the same blobs: input_2d as one zarr chunk file per sample, no sharding.
+  layout before (input_2d in one zarr shard file with the sharding codec) rebuilt from the same blobs.
 
     .venv/bin/python -m benchmarks.plain_zarr [--copies 8] [--repeats 3] [--profile] [--json F]
     # the same under the newest zarr: a Python 3.12+ venv with occflow, xarray and dask installed
@@ -83,23 +83,33 @@ def _fused_pipeline():
     return zarr.config.set({"codec_pipeline.path": "zarr.core.codec_pipeline.FusedCodecPipeline"})
 
 
-def unsharded_copy(shard: Path, out: Path, n: int):
-    """input_2d of `shard` rewritten as one zarr chunk file per sample (the same blobs), opened with plain zarr."""
+def sample_blobs(shard: Path, n: int) -> list[bytes]:
+    """input_2d's blob of each sample of `shard` (one chunk file per sample)."""
+    return [(shard / "input_2d" / "c" / str(i) / "0" / "0" / "0").read_bytes() for i in range(n)]
+
+
+def sharded_copy(shard: Path, out: Path, n: int):
+    """input_2d of `shard` rewritten as one zarr shard file of all samples (the layout before per-sample chunks,
+    the same blobs), opened with plain zarr."""
     import zarr
 
-    raw = (shard / "input_2d" / "c" / "0" / "0" / "0" / "0").read_bytes()
-    index = np.frombuffer(raw[-(16 * n + 4):-4], "<u8").reshape(n, 2)
+    from occflow_data.storage.crc32c import crc32c
+
+    blobs = sample_blobs(shard, n)
+    offsets = np.cumsum([0] + [len(b) for b in blobs])[:-1]
+    index = np.stack([offsets, [len(b) for b in blobs]], axis=1).astype("<u8").tobytes()
     doc = json.loads((shard / "input_2d" / "zarr.json").read_text())
-    doc["codecs"] = doc["codecs"][0]["configuration"]["codecs"]  # the occflow codec alone
-    doc["chunk_grid"]["configuration"]["chunk_shape"] = [1, *doc["shape"][1:]]
+    doc["codecs"] = [{"name": "sharding_indexed", "configuration": {
+        "chunk_shape": doc["chunk_grid"]["configuration"]["chunk_shape"], "codecs": doc["codecs"],
+        "index_codecs": [{"name": "bytes", "configuration": {"endian": "little"}}, {"name": "crc32c"}],
+        "index_location": "end"}}]
+    doc["chunk_grid"]["configuration"]["chunk_shape"] = doc["shape"]
     group = out / shard.name
-    (group / "input_2d").mkdir(parents=True)
+    (group / "input_2d" / "c" / "0" / "0" / "0").mkdir(parents=True)
     (group / "zarr.json").write_text(json.dumps({"zarr_format": 3, "node_type": "group", "attributes": {}}))
     (group / "input_2d" / "zarr.json").write_text(json.dumps(doc))
-    for i, (off, nbytes) in enumerate(index):
-        chunk = group / "input_2d" / "c" / str(i) / "0" / "0" / "0"
-        chunk.parent.mkdir(parents=True)
-        chunk.write_bytes(raw[int(off):int(off) + int(nbytes)])
+    (group / "input_2d" / "c" / "0" / "0" / "0" / "0").write_bytes(
+        b"".join(blobs) + index + crc32c(index).to_bytes(4, "little"))
     return zarr.open_group(str(group), mode="r")["input_2d"]
 
 
@@ -161,10 +171,7 @@ def measure(ds: Path, shards: list[Path], copies: int, repeats: int, work: Path)
 
     # The diagnosis: the codec alone, and the copy zarr adds around it.
     a = arrays[0]
-    shard_file = shards[0] / "input_2d" / "c" / "0" / "0" / "0" / "0"
-    raw = shard_file.read_bytes()
-    index = np.frombuffer(raw[-(16 * n + 4):-4], "<u8").reshape(n, 2)
-    blobs = [memoryview(raw)[int(o):int(o) + int(b)] for o, b in index]
+    blobs = sample_blobs(shards[0], n)
     shape, dtype = (1, *a.shape[1:]), a.dtype
     res["occflow codec decode_chunk(blob) alone"] = per_sample(lambda k: decode_chunk(blobs[k], shape, dtype), n, 1,
                                                                repeats)
@@ -183,16 +190,15 @@ def measure(ds: Path, shards: list[Path], copies: int, repeats: int, work: Path)
         lambda k: np.copyto(np.empty(shape[1:], dtype), zero_source), 2, 1, repeats)
     res["the same output in float16 (half the bytes), for scale"] = per_sample(
         lambda k: np.copyto(np.empty(shape[1:], np.float16), lazy_zeros(shape[1:], np.float16)), 2, 1, repeats)
-    # The layout alternative, measured rather than estimated: the same blobs as one zarr chunk file per sample
-    # (no sharding_indexed around the occflow codec), so zarr makes one output and one copy instead of two.
-    unsharded = [unsharded_copy(s, work / "unsharded", n) for s in shards]
-    upairs = [(u, i) for u in unsharded for i in range(n)]
-    res["unsharded per-sample chunks (the same blobs): plain zarr x[i]"] = per_sample(
-        lambda k: upairs[k][0][upairs[k][1]], len(upairs), 1, repeats)
-    res["unsharded per-sample chunks: plain zarr x[j:j+4], per sample"] = per_sample(
-        lambda k: unsharded[k // (n // 4)][(k % (n // 4)) * 4:(k % (n // 4)) * 4 + 4], len(unsharded) * (n // 4),
+    # The layout before (input_2d in one zarr shard file, the same blobs): zarr copies each chunk twice there.
+    sharded = [sharded_copy(s, work / "sharded", n) for s in shards]
+    spairs = [(u, i) for u in sharded for i in range(n)]
+    res["the layout before (input_2d sharded, the same blobs): plain zarr x[i]"] = per_sample(
+        lambda k: spairs[k][0][spairs[k][1]], len(spairs), 1, repeats)
+    res["the layout before: plain zarr x[j:j+4], per sample"] = per_sample(
+        lambda k: sharded[k // (n // 4)][(k % (n // 4)) * 4:(k % (n // 4)) * 4 + 4], len(sharded) * (n // 4),
         4, repeats)
-    assert np.array_equal(unsharded[0][0], arrays[0][0]), "the unsharded copy must hold the same sample"
+    assert np.array_equal(sharded[0][1], arrays[0][1]), "the sharded copy must hold the same sample"
     nnz = [int(np.count_nonzero(only[k]["input_2d"])) for k in range(total)]
     res["input_2d non-zero share"] = float(np.mean(nnz)) / float(np.prod(a.shape[1:]))
     return res

@@ -217,7 +217,8 @@ def validate_dataset(root: Path, progress: Callable[[int, int], None] | None = N
                 Fault(f"scenario_id {sample['scenario_id']!r} != manifest {row['scenario_id']!r}", *where)
             )
         expected = [f"{row['shard']}/{f}" if f else row["shard"]
-                    for f in layout_member_files(ds.format, row["member_names"], row["member_files"])]
+                    for f in layout_member_files(root / row["shard"], row["member_names"], row["member_files"],
+                                                 row["index_in_shard"])]
         if row["member_files"] != expected:
             report.faults.append(Fault("member files differ from the shard's layout", *where))
         coords = sample.get("input_3d_coords")

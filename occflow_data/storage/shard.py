@@ -18,7 +18,7 @@ from .crc32c import crc32c_concat, shard_files
 from .formats import FORMAT_SUFFIXES, FORMATS, SHARD_SUFFIXES
 from .tar_shard import TarShardWriter, iter_tar_members
 from .zarr_shard import ATTRS_KEY as ZARR_ATTRS_KEY
-from .zarr_shard import ZarrShardWriter, iter_zarr_members, member_files
+from .zarr_shard import ZarrShardWriter, iter_zarr_members, member_files, per_sample_arrays
 
 WRITERS = {"zarr": ZarrShardWriter, "webdataset": TarShardWriter}
 MANIFEST_SOURCE_DEFAULTS = {"source_file": "", "source_record": -1, "source_offset": -1}
@@ -156,11 +156,14 @@ def write_shard(
     return rows
 
 
-def layout_member_files(fmt: str, names: list[str], recorded: list[str]) -> list[str]:
-    """The file of each member as the format lays a shard out, relative to the shard ("" = the shard file itself):
-    a tar holds every member itself, a zarr group one file per array (zarr_shard.member_files; `recorded`: the files
-    a manifest row names)."""
-    return member_files(names, recorded) if fmt == "zarr" else [""] * len(names)
+def layout_member_files(path: Path, names: list[str], recorded: list[str], index: int) -> list[str]:
+    """The file of each member of sample `index` as the format lays shard `path` out, relative to the shard ("" =
+    the shard file itself): a tar holds every member itself, a zarr group one file per array or, for the arrays it
+    holds one chunk file per sample, per sample (zarr_shard.member_files; `recorded`: the files a manifest row
+    names)."""
+    if shard_format(path) != "zarr":
+        return [""] * len(names)
+    return member_files(names, recorded, index, per_sample_arrays(path, names))
 
 
 def iter_shard_members(path: Path) -> Iterator[tuple[int, dict[str, memoryview], dict[str, int]]]:

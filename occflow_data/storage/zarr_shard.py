@@ -4,9 +4,13 @@ Layout of ``<task>-<k>.zarr`` (a directory, a zarr v3 group):
 - ``zarr.json``: the group; attribute ``occflow_shard`` = {format, encoding, count, members, dataset (shard_metadata)}.
 - one array per key (``scenario_id``, ``sdc_pose``, ``input_2d``, ``input_3d``, ``gt_*``): shape [n, ...], one zarr
   shard file of all n samples (``<key>/c/0/.../0``) holding one inner chunk per sample in the sharding codec's
-  layout (the chunks, then an index of (offset, nbytes) per chunk and its CRC-32C). Inner chunks are the
-  sample's `.ofb` blob (codec ``occflow``, registered with zarr through an entry point), a vlen-utf8 string or
-  little-endian float64 (``bytes``). Arrays carry dimension_names and their SPEC §5 attributes.
+  layout (the chunks, then an index of (offset, nbytes) per chunk and its CRC-32C) — except the arrays of
+  PER_SAMPLE_KEYS (input_2d), which are one plain zarr chunk file per sample (``input_2d/c/<i>/0/0/0``, no
+  sharding): zarr copies a decoded chunk into its output once instead of twice, which for the 231 MB paper-grid
+  sample is most of a plain zarr read (docs/BENCHMARKS.md). Chunks are the sample's `.ofb` blob (codec
+  ``occflow``, registered with zarr through an entry point), a vlen-utf8 string or little-endian float64
+  (``bytes``). Arrays carry dimension_names and their SPEC §5 attributes. Groups written before PER_SAMPLE_KEYS
+  hold input_2d sharded like the rest; every reader takes both (an array's zarr.json says which).
 - ``channel``: the 98 input_2d channel names, the coordinate of the ``channel`` dimension (xarray).
 
 The writer writes the chunk bytes itself (the encoder already made them) and the metadata as JSON, so writing
@@ -41,19 +45,45 @@ _GT_DIMS = {
 }
 
 
-def chunk_file(key: str, ndim: int) -> str:
-    """The shard file of array `key` of `ndim` dimensions, relative to the group (all of its samples)."""
-    return "/".join([key, "c", *["0"] * ndim])
+PER_SAMPLE_KEYS = ("input_2d",)  # arrays written as one chunk file per sample, not one zarr shard
 
 
-def member_files(names: list[str], recorded: list[str]) -> list[str]:
-    """The shard file of each member as this layout writes it, relative to the group; an array's number of axes is
-    taken from its file in `recorded` (the member files a manifest row names, "<shard>/<key>/c/0/...")."""
+def chunk_file(key: str, ndim: int, sample: int | None = None) -> str:
+    """The file of array `key` of `ndim` dimensions relative to the group: its zarr shard file (all of its
+    samples), or with `sample` that sample's own chunk file (PER_SAMPLE_KEYS)."""
+    return "/".join([key, "c", *["0"] * ndim] if sample is None else [key, "c", str(sample), *["0"] * (ndim - 1)])
+
+
+def is_sharded(array_json: dict) -> bool:
+    """Whether an array's zarr.json holds its samples in one zarr shard file (else one chunk file per sample)."""
+    codecs = array_json.get("codecs") or [{}]
+    return isinstance(codecs[0], dict) and codecs[0].get("name") == "sharding_indexed"
+
+
+def member_files(names: list[str], recorded: list[str], index: int, per_sample: frozenset[str]) -> list[str]:
+    """The file of each member of sample `index` as this layout writes it, relative to the group (`per_sample`: the
+    arrays of this group held one chunk file per sample); an array's number of axes is taken from its file in
+    `recorded` (the member files a manifest row names, "<shard>/<key>/c/0/...")."""
     out = []
     for name, f in zip(names, recorded):
+        key = name.partition(".")[0]
         ndim = f.rsplit("/c/", 1)[-1].count("/") + 1 if "/c/" in f else 0
-        out.append(chunk_file(name.partition(".")[0], ndim))
+        out.append(chunk_file(key, ndim, index if key in per_sample else None))
     return out
+
+
+def per_sample_arrays(path: Path, names: list[str]) -> frozenset[str]:
+    """The arrays of shard group `path` held one chunk file per sample (their zarr.json has no sharding codec)."""
+    keys = {str(n).partition(".")[0] for n in names}
+    out = set()
+    for key in keys:
+        try:
+            doc = json.loads((Path(path) / key / "zarr.json").read_text())
+        except (OSError, ValueError):
+            continue  # an unreadable array is the reader's fault to report, not the layout's
+        if isinstance(doc, dict) and not is_sharded(doc):
+            out.add(key)
+    return frozenset(out)
 
 
 def _dims(key: str, ndim: int) -> list[str]:
@@ -93,16 +123,19 @@ def array_attributes(key: str, meta: dict) -> dict:
 
 
 def _array_json(
-    key: str, shape: list[int], dtype: str, inner: list[dict], fill, attrs: dict, sharded: bool = True
+    key: str, shape: list[int], dtype: str, inner: list[dict], fill, attrs: dict, layout: str = "sharded"
 ) -> dict:
+    """An array's zarr.json; layout "sharded" (one shard file, an inner chunk per sample), "per_sample" (a chunk
+    file per sample) or "one_chunk" (the whole array one chunk)."""
     ndim = len(shape)
     chunk = [1, *shape[1:]]
     codecs = ([{"name": "sharding_indexed", "configuration": {
         "chunk_shape": chunk, "codecs": inner,
         "index_codecs": [{"name": "bytes", "configuration": {"endian": "little"}}, {"name": "crc32c"}],
-        "index_location": "end"}}] if sharded else inner)
+        "index_location": "end"}}] if layout == "sharded" else inner)
     return {"zarr_format": 3, "node_type": "array", "shape": shape, "data_type": dtype,
-            "chunk_grid": {"name": "regular", "configuration": {"chunk_shape": shape if sharded else shape}},
+            "chunk_grid": {"name": "regular", "configuration": {"chunk_shape": chunk if layout == "per_sample"
+                                                                else shape}},
             "chunk_key_encoding": {"name": "default", "configuration": {"separator": "/"}},
             "fill_value": fill, "codecs": codecs, "attributes": attrs, "dimension_names": _dims(key, ndim),
             "storage_transformers": []}
@@ -163,15 +196,26 @@ class ZarrShardWriter(ShardWriter):
         for name, data in members.items():
             key = name.partition(".")[0]
             spec = self._spec(name, data)
-            if key not in self._files:
+            if key not in self._shapes:
                 self._shapes[key] = spec
-                rel = chunk_file(key, len(spec[0]) + 1)
-                (self.path / rel).parent.mkdir(parents=True, exist_ok=True)
-                self._files[key] = open(self.path / rel, "xb")
-                self._index[key] = []
+                if key not in PER_SAMPLE_KEYS:
+                    rel = chunk_file(key, len(spec[0]) + 1)
+                    (self.path / rel).parent.mkdir(parents=True, exist_ok=True)
+                    self._files[key] = open(self.path / rel, "xb")
+                    self._index[key] = []
             elif spec != self._shapes[key]:
                 raise ValueError(f"{self.path}: {key} is {spec[1]}{spec[0]} here, {self._shapes[key][1]}"
                                  f"{self._shapes[key][0]} in the shard's first sample")
+            if key in PER_SAMPLE_KEYS:
+                rel = chunk_file(key, len(spec[0]) + 1, self.count)
+                (self.path / rel).parent.mkdir(parents=True)
+                with open(self.path / rel, "xb") as f:  # (the group is renamed into place only after close)
+                    f.write(data)
+                    f.flush()
+                    os.fsync(f.fileno())
+                files.append(rel)
+                offsets.append(0)
+                continue
             f = self._files[key]
             off = f.tell()
             f.write(data)
@@ -184,15 +228,16 @@ class ZarrShardWriter(ShardWriter):
     def close(self) -> None:
         """Finish each array's shard file (index + CRC-32C), write the metadata, fsync."""
         meta = self._attrs.get("dataset", {})
-        for key, f in self._files.items():
-            shape, dtype = self._shapes[key]
-            index = np.full((self.count, *[1] * len(shape), 2), MAX_UINT64, "<u8")
-            index.reshape(self.count, 2)[:] = np.asarray(self._index[key], np.uint64)
-            raw = index.tobytes()
-            f.write(raw + struct.pack("<I", crc32c(raw)))
-            f.flush()
-            os.fsync(f.fileno())
-            f.close()
+        for key, (shape, dtype) in self._shapes.items():
+            f = self._files.get(key)
+            if f is not None:
+                index = np.full((self.count, *[1] * len(shape), 2), MAX_UINT64, "<u8")
+                index.reshape(self.count, 2)[:] = np.asarray(self._index[key], np.uint64)
+                raw = index.tobytes()
+                f.write(raw + struct.pack("<I", crc32c(raw)))
+                f.flush()
+                os.fsync(f.fileno())
+                f.close()
             if dtype == "string":
                 inner, fill = [{"name": "vlen-utf8"}], ""
             elif dtype == "float64" and key == "sdc_pose":
@@ -202,12 +247,14 @@ class ZarrShardWriter(ShardWriter):
                     [{"name": CODEC_NAME, "configuration": {"version": 2}}],
                     0 if dtype.startswith(("u", "i")) else 0.0,
                 )
-            _write_json(self.path / key / "zarr.json",
-                        _array_json(key, [self.count, *shape], dtype, inner, fill, array_attributes(key, meta)))
-        if "input_2d" in self._files:  # the coordinate of the channel dimension
+            layout = "sharded" if f is not None else "per_sample"
+            _write_json(self.path / key / "zarr.json", _array_json(key, [self.count, *shape], dtype, inner, fill,
+                                                                   array_attributes(key, meta), layout))
+        if "input_2d" in self._shapes:  # the coordinate of the channel dimension
             names = list(ch.INPUT_2D_CHANNELS)
             _write_json(self.path / "channel" / "zarr.json",
-                        _array_json("channel", [len(names)], "string", [{"name": "vlen-utf8"}], "", {}, sharded=False)
+                        _array_json("channel", [len(names)], "string", [{"name": "vlen-utf8"}], "", {},
+                                    "one_chunk")
                         | {"dimension_names": ["channel"]})
             (self.path / "channel" / "c").mkdir(parents=True)
             write_bytes_atomic(self.path / "channel" / "c" / "0", vlen_utf8(names))
@@ -265,17 +312,32 @@ def iter_zarr_members(path: Path):
             raise ShardError(f"array {key}: unreadable zarr.json ({e})", path) from None
         if adoc["shape"][:1] != [count]:
             raise ShardError(f"array {key} has shape {adoc['shape']}, the group holds {count} samples", path)
-        f = path / chunk_file(key, ndim)
-        files[name] = (f, read_shard_index(f, count, ndim))
-    handles = {name: open(f, "rb") for name, (f, _) in files.items()}
+        if is_sharded(adoc):
+            f = path / chunk_file(key, ndim)
+            files[name] = (f, read_shard_index(f, count, ndim))
+        else:
+            files[name] = (key, ndim)
+    handles = {name: open(f, "rb") for name, (f, index) in files.items() if isinstance(index, np.ndarray)}
     try:
         for i in range(count):
             members, offsets = {}, {}
             for name, (f, index) in files.items():
-                off, n = (int(v) for v in index[i])
-                members[name] = memoryview(read_window(handles[name].fileno(), f, off, n))
+                if isinstance(index, np.ndarray):
+                    off, n = (int(v) for v in index[i])
+                    members[name] = memoryview(read_window(handles[name].fileno(), f, off, n))
+                else:  # one chunk file per sample: the whole file
+                    members[name], off = memoryview(_read_chunk_file(path / chunk_file(f, index, i))), 0
                 offsets[name] = off
             yield i, members, offsets
     finally:
         for h in handles.values():
             h.close()
+
+
+def _read_chunk_file(path: Path) -> bytes:
+    """A per-sample chunk file's bytes (ShardError when it is missing)."""
+    try:
+        with open(path, "rb") as f:
+            return read_window(f.fileno(), path, 0, os.fstat(f.fileno()).st_size)
+    except FileNotFoundError:
+        raise ShardError("zarr chunk file of a sample is missing", path) from None

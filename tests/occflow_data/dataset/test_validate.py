@@ -21,14 +21,17 @@ def test_clean_dataset_passes(dataset_dir):
 def test_one_flipped_byte_anywhere_is_caught(dataset_dir, fmt, where):
     rows = read_manifest(dataset_dir).to_pylist()
     r = rows[1]  # shard t-0, sample 1
-    target = dataset_dir / r["member_files"][2]  # the tar, or the zarr shard file of input_2d
+    # the tar, or zarr's input_2d chunk file of sample 1; after a sample's last member: the tar's padding, or the
+    # index of the zarr shard file that holds that member (a ground-truth array: input_2d has no index)
+    k = -1 if where == "last_sample_end" else 2
+    target = dataset_dir / r["member_files"][k]
     size = target.stat().st_size
     offset = {
-        "first": 0,  # tar: the first header's name; zarr: the first sample's input_2d chunk
+        "first": 0,  # tar: the first header's name; zarr: the start of sample 1's input_2d blob
         "member": r["member_offsets"][2] + r["member_sizes"][2] // 2,  # inside sample 1's input_2d
-        "last_sample_end": r["member_offsets"][2] + r["member_sizes"][2],  # tar padding / zarr shard index
+        "last_sample_end": r["member_offsets"][k] + r["member_sizes"][k],  # tar padding / zarr shard index
         "middle": size // 2,
-        "end": size - 1,  # tar end-of-archive block; zarr shard index checksum
+        "end": size - 1,  # tar end-of-archive block; zarr: the last byte of sample 1's input_2d blob
     }[where]
     _flip(target, offset)
     report = validate_dataset(dataset_dir)

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+
+# One torch / OpenMP thread in this process and every command the tests start (inherited), unless the caller set
+# it: two threads on a busy 2-core machine mostly spin (docs/BENCHMARKS.md, the demo: 2.4x the CPU time of one; a
+# 2-step hope-train here took 15-23 s of CPU with two threads and 3-7.5 s with one). Before anything imports torch.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 # the loopback S3 server, a bucket per test and the fault-injecting proxy (tests/occflow_testing/object_store.py)
 pytest_plugins = ("occflow_testing.object_store",)

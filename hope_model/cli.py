@@ -228,6 +228,7 @@ def train_main(config_file, model_options, pretrained, quiet, verbose, **flags) 
       torchrun --nproc_per_node=2 -m hope_model.cli train --shards ds --max-steps 100 --out runs/ddp
     """
     require_model_extra("hope-train")
+    from .training.distributed import end_distributed
     from .training.train import train
 
     from occflow_data.errors import NoGroundTruthError
@@ -243,6 +244,8 @@ def train_main(config_file, model_options, pretrained, quiet, verbose, **flags) 
         result = train(cfg)
     except NoGroundTruthError as e:
         raise click.ClickException(str(e)) from None
+    finally:
+        end_distributed()
     if result.best is not None:
         click.echo(f"best {result.best['metric']} = {result.best['score']:.4f} at step {result.best['step']}", err=True)
     click.echo(str(result.last_checkpoint))

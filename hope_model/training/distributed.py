@@ -50,6 +50,13 @@ def setup_distributed(device: str) -> DistInfo:
     return DistInfo(rank, world, local, dev)
 
 
+def end_distributed() -> None:
+    """Destroy the process group, if one was started, before the process exits: a gloo group left to interpreter
+    shutdown can abort the process ("terminate called without an active exception") after its work is done."""
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        torch.distributed.destroy_process_group()
+
+
 def weights_sha256(model: nn.Module) -> str:
     """Hash of every parameter and buffer, to check that ranks (or runs) hold identical weights."""
     h = hashlib.sha256()

@@ -134,6 +134,10 @@ def measure(ds: Path, shards: list[Path], copies: int, repeats: int, work: Path)
     res["plain zarr x[i]"] = per_sample(lambda k: pairs[k][0][pairs[k][1]], len(pairs), 1, repeats)
     res["plain zarr x[i], opening the group each time"] = per_sample(
         lambda k: zarr.open_group(str(shards[k // n]), mode="r")["input_2d"][k % n], len(pairs), 1, repeats)
+    groups = [zarr.open_group(str(s), mode="r") for s in shards]
+    keys = [k for k in groups[0].array_keys() if k != "channel"]
+    res["plain zarr, every array of a sample (g[key][i] for each key)"] = per_sample(
+        lambda k: {key: groups[k // n][key][k % n] for key in keys}, len(pairs), 1, repeats)
     batches = [(a, j) for a in arrays for j in range(0, n - 3, 4)]
     res["plain zarr x[j:j+4], per sample"] = per_sample(lambda k: batches[k][0][batches[k][1]:batches[k][1] + 4],
                                                         len(batches), 4, repeats)

@@ -300,7 +300,8 @@ def iter_zarr_members(path: Path):
     ):
         raise ShardError(f"not an occflow shard group (no {ATTRS_KEY!r} attribute with count and members)", path)
     count, names = attrs["count"], attrs["members"]
-    files = {}
+    sharded: dict[str, tuple[Path, np.ndarray]] = {}  # member -> (its shard file, that file's chunk index)
+    per_sample: dict[str, tuple[str, int]] = {}  # member -> (array, its number of axes): a chunk file per sample
     for name in names:
         key = str(name).partition(".")[0]
         if not key or "/" in key or key.startswith("."):
@@ -314,20 +315,21 @@ def iter_zarr_members(path: Path):
             raise ShardError(f"array {key} has shape {adoc['shape']}, the group holds {count} samples", path)
         if is_sharded(adoc):
             f = path / chunk_file(key, ndim)
-            files[name] = (f, read_shard_index(f, count, ndim))
+            sharded[name] = (f, read_shard_index(f, count, ndim))
         else:
-            files[name] = (key, ndim)
-    handles = {name: open(f, "rb") for name, (f, index) in files.items() if isinstance(index, np.ndarray)}
+            per_sample[name] = (key, ndim)
+    handles = {name: open(f, "rb") for name, (f, _) in sharded.items()}
     try:
         for i in range(count):
             members, offsets = {}, {}
-            for name, (f, index) in files.items():
-                if isinstance(index, np.ndarray):
+            for name in names:
+                if name in sharded:
+                    f, index = sharded[name]
                     off, n = (int(v) for v in index[i])
-                    members[name] = memoryview(read_window(handles[name].fileno(), f, off, n))
-                else:  # one chunk file per sample: the whole file
-                    members[name], off = memoryview(_read_chunk_file(path / chunk_file(f, index, i))), 0
-                offsets[name] = off
+                    members[name], offsets[name] = memoryview(read_window(handles[name].fileno(), f, off, n)), off
+                else:
+                    key, ndim = per_sample[name]
+                    members[name], offsets[name] = memoryview(_read_chunk_file(path / chunk_file(key, ndim, i))), 0
             yield i, members, offsets
     finally:
         for h in handles.values():

@@ -10,8 +10,9 @@ from pathlib import Path
 
 from .._version import __version__
 from ..atomic import write_text_atomic
-from ..errors import NoGroundTruthError, SchemaMismatchError, ShardError
+from ..errors import NoGroundTruthError, SchemaMismatchError
 from ..format.arrays import encoding_metadata
+from ..format.budget import load_metadata
 from ..format.budget import read_dataset_metadata as read_local_metadata
 from ..schema import SCHEMA_VERSION, GridPreset, describe_dataset
 from ..schema.grids import grid_from_metadata
@@ -86,15 +87,7 @@ def read_dataset_metadata(directory: Path | str) -> dict:
     path = _metadata_path(directory)
     if not isinstance(path, str):
         return read_local_metadata(directory)
-    try:
-        meta = json.loads(urls.read_whole(path).decode("utf-8"))
-    except urls.ObjectNotFoundError:
-        raise ShardError("dataset has no metadata.json", path) from None
-    except (OSError, ValueError) as e:
-        raise ShardError(f"unreadable metadata: {e}", path) from e
-    if not isinstance(meta, dict):
-        raise ShardError("metadata.json is not a JSON object", path)
-    return meta
+    return load_metadata(lambda: urls.read_whole(path), path, (urls.ObjectNotFoundError,))
 
 
 def check_schema_version(meta: dict, path: Path) -> None:

@@ -11,7 +11,7 @@ under that key. An expectation is a tuple with, per axis, an int (that size) or 
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from ..errors import ShardError
@@ -90,9 +90,16 @@ def schema_shapes(meta: Mapping) -> dict[str, tuple]:
 def read_dataset_metadata(directory: Path | str) -> dict:
     """The metadata document of a dataset directory; ShardError if missing or not JSON."""
     path = Path(directory) / METADATA_NAME
+    return load_metadata(path.read_text, path)
+
+
+def load_metadata(read: Callable[[], str | bytes], path: Path | str,
+                  missing: tuple[type[BaseException], ...] = (FileNotFoundError,)) -> dict:
+    """metadata.json's document from `read()` (a file's or an object's bytes at `path`); ShardError naming `path`
+    when `read` raises one of `missing`, the bytes are unreadable or not a JSON object."""
     try:
-        meta = json.loads(path.read_text())
-    except FileNotFoundError:
+        meta = json.loads(read())
+    except missing:
         raise ShardError("dataset has no metadata.json", path) from None
     except (OSError, ValueError) as e:
         raise ShardError(f"unreadable metadata: {e}", path) from e

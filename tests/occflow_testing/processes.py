@@ -25,6 +25,18 @@ def start(argv: list[str], **kw) -> subprocess.Popen:
                             **kw)
 
 
+def wait_while_running(cond: Callable[[], bool], proc: subprocess.Popen, timeout: float = 120.0) -> bool:
+    """Poll cond() every few ms until true (True) or the process ends first (False); TimeoutError after `timeout`."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        if proc.poll() is not None:
+            return False
+        time.sleep(0.005)
+    raise TimeoutError("condition not met")
+
+
 def group_members(sid: int) -> dict[int, str]:
     """pid -> command line of the live (not zombie) processes of session `sid`."""
     out = {}

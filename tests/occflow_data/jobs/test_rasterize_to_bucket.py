@@ -17,6 +17,7 @@ import pytest
 
 from occflow_data.jobs import JobConfigError, RasterizeJobConfig, rasterize_dataset
 from occflow_testing.object_store import DUMMY_KEY_ID, DUMMY_SECRET, DUMMY_TOKEN
+from occflow_testing.processes import wait_while_running
 
 OPTS = {"grid": "challenge", "samples_per_shard": 2}
 
@@ -203,17 +204,6 @@ def three_files(tmp_path_factory) -> list[Path]:
     return files
 
 
-def wait_for(cond, proc: subprocess.Popen, timeout: float = 120.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        if proc.poll() is not None:
-            return False
-        time.sleep(0.01)
-    raise TimeoutError("condition not met")
-
-
 def through(s3, proxy) -> dict[str, str]:
     """The environment of a child whose requests go through the proxy (which can stop it at a chosen request)."""
     return {**s3.env, "AWS_ENDPOINT_URL": proxy.endpoint, "AWS_MAX_ATTEMPTS": "1"}
@@ -233,7 +223,7 @@ def test_kill_9_at_any_point_then_the_same_command_gives_the_uninterrupted_datas
         reached = fault_proxy.hold_next(method, where, relay=False)
         proc = subprocess.Popen(argv, env=through(s3, fault_proxy), cwd=tmp_path, stderr=subprocess.DEVNULL)
         try:
-            assert wait_for(reached.is_set, proc), f"the job ended before {where}"
+            assert wait_while_running(reached.is_set, proc), f"the job ended before {where}"
         finally:
             os.kill(proc.pid, signal.SIGKILL)
             proc.wait(timeout=60)
@@ -266,7 +256,7 @@ def test_two_concurrent_writers_one_runs_the_other_is_refused_naming_it(s3, faul
     reached = fault_proxy.hold_next("PUT", "/ds/_parts/")  # the first, holding the lock, stopped at a commit
     first = subprocess.Popen(argv, env=through(s3, fault_proxy), cwd=tmp_path, stderr=subprocess.PIPE, text=True)
     try:
-        assert wait_for(reached.is_set, first)
+        assert wait_while_running(reached.is_set, first)
         second = subprocess.run(argv, env=s3.env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     finally:
         fault_proxy.release()

@@ -7,10 +7,11 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+
+from occflow_testing.processes import wait_while_running
 
 CLI = [sys.executable, "-c", "from occflow_data.cli.main import cli; cli()"]
 
@@ -18,18 +19,6 @@ CLI = [sys.executable, "-c", "from occflow_data.cli.main import cli; cli()"]
 def rasterize_argv(files, out: Path) -> list[str]:
     return [*CLI, "-q", "rasterize", *map(str, files), "--out", str(out), "--format", "webdataset",
             "--grid", "challenge", "--workers", "1", "--samples-per-shard", "2"]
-
-
-def wait_for(cond, proc: subprocess.Popen, timeout: float = 120.0) -> bool:
-    """Poll cond() every few ms until true (True) or the process ends first (False)."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return True
-        if proc.poll() is not None:
-            return False
-        time.sleep(0.005)
-    raise TimeoutError("condition not met")
 
 
 def kill9(proc: subprocess.Popen) -> None:
@@ -60,7 +49,7 @@ def test_kill_9_at_two_moments_then_rerun(four_files, tmp_path: Path, dataset_di
     # 1) kill right after the first task's part file appears (between tasks / early in the second)
     proc = subprocess.Popen(rasterize_argv(four_files, out), stdout=log, stderr=subprocess.STDOUT)
     parts = out / "_parts"
-    assert wait_for(lambda: parts.is_dir() and any(p.suffix == ".parquet" for p in parts.iterdir()), proc), \
+    assert wait_while_running(lambda: parts.is_dir() and any(p.suffix == ".parquet" for p in parts.iterdir()), proc), \
         "the run ended before it could be killed"
     kill9(proc)
     assert not (out / "manifest.parquet").exists()
@@ -71,7 +60,7 @@ def test_kill_9_at_two_moments_then_rerun(four_files, tmp_path: Path, dataset_di
     shards = out / "shards"
     seen = {p.name for p in shards.iterdir()}
     proc = subprocess.Popen(rasterize_argv(four_files, out), stdout=log, stderr=subprocess.STDOUT)
-    if wait_for(lambda: any(p.name not in seen for p in shards.iterdir()), proc):
+    if wait_while_running(lambda: any(p.name not in seen for p in shards.iterdir()), proc):
         kill9(proc)
     assert proc.returncode != 0, "the rerun finished before it could be killed"
 
